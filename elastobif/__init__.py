@@ -1,0 +1,11 @@
+"""elastobif: continuation and bifurcation analysis of the elastocapillary plate."""
+
+__version__ = "0.1.0"
+
+from .plate.model import Plate  # noqa: E402
+from .diagram import Branch, Diagram, SpecialPoint, StartPoint  # noqa: E402
+from .trace import trace  # noqa: E402
+from .archive import load, ArchiveError  # noqa: E402
+
+__all__ = ["Plate", "trace", "load", "Diagram", "Branch", "SpecialPoint", "StartPoint", "ArchiveError",
+           "__version__"]

@@ -1,0 +1,405 @@
+"""Keller pseudo-arclength continuation of ``r(x, lam) = 0`` in one parameter.
+
+The unknown is ``y = (x, lam)``. From a point ``y_k`` with unit tangent ``t_k``
+a step of length ``ds`` predicts ``y_k + ds t_k`` and corrects on the
+hyperplane ``<t_k, y - y_k> = ds`` with Newton's method on the bordered system
+
+    [ Jx   J_lam ] [dx  ]     [ r                ]
+    [ W t_x  t_lam ] [dlam] = - [ <t_k, y - y_k> - ds ].
+
+The inner product weights the state by the quadrature weights ``W`` (an L2 norm
+of the profile, independent of the node count). The LU of that bordered matrix
+at the converged point gives, without another factorisation:
+
+* the new tangent ``z`` from ``B z = e_last`` (so ``<t_k, z> = 1 > 0``: the
+  orientation is kept);
+* the sign of ``det Jx``: ``det Jx = det B * z_lam`` (Schur complement).
+
+Special points between two accepted points are found from sign changes:
+``t_lam`` changes sign at a fold (LP); ``det Jx`` changes sign while ``t_lam``
+keeps its sign at a branch point (BP). Where the count of unstable eigenvalues
+changes by more than the determinant says (two crossings in one step), the
+step is subdivided until each crossing is alone. Each special point is then
+located by Brent's method on the arclength of the Keller family.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+from dataclasses import dataclass, field
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+import scipy.linalg as sla
+from scipy import optimize
+
+from .newton import newton, lu_logdet
+from .stability import eigenvalues
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ContinuationOptions:
+    """How hard the continuation tries.
+
+    Parameters
+    ----------
+    tol : float
+        Newton tolerance on the residual and the step (max norms).
+    ds, ds_min, ds_max : float or None
+        Initial, smallest and largest arclength step; ``None`` means a fraction
+        of the parameter window (``ds_max = width / 25``, ``ds = ds_max / 4``).
+    max_steps : int
+        Steps per branch.
+    phi0_max : float
+        A branch ends where the monitored component (``Phi(0)``) reaches this in
+        absolute value.
+    max_newton : int
+        Newton iterations per corrector.
+    angle_max : float
+        Largest angle (radians) between successive tangents before a step is
+        rejected and halved.
+    eigen : bool
+        Compute the eigenvalues (stability) at every stored point.
+    n_eigs : int
+        How many leading eigenvalues are kept per point.
+    """
+
+    tol: float = 1e-10
+    ds: Optional[float] = None
+    ds_min: float = 1e-9
+    ds_max: Optional[float] = None
+    max_steps: int = 2000
+    phi0_max: float = 1.5
+    max_newton: int = 12
+    angle_max: float = 0.3
+    eigen: bool = True
+    n_eigs: int = 6
+
+    def __post_init__(self):
+        def pos(name, v, allow_none=False):
+            if v is None and allow_none:
+                return
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) \
+                    or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"{name} must be a positive finite number, got {v!r}")
+        pos("tol", self.tol)
+        if not self.tol < 1e-2:
+            raise ValueError(f"tol must be below 1e-2, got {self.tol!r}")
+        if self.tol < 1e-14:
+            raise ValueError(f"tol must be at least 1e-14 (double precision), got {self.tol!r}")
+        pos("ds", self.ds, True)
+        pos("ds_min", self.ds_min)
+        pos("ds_max", self.ds_max, True)
+        pos("phi0_max", self.phi0_max)
+        if not self.phi0_max < math.pi / 2:
+            raise ValueError(f"phi0_max must be below pi/2, got {self.phi0_max!r}")
+        pos("angle_max", self.angle_max)
+        for name in ("max_steps", "max_newton", "n_eigs"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"{name} must be a positive integer, got {v!r}")
+
+
+@dataclass
+class ContPoint:
+    """One accepted point: ``y = (x, lam)``, its unit tangent and test functions."""
+
+    y: np.ndarray
+    t: np.ndarray
+    det_sign: float
+    logdet: float
+    n_unstable: int = -1
+    eigs: Optional[np.ndarray] = None
+    kind: str = ""
+    iterations: int = 0
+
+    @property
+    def lam(self):
+        return float(self.y[-1])
+
+
+@dataclass
+class BranchResult:
+    """Points of one branch (in order), why it ended, and where its special points are."""
+
+    points: list
+    end_reason: str
+    special: list = field(default_factory=list)  # indices into points
+
+
+class Continuation:
+    """Continuation of one discretised system in parameter index ``k``.
+
+    Parameters
+    ----------
+    system : BVPSystem
+    p : ndarray, shape (m,)
+        Full parameter vector; entry ``k`` is overwritten by the continued value.
+    k : int
+    opts : ContinuationOptions
+    """
+
+    def __init__(self, system, p, k, opts):
+        self.system = system
+        self.p = np.array(p, dtype=float)
+        self.k = k
+        self.opts = opts
+        self.n = system.n
+        self.W = np.asarray(system.weights, dtype=float)
+
+    # -- small linear-algebra helpers ------------------------------------
+    def dot(self, a, b):
+        return float(np.dot(self.W * a[:-1], b[:-1]) + a[-1] * b[-1])
+
+    def row(self, t):
+        return np.concatenate((self.W * t[:-1], t[-1:]))
+
+    def _params(self, lam):
+        p = self.p.copy()
+        p[self.k] = lam
+        return p
+
+    def _bordered(self, row, target):
+        n, cb = self.n, self.system.compiled
+
+        def fun(y):
+            r, Jx, Jp = cb.eval(y[:-1], self._params(y[-1]))
+            F = np.empty(n + 1)
+            F[:n] = r
+            F[n] = row @ y - target
+            B = np.empty((n + 1, n + 1))
+            B[:n, :n] = Jx
+            B[:n, n] = Jp[:, self.k]
+            B[n] = row
+            return F, B
+        return fun
+
+    def _check(self, y):
+        chk = self.system.check
+        return chk(y[:-1]) if chk is not None else None
+
+    def correct(self, y_guess, row, target, max_iter=None):
+        """Newton on ``r = 0, row . y = target``."""
+        return newton(self._bordered(row, target), y_guess, self.opts.tol,
+                      max_iter or self.opts.max_newton, check=self._check)
+
+    def finish(self, res, t_ref, eigen=True):
+        """Turn a converged corrector into a :class:`ContPoint` (tangent, det sign, eigenvalues)."""
+        n = self.n
+        e = np.zeros(n + 1)
+        e[n] = 1.0
+        z = sla.lu_solve(res.lu, e, check_finite=False)
+        sB, lB = lu_logdet(res.lu)
+        det_sign = sB * math.copysign(1.0, z[-1]) if z[-1] != 0 else 0.0
+        logdet = lB + (math.log(abs(z[-1])) if z[-1] != 0 else -math.inf)
+        t = z / math.sqrt(self.dot(z, z))
+        if t_ref is not None and self.dot(t, t_ref) < 0:
+            t = -t
+        pt = ContPoint(res.y.copy(), t, det_sign, logdet, iterations=res.iterations)
+        if eigen and self.opts.eigen:
+            self.add_eigen(pt)
+        return pt
+
+    def add_eigen(self, pt):
+        _, Jx, _ = self.system.compiled.eval(pt.y[:-1], self._params(pt.lam))
+        pt.n_unstable, pt.eigs = eigenvalues(Jx, self.system.mass, self.opts.n_eigs)
+
+    def solve_at(self, y_guess, t_ref, row, target, eigen=True):
+        res = self.correct(y_guess, row, target)
+        if not res.success:
+            return None, res
+        return self.finish(res, t_ref, eigen), res
+
+    def keller(self, base, s, eigen=True):
+        """Point on the branch at arclength projection ``s`` from ``base`` along ``base.t``."""
+        row = self.row(base.t)
+        return self.solve_at(base.y + s * base.t, base.t, row, row @ base.y + s, eigen)
+
+    def initial_point(self, y0, t0):
+        """Polish ``y0`` at fixed parameter and return it as a point with tangent near ``t0``."""
+        e = np.zeros(self.n + 1)
+        e[-1] = 1.0
+        pt, res = self.solve_at(y0, t0, e, y0[-1])
+        if pt is None:
+            raise RuntimeError(f"start point does not converge: {res.message}")
+        return pt
+
+    # -- events -------------------------------------------------------------
+    def _locate(self, a, b, test, kind):
+        """Find the zero of ``test(point)`` between points ``a`` and ``b`` (Brent on s)."""
+        s_b = self.dot(a.t, b.y - a.y)
+        cache = {}
+
+        def f(s):
+            pt, res = self.keller(a, s, eigen=False)
+            if pt is None:
+                raise _LocateError(res.message)
+            cache[s] = pt
+            return test(pt)
+        fa, fb = test(a), test(b)
+        if fa == 0:
+            return a
+        try:
+            s_star = optimize.brentq(lambda s: f(s) if 0 < s < s_b else (fa if s <= 0 else fb),
+                                     0.0, s_b, xtol=1e-14, rtol=4 * np.finfo(float).eps, maxiter=100)
+        except (_LocateError, ValueError, RuntimeError) as exc:
+            log.warning("could not locate %s: %s", kind, exc)
+            return None
+        pt, res = self.keller(a, s_star)
+        if pt is None:
+            return None
+        pt.kind = kind
+        return pt
+
+    def events_between(self, a, b, depth=0):
+        """Special points strictly between ``a`` and ``b``, and subdivision points, in order."""
+        out = []
+        fold = np.sign(a.t[-1]) != np.sign(b.t[-1]) and a.t[-1] != 0 and b.t[-1] != 0
+        det_change = a.det_sign != b.det_sign
+        dn = abs(b.n_unstable - a.n_unstable) if self.opts.eigen else 0
+        # a step with more crossings than sign changes: split it
+        n_sign = 1 if det_change else 0
+        if (dn > n_sign or (fold and det_change is False)) and depth < 8:
+            s_b = self.dot(a.t, b.y - a.y)
+            mid, _ = self.keller(a, 0.5 * s_b)
+            if mid is not None:
+                return self.events_between(a, mid, depth + 1) + [mid] + self.events_between(mid, b, depth + 1)
+        if dn > n_sign:
+            log.warning("n_unstable changes by %d near %s = %.6g without a matching real crossing "
+                        "(complex pair?)", dn, self.system.param_names[self.k], b.lam)
+        if fold:
+            pt = self._locate(a, b, lambda p: p.t[-1], "LP")
+            if pt is not None:
+                out.append(pt)
+        elif det_change:
+            ref = a.logdet
+
+            def det_test(p):
+                return p.det_sign * math.exp(min(p.logdet - ref, 700.0))
+            pt = self._locate(a, b, det_test, "BP")
+            if pt is not None:
+                out.append(pt)
+        return out
+
+    # -- the branch ---------------------------------------------------------
+    def run(self, first, lo, hi, stop, at=(), known=(), skip_first=False, progress=None, on_point=None):
+        """Continue from ``first`` (a ContPoint whose tangent points the way to go).
+
+        Parameters
+        ----------
+        first : ContPoint
+        lo, hi : float
+            Parameter window; leaving it ends the branch exactly on its edge.
+        stop : float
+            ``lo`` or ``hi``: the edge that counts as the intended end.
+        at : sequence of float
+            Parameter values at which to store points exactly (kind ``"AT"``).
+        known : sequence of (lam, monitor)
+            Branch points already traced: running into one ends the branch.
+        skip_first : bool
+            No event detection on the first step (``first`` is a branch point).
+        progress : callable(n_points, lam), optional
+        on_point : callable(ContPoint), optional
+            Called for every point after ``first`` as it is accepted, in order.
+        """
+        o = self.opts
+        width = hi - lo
+        ds_max = o.ds_max if o.ds_max is not None else width / 25
+        ds = o.ds if o.ds is not None else ds_max / 4
+        ds = min(ds, ds_max)
+        mon = self.system.monitor
+        pts = [first]
+        special = [0] if first.kind else []
+        cos_max = math.cos(o.angle_max)
+        end = None
+        steps = 0
+        while end is None:
+            if steps >= o.max_steps:
+                end = "max_steps"
+                break
+            steps += 1
+            a = pts[-1]
+            b, res = self.keller(a, ds)
+            # the first tangent from a branch point is a direction to leave by,
+            # not the branch's tangent: no angle test on that step
+            turn_ok = (skip_first and len(pts) == 1) or (b is not None and self.dot(a.t, b.t) >= cos_max)
+            if b is None or not turn_ok:
+                if ds <= o.ds_min:
+                    why = res.message if b is None else "tangent turns too fast"
+                    end = f"ds_min: no step of ds >= {o.ds_min:g} ({why})"
+                    break
+                ds = max(0.5 * ds, o.ds_min)
+                continue
+            # where does the step leave the window or the monitor range?
+            landing = []
+            if b.lam > hi or b.lam < lo:
+                edge = hi if b.lam > hi else lo
+                frac = (edge - a.lam) / (b.lam - a.lam)
+                e = np.zeros(self.n + 1)
+                e[-1] = 1.0
+                landing.append((frac, e, edge, "stop" if edge == stop else "window"))
+            if abs(b.y[mon]) > o.phi0_max and abs(a.y[mon]) <= o.phi0_max:
+                target = math.copysign(o.phi0_max, b.y[mon])
+                frac = (target - a.y[mon]) / (b.y[mon] - a.y[mon])
+                e = np.zeros(self.n + 1)
+                e[mon] = 1.0
+                landing.append((frac, e, target, "phi0_max"))
+            if landing:
+                frac, e, target, why = min(landing, key=lambda q: q[0])
+                guess = a.y + frac * (b.y - a.y)
+                c, res = self.solve_at(guess, a.t, e, target)
+                if c is None:
+                    ds = max(0.5 * ds, o.ds_min)
+                    if ds <= o.ds_min:
+                        end = f"{why}: landing failed ({res.message})"
+                        break
+                    continue
+                b = c
+                end = why
+            # events and exact parameter values between a and b
+            inserted = [] if (skip_first and len(pts) == 1) else self.events_between(a, b)
+            for v in at:
+                if (a.lam - v) * (b.lam - v) < 0 or (v == b.lam and end is not None):
+                    if v == b.lam:
+                        b.kind = b.kind or "AT"
+                        continue
+                    e = np.zeros(self.n + 1)
+                    e[-1] = 1.0
+                    frac = (v - a.lam) / (b.lam - a.lam)
+                    c, _ = self.solve_at(a.y + frac * (b.y - a.y), a.t, e, v)
+                    if c is not None:
+                        c.kind = "AT"
+                        inserted.append(c)
+            inserted.sort(key=lambda q: self.dot(a.t, q.y - a.y))
+            step_pts = []
+            for q in inserted:
+                step_pts.append(q)
+                if q.kind == "BP" and end is None and len(pts) > 1:
+                    hit = next((kp for kp in known if abs(kp[0] - q.lam) < 1e-7 * max(1.0, abs(q.lam))
+                                and abs(kp[1] - q.y[mon]) < 1e-6), None)
+                    if hit is not None:
+                        end = "reached known branch point"
+                        q.kind = ""
+                        break
+            if end != "reached known branch point":
+                step_pts.append(b)
+            for q in step_pts:
+                pts.append(q)
+                if q.kind:
+                    special.append(len(pts) - 1)
+                if on_point is not None:
+                    on_point(q)
+            if progress is not None:
+                progress(len(pts), pts[-1].lam)
+            if b.iterations <= 2:
+                ds = min(ds * 1.6, ds_max)
+            elif b.iterations >= 5:
+                ds = max(ds * 0.6, o.ds_min)
+        return BranchResult(pts, end, special)
+
+
+class _LocateError(Exception):
+    pass

@@ -1,0 +1,108 @@
+"""Newton's method with the exact Jacobian, for square systems.
+
+Converged means both the residual (max norm) and the Newton step (max norm)
+from the returned point are below ``tol``. The LU factorisation at the returned
+point is part of the result, so that callers can reuse it (tangent, determinant
+sign) without factorising again.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Optional
+
+import numpy as np
+import scipy.linalg as sla
+
+
+@dataclass
+class NewtonResult:
+    """Outcome of :func:`newton`.
+
+    Attributes
+    ----------
+    y : ndarray
+        Last iterate (the solution when ``success``).
+    success : bool
+    status : str
+        ``"converged"``, ``"no convergence"``, ``"singular Jacobian"``,
+        ``"non-finite values"`` or ``"domain"``.
+    message : str
+    iterations : int
+    residual : float
+        Max norm of the residual at ``y``.
+    lu : tuple or None
+        ``scipy.linalg.lu_factor`` of the Jacobian at ``y`` (when converged).
+    """
+
+    y: np.ndarray
+    success: bool
+    status: str
+    message: str
+    iterations: int
+    residual: float
+    lu: Optional[Any] = None
+
+
+def lu_logdet(lu):
+    """Sign and log|det| of a matrix from its ``lu_factor`` output."""
+    LU, piv = lu
+    d = np.diag(LU)
+    swaps = np.count_nonzero(piv != np.arange(piv.size))
+    sign = (-1.0) ** swaps * np.prod(np.sign(d))
+    with np.errstate(divide="ignore"):
+        return float(sign), float(np.sum(np.log(np.abs(d))))
+
+
+def newton(fun, y0, tol, max_iter=12, check=None, damped=False):
+    """Solve ``F(y) = 0`` by Newton's method.
+
+    Parameters
+    ----------
+    fun : callable(y) -> (F, J)
+        Residual, shape (n,), and Jacobian, shape (n, n).
+    y0 : ndarray, shape (n,)
+    tol : float
+    max_iter : int
+    check : callable(y) -> str or None, optional
+        Domain check; a message stops the iteration with status ``"domain"``.
+    damped : bool
+        Backtrack on the residual norm (for far-off starting guesses).
+    """
+    y = np.array(y0, dtype=float)
+    step_norm = math.inf
+    for k in range(max_iter + 1):
+        if check is not None:
+            msg = check(y)
+            if msg:
+                return NewtonResult(y, False, "domain", msg, k, math.nan)
+        F, J = fun(y)
+        if not (np.all(np.isfinite(F)) and np.all(np.isfinite(J))):
+            return NewtonResult(y, False, "non-finite values", "non-finite residual or Jacobian", k, math.nan)
+        res = float(np.max(np.abs(F)))
+        lu = sla.lu_factor(J, check_finite=False)
+        dmin = np.min(np.abs(np.diag(lu[0])))
+        if dmin == 0.0 or dmin < 1e-14 * np.max(np.abs(np.diag(lu[0]))):
+            return NewtonResult(y, False, "singular Jacobian", "singular Jacobian", k, res)
+        dy = sla.lu_solve(lu, -F, check_finite=False)
+        step_norm = float(np.max(np.abs(dy)))
+        if res <= tol and step_norm <= tol:
+            return NewtonResult(y, True, "converged", "converged", k, res, lu)
+        if k == max_iter:
+            break
+        if damped:
+            t = 1.0
+            while t > 1e-3:
+                y_try = y + t * dy
+                if check is None or not check(y_try):
+                    F_try, _ = fun(y_try)
+                    if np.all(np.isfinite(F_try)) and np.max(np.abs(F_try)) < (1 - 0.25 * t) * res + tol:
+                        break
+                t *= 0.5
+            y = y + t * dy
+        else:
+            y = y + dy
+    return NewtonResult(y, False, "no convergence",
+                        f"no convergence in {max_iter} iterations (residual {res:.3g}, step {step_norm:.3g})",
+                        max_iter, res)

@@ -1,0 +1,47 @@
+"""Leaving a branch point onto the branches that emanate from it.
+
+At a simple branch point the null space of ``[Jx, J_lam]`` is two-dimensional:
+it holds the tangent ``t`` of the branch being followed and ``(v, 0)`` with
+``v`` the null vector of ``Jx``. The other branch leaves in a direction of that
+plane; we start along the part of ``(v, 0)`` orthogonal to ``t`` and let the
+Keller corrector find the branch on the hyperplane a short step away.
+
+This uses no second derivatives, on purpose: the plate's bending pitchfork is
+a corner (``T0 - T0c ~ |Phi(0)|``, MODEL.md), where the algebraic bifurcation
+equation of smooth pitchforks does not apply. The two directions ``+d`` and
+``-d`` give the two halves of the pitchfork.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .continuation import ContPoint
+
+
+def null_vector(cont, bp):
+    """Unit (Euclidean) null vector of ``Jx`` at the branch point ``bp``, and the
+    ratio of its two smallest singular values (small = a clean simple branch point)."""
+    _, Jx, _ = cont.system.compiled.eval(bp.y[:-1], cont._params(bp.lam))
+    _, sv, Vt = np.linalg.svd(Jx)
+    return Vt[-1].copy(), float(sv[-1] / sv[-2])
+
+
+def branch_starts(cont, bp):
+    """Two start points at ``bp`` whose tangents lead onto the emanating branch.
+
+    The first has a positive monitored component (``Phi(0) > 0`` for the plate).
+    """
+    v, _ = null_vector(cont, bp)
+    d = np.concatenate((v, [0.0]))
+    d = d - cont.dot(d, bp.t) * bp.t
+    d /= math.sqrt(cont.dot(d, d))
+    if d[cont.system.monitor] < 0:
+        d = -d
+    out = []
+    for sgn in (1.0, -1.0):
+        out.append(ContPoint(bp.y.copy(), sgn * d, bp.det_sign, bp.logdet, bp.n_unstable,
+                             None if bp.eigs is None else bp.eigs.copy(), "BP", 0))
+    return out

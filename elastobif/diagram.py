@@ -1,0 +1,167 @@
+"""Results: branches, special points, and the diagram that holds them."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+from .plate.model import PARAMS, Plate
+
+
+@dataclass
+class SpecialPoint:
+    """A branch point (``"BP"``), fold (``"LP"``) or requested value (``"AT"``).
+
+    ``branch`` and ``index`` locate it in ``Diagram.branches[branch]``;
+    ``label`` names it for a restart (``diag.point(label)``, CLI ``--from FILE:LABEL``).
+    """
+
+    kind: str
+    branch: int
+    index: int
+    value: float
+    phi0: float
+    label: str
+
+
+@dataclass
+class Branch:
+    """One branch: every point's parameter value, ``Phi(0)``, profile and stability.
+
+    Attributes
+    ----------
+    param : str
+        The continued parameter.
+    values, phi0 : ndarray, shape (n,)
+    profiles : ndarray, shape (n, N+1)
+        ``Phi`` at the nodes ``S``.
+    n_unstable : ndarray of int, shape (n,)
+        ``-1`` where stability was not computed.
+    eigenvalues : ndarray of complex, shape (n, k)
+        Leading eigenvalues (largest real part first).
+    S : ndarray, shape (N+1,)
+    fixed : dict
+        All four parameters; the continued one holds the branch's first value.
+    kinds : list of str
+        Per point: ``""``, ``"BP"``, ``"LP"`` or ``"AT"``.
+    """
+
+    param: str
+    basis: str
+    N: int
+    L: float
+    tol: float
+    fixed: dict
+    S: np.ndarray
+    values: list = field(default_factory=list)
+    phi0: list = field(default_factory=list)
+    profiles: list = field(default_factory=list)
+    n_unstable: list = field(default_factory=list)
+    eigenvalues: list = field(default_factory=list)
+    kinds: list = field(default_factory=list)
+    end_reason: str = ""
+    parent: str = ""
+
+    def append(self, value, profile, n_unstable, eigs, kind=""):
+        self.values.append(float(value))
+        self.profiles.append(np.asarray(profile, dtype=float).copy())
+        self.phi0.append(float(profile[0]))
+        self.n_unstable.append(int(n_unstable))
+        self.eigenvalues.append(np.asarray(eigs, dtype=complex).copy())
+        self.kinds.append(kind)
+
+    def freeze(self):
+        """Lists to arrays (after the branch is complete or when saving)."""
+        k = max((len(e) for e in self.eigenvalues), default=0)
+        return dict(
+            values=np.asarray(self.values, dtype=float),
+            phi0=np.asarray(self.phi0, dtype=float),
+            profiles=np.asarray(self.profiles, dtype=float).reshape(len(self.values), self.N + 1),
+            n_unstable=np.asarray(self.n_unstable, dtype=np.int64),
+            eigenvalues=np.asarray(self.eigenvalues, dtype=complex).reshape(len(self.values), k),
+        )
+
+    def __len__(self):
+        return len(self.values)
+
+    def plate_at(self, i):
+        """The :class:`Plate` of point ``i``."""
+        q = dict(self.fixed)
+        q[self.param] = self.values[i]
+        return Plate(**q)
+
+
+@dataclass
+class StartPoint:
+    """A stored solution to restart from: parameters, profile and its discretisation."""
+
+    plate: Plate
+    profile: np.ndarray
+    basis: str
+    N: int
+    L: float
+    label: str = ""
+
+
+@dataclass
+class Diagram:
+    """A bifurcation diagram: branches, special points and provenance."""
+
+    branches: list = field(default_factory=list)
+    special: list = field(default_factory=list)
+    meta: dict = field(default_factory=dict)
+    complete: bool = True
+
+    def save(self, path):
+        from .archive import save
+        save(self, path)
+
+    def point(self, label):
+        """The :class:`StartPoint` named ``label``.
+
+        ``label`` is a special point's label (``"BP1"``, ``"LP2"``, ``"AT3"``) or
+        ``"b<branch>:<index>"`` for any stored point (negative index counts from the end).
+        """
+        label = str(label).strip()
+        sp = next((s for s in self.special if s.label == label), None)
+        if sp is not None:
+            b, i = sp.branch, sp.index
+        elif label.startswith("b") and ":" in label:
+            try:
+                b, i = (int(v) for v in label[1:].split(":", 1))
+                br = self.branches[b]
+                i = range(len(br))[i]
+            except (ValueError, IndexError):
+                raise KeyError(f"no point {label!r} in this diagram") from None
+        else:
+            known = ", ".join(s.label for s in self.special) or "none"
+            raise KeyError(f"no point labelled {label!r} (special points: {known}; or use b<branch>:<index>)")
+        br = self.branches[b]
+        return StartPoint(br.plate_at(i), np.asarray(br.profiles[i]), br.basis, br.N, br.L, label)
+
+    def table(self):
+        """Text table of branches and special points (what ``elastobif info`` prints)."""
+        lines = []
+        state = "complete" if self.complete else "INCOMPLETE"
+        lines.append(f"diagram: {len(self.branches)} branches, {len(self.special)} special points ({state})")
+        lines.append(f"{'branch':>6} {'param':>8} {'points':>6} {'from':>10} {'to':>10} "
+                     f"{'phi0 range':>22} {'basis':>9} {'N':>4} {'L':>6}  parent  end")
+        for j, b in enumerate(self.branches):
+            v = np.asarray(b.values)
+            ph = np.asarray(b.phi0)
+            if len(v):
+                lines.append(f"{j:>6} {b.param:>8} {len(v):>6} {v[0]:>10.6g} {v[-1]:>10.6g} "
+                             f"{ph.min():>10.4g} .. {ph.max():<9.4g} {b.basis:>9} {b.N:>4} {b.L:>6.3g}  "
+                             f"{b.parent or '-':>6}  {b.end_reason}")
+        if self.special:
+            lines.append("")
+            lines.append(f"{'label':>6} {'kind':>4} {'branch':>6} {'index':>5} {'value':>20} {'phi0':>12} {'n_unstable':>10}")
+            for s in self.special:
+                nu = self.branches[s.branch].n_unstable[s.index]
+                param = self.branches[s.branch].param
+                lines.append(f"{s.label:>6} {s.kind:>4} {s.branch:>6} {s.index:>5} "
+                             f"{param + '=' + format(s.value, '.12g'):>20} {s.phi0:>12.4g} {nu:>10}")
+        return "\n".join(lines)

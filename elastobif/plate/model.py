@@ -1,0 +1,246 @@
+"""The plate of shared/MODEL.md: parameters, the meniscus torque G, and its BVP.
+
+Unknowns are the nodal values ``Phi(S_j)`` of a Gauss-Lobatto basis on ``[0, L]``.
+Rows of the residual, in order:
+
+* ``0``: meniscus condition ``Phi'(0) - T0 G(Phi(0)) = 0``;
+* ``1 .. N-1``: bulk ``Phi'' - (S + c) sin Phi = 0`` with the nonlocal
+  ``c = S0 (cos theta_L + cos theta_R) / cos Phi(0)``;
+* ``N``: the far end, ``Phi'(L) - q(L + c) Phi(L) = 0`` with ``q = Ai'/Ai``
+  from its large-argument series (the linear Airy tail), or ``Phi(L) = 0``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, asdict, replace
+
+import casadi as ca
+import numpy as np
+from scipy import special
+
+PARAMS = ("T0", "S0", "theta_e", "dtheta")
+
+#: smallest ``L + c`` at which the asymptotic series of Ai'/Ai is trusted for
+#: the far-end condition (relative error of q below 1e-9 there, and it
+#: multiplies the tiny Phi(L)).
+X_TAIL_MIN = 6.0
+
+
+@dataclass(frozen=True)
+class Plate:
+    """Dimensionless parameters of the plate (MODEL.md).
+
+    Parameters
+    ----------
+    T0 : float
+        Bending strength, ``>= 0``.
+    S0 : float
+        Buckling strength, ``>= 0``.
+    theta_e : float
+        Contact angle in radians, in ``(0, pi)``.
+    dtheta : float
+        Contact-angle hysteresis: ``theta_L = theta_e - dtheta/2``,
+        ``theta_R = theta_e + dtheta/2``; both must stay in ``(0, pi)``.
+    """
+
+    T0: float = 0.0
+    S0: float = 0.0
+    theta_e: float = math.pi / 4
+    dtheta: float = 0.0
+
+    def __post_init__(self):
+        for name in PARAMS:
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)):
+                raise ValueError(f"{name} must be a real number, got {v!r}")
+            if not math.isfinite(v):
+                raise ValueError(f"{name} must be finite, got {v!r}")
+            object.__setattr__(self, name, float(v))
+        check_params(asdict(self))
+
+    def with_(self, **kw):
+        """A copy with some parameters changed (validated)."""
+        return replace(self, **kw)
+
+    def as_dict(self):
+        return asdict(self)
+
+
+def check_params(p):
+    """Raise ``ValueError`` naming the first parameter out of its physical range."""
+    if p["T0"] < 0:
+        raise ValueError(f"T0 must be >= 0, got {p['T0']!r}")
+    if p["S0"] < 0:
+        raise ValueError(f"S0 must be >= 0, got {p['S0']!r}")
+    if not 0 < p["theta_e"] < math.pi:
+        raise ValueError(f"theta_e must lie in (0, pi), got {p['theta_e']!r}")
+    tl, tr = p["theta_e"] - p["dtheta"] / 2, p["theta_e"] + p["dtheta"] / 2
+    if not (0 < tl < math.pi and 0 < tr < math.pi):
+        raise ValueError(
+            f"dtheta={p['dtheta']!r} puts theta_L or theta_R outside (0, pi) at theta_e={p['theta_e']!r}")
+
+
+# --------------------------------------------------------------------------
+# The meniscus (works on floats, NumPy arrays and CasADi symbols alike)
+
+def _lib(x):
+    return ca if isinstance(x, (ca.SX, ca.MX, ca.DM)) else np
+
+
+def meniscus_rise(a):
+    """Signed meniscus rise ``Z(a) = 2 sin(pi/4 - a/2)``."""
+    return 2 * _lib(a).sin(math.pi / 4 - a / 2)
+
+
+def torque_G(p, theta_L, theta_R):
+    """The meniscus torque ``G(Phi(0))`` of MODEL.md (errata 1 applied).
+
+    Both formulas are evaluated and the one for the sign of ``dZ`` is chosen;
+    ``G`` is continuous through ``dZ = 0`` (both vanish there) but ``G'`` jumps.
+    """
+    lib = _lib(p)
+    k = lib.cos(p)
+    ZL = meniscus_rise(theta_L - p)
+    ZR = meniscus_rise(theta_R + p)
+    dZ = ZL - ZR
+    up = -dZ * lib.sin(theta_R) / k + (ZL + 2 * ZR) * dZ**2 / (6 * k**2)
+    down = -dZ * lib.sin(theta_L) / k - (2 * ZL + ZR) * dZ**2 / (6 * k**2)
+    if lib is ca:
+        return ca.if_else(dZ >= 0, up, down)
+    return np.where(dZ >= 0, up, down)
+
+
+# --------------------------------------------------------------------------
+# Ai'/Ai for large arguments, as a CasADi expression
+
+def _airy_series(n_terms):
+    """Coefficients u_k, v_k of the asymptotic series of Ai and Ai' (DLMF 9.7.2)."""
+    u = [1.0]
+    for k in range(1, n_terms):
+        u.append(u[-1] * (6 * k - 5) * (6 * k - 3) * (6 * k - 1) / ((2 * k - 1) * 216 * k))
+    v = [1.0] + [-(6 * k + 1) / (6 * k - 1) * u[k] for k in range(1, n_terms)]
+    return np.array(u), np.array(v)
+
+
+_U, _V = _airy_series(14)
+
+
+def airy_ratio_large(x):
+    """``Ai'(x)/Ai(x)`` from the large-``x`` series (accurate for ``x >= 6``)."""
+    lib = _lib(x)
+    zeta = 2.0 / 3.0 * x * lib.sqrt(x)
+    iz = 1.0 / zeta
+    num, den = 0.0, 0.0
+    pw = 1.0
+    for k in range(len(_U)):
+        num = num + (-1) ** k * _V[k] * pw
+        den = den + (-1) ** k * _U[k] * pw
+        pw = pw * iz
+    return -lib.sqrt(x) * num / den
+
+
+# --------------------------------------------------------------------------
+
+def c_coefficient(S0, theta_e, dtheta, phi0, lib=np):
+    """``c = S0 (cos theta_L + cos theta_R) / cos Phi(0)``."""
+    return S0 * (lib.cos(theta_e - dtheta / 2) + lib.cos(theta_e + dtheta / 2)) / lib.cos(phi0)
+
+
+def plate_residual(basis, far="robin"):
+    """CasADi residual of the plate BVP on ``basis``.
+
+    Returns ``(x, p, r)``: state symbols (shape (N+1,)), parameter symbols
+    ``(T0, S0, theta_e, dtheta)`` and the residual expression (shape (N+1,)).
+    """
+    N = basis.N
+    x = ca.SX.sym("phi", N + 1)
+    p = ca.SX.sym("p", 4)
+    T0, S0, th, dth = p[0], p[1], p[2], p[3]
+    thL, thR = th - dth / 2, th + dth / 2
+    phi0 = x[0]
+    c = c_coefficient(S0, th, dth, phi0, lib=ca)
+    dphi = ca.mtimes(ca.DM(basis.D[[0, N], :]), x)
+    d2phi = ca.mtimes(ca.DM(basis.D2[1:N, :]), x)
+    S = ca.DM(basis.S[1:N])
+    bulk = d2phi - (S + c) * ca.sin(x[1:N])
+    men = dphi[0] - T0 * torque_G(phi0, thL, thR)
+    if far == "robin":
+        end = dphi[1] - airy_ratio_large(basis.L + c) * x[N]
+    elif far == "dirichlet":
+        end = x[N]
+    else:
+        raise ValueError(f"far must be 'robin' or 'dirichlet', got {far!r}")
+    r = ca.vertcat(men, bulk, end)
+    return x, p, r
+
+
+def c_range(plate, param, lo, hi, phi0=0.0):
+    """Smallest and largest ``c`` over the parameter window at ``Phi(0) = phi0``."""
+    vals = np.linspace(lo, hi, 41)
+    cs = []
+    for v in vals:
+        q = plate.as_dict()
+        q[param] = v
+        cs.append(c_coefficient(q["S0"], q["theta_e"], q["dtheta"], phi0))
+    return min(cs), max(cs)
+
+
+def _log_ai(x):
+    """``log|Ai(x)|`` without underflow (exponentially scaled Airy for x > 0)."""
+    x = np.asarray(x, dtype=float)
+    pos = np.maximum(x, 0.0)
+    with np.errstate(divide="ignore"):
+        return np.where(x > 0, np.log(np.abs(special.airye(pos)[0])) - 2.0 / 3.0 * pos**1.5,
+                        np.log(np.abs(special.airy(np.minimum(x, 0.0))[0])))
+
+
+def _log_peak(c):
+    """log of the largest ``|Ai|`` over ``[c, inf)`` (envelope for oscillatory c)."""
+    if c >= AIRY_A1P:
+        return float(_log_ai(c))
+    return math.log(0.5 / math.sqrt(math.pi) * abs(c) ** -0.25 * 1.2)
+
+
+def choose_resolution(c_min, c_max, tol, basis="chebyshev", N_max=400):
+    """``(N, L)`` for which the straight plate's neutral modes are resolved below ``tol``.
+
+    The modes that matter near onset are ``Ai(S + c)`` (MODEL.md). ``L`` is the
+    smallest length (on a grid of 0.25) at which ``Ai(L + c)`` has decayed by
+    ``sqrt(tol) * 1e-3`` from its largest value over ``[c, inf)``, and with
+    ``L + c >= X_TAIL_MIN``, for every ``c`` in ``[c_min, c_max]``. ``N`` is the
+    smallest even degree whose interpolant of ``Ai(S + c)`` on ``[0, L]`` has a
+    coefficient tail below ``tol / 100``, plus 25% for the nonlinear profiles.
+
+    Returns
+    -------
+    N : int
+    L : float
+    """
+    from ..core.basis import Basis
+
+    cs = np.unique(np.linspace(c_min, c_max, 9))
+    log_eps = 0.5 * math.log(tol) + math.log(1e-3)
+    L = 1.0
+    for c in cs:
+        Lc = max(X_TAIL_MIN - c, 1.0)
+        target = log_eps + _log_peak(c)
+        while _log_ai(Lc + c) > target:
+            Lc += 0.25
+        L = max(L, Lc)
+    L = math.ceil(L * 4) / 4
+    N = 16
+    for c in cs:
+        while N < N_max:
+            b = Basis(basis, N, L)
+            lm = _log_ai(b.S + c)
+            sign = np.where(b.S + c > 0, 1.0, np.sign(special.airy(np.minimum(b.S + c, 0.0))[0]))
+            mode = sign * np.exp(lm - lm.max())
+            if b.tail(mode, k=2) < tol * 1e-2:
+                break
+            N += 4
+    N = min(N_max, int(math.ceil(N * 1.25 / 2) * 2))
+    return N, L
+
+
+AIRY_A1P = float(special.ai_zeros(1)[1][0])

@@ -1,0 +1,232 @@
+"""``trace``: from a plate (or a stored point) to a whole bifurcation diagram."""
+
+from __future__ import annotations
+
+import datetime as _dt
+import logging
+import math
+from typing import Callable, Optional, Sequence
+
+import numpy as np
+from scipy import special
+
+from .archive import LiveArchive
+from .core.continuation import ContinuationOptions, Continuation
+from .core.newton import newton
+from .core.switching import branch_starts
+from .diagram import Branch, Diagram, SpecialPoint, StartPoint
+from .plate.model import PARAMS, Plate, c_coefficient, c_range, choose_resolution, check_params
+from .plate.problem import discretisation
+
+log = logging.getLogger(__name__)
+
+
+def _real(name, v):
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
+        raise ValueError(f"{name} must be a finite number, got {v!r}")
+    return float(v)
+
+
+def resolution(plate, param, lo, hi, tol, basis="chebyshev", phi0=0.0):
+    """Automatic ``(N, L)`` for continuing ``plate`` in ``param`` over ``[lo, hi]``.
+
+    See :func:`elastobif.plate.model.choose_resolution`; ``c`` is taken over the
+    window at ``Phi(0) = 0`` and at the start's ``phi0``.
+    """
+    c1 = c_range(plate, param, lo, hi, 0.0)
+    c2 = c_range(plate, param, lo, hi, phi0)
+    return choose_resolution(min(c1[0], c2[0]), max(c1[1], c2[1]), tol, basis)
+
+
+def _transfer(sp, disc):
+    """Profile of the StartPoint ``sp`` on the nodes of ``disc`` (interpolated, Airy tail beyond L)."""
+    if sp.basis == disc.basis.kind and sp.N == disc.N and sp.L == disc.L:
+        return np.asarray(sp.profile, dtype=float).copy()
+    from .core.basis import Basis
+    old = Basis(sp.basis, sp.N, sp.L)
+    S = disc.basis.S
+    inside = S <= sp.L
+    out = np.zeros_like(S)
+    out[inside] = old.interpolate(sp.profile, S[inside])
+    p = sp.plate
+    c = c_coefficient(p.S0, p.theta_e, p.dtheta, sp.profile[0])
+    x = np.maximum(S[~inside] + c, 0.0)
+    scale = special.airye(max(sp.L + c, 0.0))[0]
+    out[~inside] = sp.profile[-1] * special.airye(x)[0] / scale * np.exp(
+        -2.0 / 3.0 * (x**1.5 - max(sp.L + c, 0.0) ** 1.5))
+    return out
+
+
+def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="chebyshev",
+          N=None, L=None, far="robin", eigen=True, ds=None, ds_min=1e-9, ds_max=None,
+          max_steps=2000, phi0_max=1.5, archive=None, progress=None, command=""):
+    """Trace the branches of the plate through ``param`` from its start value to ``stop``.
+
+    Parameters
+    ----------
+    start : Plate or StartPoint
+        A plate starts from the straight profile (polished by Newton, which for
+        ``dtheta != 0`` finds the bent solution connected to it); a
+        :class:`StartPoint` (``diag.point(label)``) restarts from a stored solution.
+    param : {"T0", "S0", "theta_e", "dtheta"}
+    stop : float
+        End value; the last point of a branch that gets there lies exactly on it.
+    at : sequence of float
+        Values at which every branch that crosses them stores a point (kind "AT").
+    switch : bool
+        Follow the branches that leave every branch point found, to ``depth`` levels.
+    tol : float
+        Newton tolerance; also the target of the automatic ``N, L``.
+    basis : {"chebyshev", "legendre"}
+    N, L : int, float, optional
+        Override the automatic resolution.
+    far : {"robin", "dirichlet"}
+        Far-end condition: the Airy tail ``Phi'(L) = (Ai'/Ai)(L + c) Phi(L)`` or ``Phi(L) = 0``.
+    eigen : bool
+        Stability at every stored point.
+    ds, ds_min, ds_max, max_steps, phi0_max
+        See :class:`ContinuationOptions`.
+    archive : path, optional
+        Keep an HDF5 archive of the diagram up to date while computing.
+    progress : callable(dict), optional
+        Called after every point with ``branch``, ``points``, ``value``.
+
+    Returns
+    -------
+    Diagram
+    """
+    if param not in PARAMS:
+        raise ValueError(f"param must be one of {', '.join(PARAMS)}, got {param!r}")
+    if isinstance(start, StartPoint):
+        plate, x_start = start.plate, start
+    elif isinstance(start, Plate):
+        plate, x_start = start, None
+    else:
+        raise ValueError(f"start must be a Plate or a StartPoint, got {type(start).__name__}")
+    stop = _real("stop", stop)
+    v0 = getattr(plate, param)
+    if stop == v0:
+        raise ValueError(f"stop ({stop!r}) equals the start value of {param}")
+    q = plate.as_dict()
+    q[param] = stop
+    try:
+        check_params(q)
+    except ValueError as exc:
+        raise ValueError(f"stop={stop!r} is outside the range of {param}: {exc}") from None
+    at = tuple(_real("at", v) for v in at)
+    if isinstance(depth, bool) or not isinstance(depth, int) or depth < 0:
+        raise ValueError(f"depth must be a non-negative integer, got {depth!r}")
+    opts = ContinuationOptions(tol=tol, ds=ds, ds_min=ds_min, ds_max=ds_max, max_steps=max_steps,
+                               phi0_max=phi0_max, eigen=eigen)
+    lo, hi = min(v0, stop), max(v0, stop)
+    if N is not None and (isinstance(N, bool) or int(N) != N or N < 8):
+        raise ValueError(f"N must be an integer >= 8, got {N!r}")
+    if N is not None and N > 1000:
+        raise ValueError(f"N must be at most 1000, got {N!r}")
+    if L is not None:
+        L = _real("L", L)
+        if L <= 0:
+            raise ValueError(f"L must be positive, got {L!r}")
+    if N is None or L is None:
+        phi_s = float(x_start.profile[0]) if x_start is not None else 0.0
+        N_auto, L_auto = resolution(plate, param, lo, hi, tol, basis, phi_s)
+        if x_start is not None and x_start.basis == basis:
+            N_auto, L_auto = max(N_auto, x_start.N), max(L_auto, x_start.L)
+        N = N if N is not None else N_auto
+        L = L if L is not None else L_auto
+    disc = discretisation(basis, int(N), float(L), far)
+    log.info("trace %s from %g to %g: basis %s, N = %d, L = %g", param, v0, stop, basis, disc.N, disc.L)
+
+    k = PARAMS.index(param)
+    pvec = np.array([getattr(plate, name) for name in PARAMS])
+    cont = Continuation(disc.system, pvec, k, opts)
+
+    meta = {"command": command, "created": _dt.datetime.now(_dt.timezone.utc).isoformat()}
+    diag = Diagram(meta=meta, complete=False)
+    live = LiveArchive(archive, diag) if archive is not None else None
+
+    # the first point
+    x0 = _transfer(x_start, disc) if x_start is not None else np.zeros(disc.N + 1)
+    cb = disc.compiled
+    res = newton(lambda x: cb.eval(x, pvec)[:2], x0, tol, max_iter=60, check=disc.system.check, damped=True)
+    if not res.success:
+        raise RuntimeError(f"no solution at the start ({param} = {v0:g}): {res.message}")
+    t0 = np.zeros(disc.N + 2)
+    t0[-1] = math.copysign(1.0, stop - v0)
+    first = cont.initial_point(np.append(res.x if hasattr(res, "x") else res.y, v0), t0)
+
+    counters = {"BP": 0, "LP": 0, "AT": 0}
+
+    def new_branch(parent):
+        b = Branch(param=param, basis=basis, N=disc.N, L=disc.L, tol=tol, fixed=plate.as_dict(),
+                   S=disc.basis.S.copy(), parent=parent)
+        diag.branches.append(b)
+        return len(diag.branches) - 1, b
+
+    def store(bi, b, pt):
+        b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else np.full(opts.n_eigs, np.nan), pt.kind)
+        if pt.kind:
+            counters[pt.kind] += 1
+            label = f"{pt.kind}{counters[pt.kind]}"
+            diag.special.append(SpecialPoint(pt.kind, bi, len(b) - 1, pt.lam, float(pt.y[0]), label))
+        if progress is not None:
+            progress({"branch": bi, "points": len(b), "value": pt.lam, "param": param})
+        if live is not None:
+            live.update()
+
+    def run_branch(first_pt, parent, skip_first, known):
+        bi, b = new_branch(parent)
+        b.fixed[param] = first_pt.lam
+        store(bi, b, first_pt) if not first_pt.kind else _store_first(bi, b, first_pt)
+        result = cont.run(first_pt, lo, hi, stop, at=at, known=known, skip_first=skip_first,
+                          on_point=lambda pt: store(bi, b, pt))
+        b.end_reason = result.end_reason
+        log.info("branch %d: %d points, ended: %s", bi, len(b), b.end_reason)
+        if live is not None:
+            live.update(force=True)
+        return bi, result
+
+    def _store_first(bi, b, pt):
+        # the branch point a switched branch starts from is stored, not labelled again
+        b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else np.full(opts.n_eigs, np.nan), "")
+        if live is not None:
+            live.update()
+
+    try:
+        bi, result = run_branch(first, "", False, [])
+        queue = []
+        if switch and depth > 0:
+            queue = [(bi, result, 1)]
+        while queue:
+            bi, result, level = queue.pop(0)
+            for idx in result.special:
+                pt = result.points[idx]
+                if pt.kind != "BP":
+                    continue
+                label = next(s.label for s in diag.special if s.branch == bi and s.kind == "BP"
+                             and s.value == pt.lam and s.phi0 == float(pt.y[0]))
+                for start_pt in branch_starts(cont, pt):
+                    known = [(s.value, s.phi0) for s in diag.special if s.kind == "BP"]
+                    saved_ds = cont.opts
+                    cont.opts = _with_ds(opts, lo, hi)
+                    try:
+                        nbi, nres = run_branch(start_pt, label, True, known)
+                    finally:
+                        cont.opts = saved_ds
+                    if level < depth:
+                        queue.append((nbi, nres, level + 1))
+    except BaseException:
+        if live is not None:
+            live.update(force=True)
+        raise
+    diag.complete = True
+    if live is not None:
+        live.close(complete=True)
+    return diag
+
+
+def _with_ds(opts, lo, hi):
+    """Options for leaving a branch point: a small first step."""
+    from dataclasses import replace
+    ds_max = opts.ds_max if opts.ds_max is not None else (hi - lo) / 25
+    return replace(opts, ds=ds_max / 10)
