@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import datetime as _dt
+from dataclasses import replace
 import logging
 import math
 from typing import Callable, Optional, Sequence
@@ -134,12 +135,13 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
             N_auto, L_auto = max(N_auto, x_start.N), max(L_auto, x_start.L)
         N = N if N is not None else N_auto
         L = L if L is not None else L_auto
-    disc = discretisation(basis, int(N), float(L), far)
+    disc = discretisation(basis, int(N), float(L), far, tol)
     log.info("trace %s from %g to %g: basis %s, N = %d, L = %g", param, v0, stop, basis, disc.N, disc.L)
 
     k = PARAMS.index(param)
     pvec = np.array([getattr(plate, name) for name in PARAMS])
     cont = Continuation(disc.system, pvec, k, opts)
+    cont.disc = disc
 
     meta = {"command": command, "created": _dt.datetime.now(_dt.timezone.utc).isoformat()}
     diag = Diagram(meta=meta, complete=False)
@@ -153,68 +155,77 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         raise RuntimeError(f"no solution at the start ({param} = {v0:g}): {res.message}")
     t0 = np.zeros(disc.N + 2)
     t0[-1] = math.copysign(1.0, stop - v0)
-    first = cont.initial_point(np.append(res.x if hasattr(res, "x") else res.y, v0), t0)
+    first = cont.initial_point(np.append(res.y, v0), t0)
 
     counters = {"BP": 0, "LP": 0, "AT": 0}
+    nan_eigs = np.full(opts.n_eigs, np.nan + 0j)
 
-    def new_branch(parent):
-        b = Branch(param=param, basis=basis, N=disc.N, L=disc.L, tol=tol, fixed=plate.as_dict(),
-                   S=disc.basis.S.copy(), parent=parent)
+    def new_branch(parent, cn, lam0):
+        d = cn.disc
+        b = Branch(param=param, basis=basis, N=d.N, L=d.L, tol=tol, fixed=plate.as_dict(),
+                   S=d.basis.S.copy(), parent=parent)
+        b.fixed[param] = lam0
         diag.branches.append(b)
         return len(diag.branches) - 1, b
 
-    def store(bi, b, pt):
-        b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else np.full(opts.n_eigs, np.nan), pt.kind)
-        if pt.kind:
-            counters[pt.kind] += 1
-            label = f"{pt.kind}{counters[pt.kind]}"
-            diag.special.append(SpecialPoint(pt.kind, bi, len(b) - 1, pt.lam, float(pt.y[0]), label))
+    def store(bi, b, pt, label_it=True):
+        kind = pt.kind if label_it else ""
+        b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else nan_eigs, kind)
+        if kind:
+            counters[kind] += 1
+            diag.special.append(SpecialPoint(kind, bi, len(b) - 1, pt.lam, float(pt.y[0]), f"{kind}{counters[kind]}"))
         if progress is not None:
             progress({"branch": bi, "points": len(b), "value": pt.lam, "param": param})
         if live is not None:
             live.update()
 
-    def run_branch(first_pt, parent, skip_first, known):
-        bi, b = new_branch(parent)
-        b.fixed[param] = first_pt.lam
-        store(bi, b, first_pt) if not first_pt.kind else _store_first(bi, b, first_pt)
-        result = cont.run(first_pt, lo, hi, stop, at=at, known=known, skip_first=skip_first,
-                          on_point=lambda pt: store(bi, b, pt))
-        b.end_reason = result.end_reason
-        log.info("branch %d: %d points, ended: %s", bi, len(b), b.end_reason)
-        if live is not None:
-            live.update(force=True)
-        return bi, result
-
-    def _store_first(bi, b, pt):
-        # the branch point a switched branch starts from is stored, not labelled again
-        b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else np.full(opts.n_eigs, np.nan), "")
-        if live is not None:
-            live.update()
+    def run_branch(cn, first_pt, parent, skip_first, known, first_ds=None):
+        """One branch, re-discretised (as a new, linked branch) whenever it outgrows N or L."""
+        segments = []
+        while True:
+            bi, b = new_branch(parent, cn, first_pt.lam)
+            # the first point is new only on the primary branch
+            store(bi, b, first_pt, label_it=not parent and not segments)
+            saved = cn.opts
+            if first_ds is not None:
+                cn.opts = replace(opts, ds=first_ds)
+            try:
+                result = cn.run(first_pt, lo, hi, stop, at=at, known=known, skip_first=skip_first,
+                                on_point=lambda pt: store(bi, b, pt))
+            finally:
+                cn.opts = saved
+            b.end_reason = result.end_reason
+            log.info("branch %d: %d points, ended: %s", bi, len(b), b.end_reason)
+            if live is not None:
+                live.update(force=True)
+            segments.append((bi, result, cn))
+            if not result.end_reason.startswith("resolution") or len(segments) > 8:
+                return segments
+            nxt = _refine(cn, result, plate, param, lo, hi, tol, basis, far, opts)
+            if nxt is None:
+                b.end_reason += " (N would exceed 400)"
+                return segments
+            cn, first_pt = nxt
+            parent, skip_first, first_ds = f"b{bi}:{len(b) - 1}", False, None
 
     try:
-        bi, result = run_branch(first, "", False, [])
-        queue = []
-        if switch and depth > 0:
-            queue = [(bi, result, 1)]
+        segs = run_branch(cont, first, "", False, [])
+        queue = [(segs, 1)] if switch and depth > 0 else []
         while queue:
-            bi, result, level = queue.pop(0)
-            for idx in result.special:
-                pt = result.points[idx]
-                if pt.kind != "BP":
-                    continue
-                label = next(s.label for s in diag.special if s.branch == bi and s.kind == "BP"
-                             and s.value == pt.lam and s.phi0 == float(pt.y[0]))
-                for start_pt in branch_starts(cont, pt):
-                    known = [(s.value, s.phi0) for s in diag.special if s.kind == "BP"]
-                    saved_ds = cont.opts
-                    cont.opts = _with_ds(opts, lo, hi)
-                    try:
-                        nbi, nres = run_branch(start_pt, label, True, known)
-                    finally:
-                        cont.opts = saved_ds
-                    if level < depth:
-                        queue.append((nbi, nres, level + 1))
+            segs, level = queue.pop(0)
+            for bi, result, cn in segs:
+                for idx in result.special:
+                    pt = result.points[idx]
+                    if pt.kind != "BP" or (idx == 0 and diag.branches[bi].parent):
+                        continue
+                    label = next(s.label for s in diag.special if s.branch == bi and s.kind == "BP"
+                                 and s.value == pt.lam and s.phi0 == float(pt.y[0]))
+                    ds_max_ = opts.ds_max if opts.ds_max is not None else (hi - lo) / 25
+                    for start_pt in branch_starts(cn, pt):
+                        known = [(s.value, s.phi0) for s in diag.special if s.kind == "BP"]
+                        new = run_branch(cn, start_pt, label, True, known, first_ds=ds_max_ / 10)
+                        if level < depth:
+                            queue.append((new, level + 1))
     except BaseException:
         if live is not None:
             live.update(force=True)
@@ -225,8 +236,37 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     return diag
 
 
-def _with_ds(opts, lo, hi):
-    """Options for leaving a branch point: a small first step."""
-    from dataclasses import replace
-    ds_max = opts.ds_max if opts.ds_max is not None else (hi - lo) / 25
-    return replace(opts, ds=ds_max / 10)
+def _refine(cn, result, plate, param, lo, hi, tol, basis, far, opts):
+    """A finer discretisation for the end of ``result`` and the point moved onto it."""
+    from .core.continuation import Continuation
+    from .diagram import StartPoint
+    last = result.points[-1]
+    d = cn.disc
+    p = cn._params(last.lam)
+    ph = float(last.y[0])
+    ahead = math.copysign(min(abs(ph) + 0.15, opts.phi0_max + 0.03), ph if ph != 0 else 1.0)
+    cs = [c_coefficient(p[1], p[2], p[3], v) for v in (0.0, ph, ahead)]
+    N_new, L_new = choose_resolution(min(cs), max(cs), tol, basis)
+    N_new = max(N_new, d.N + 8 if "tail" in result.end_reason else d.N)
+    if "tail" in result.end_reason:
+        N_new = max(N_new, int(math.ceil(d.N * 1.5 / 2) * 2))
+    L_new = max(L_new, d.L)
+    if N_new > 400:
+        return None
+    disc = discretisation(basis, N_new, L_new, far, tol)
+    log.info("re-discretising at %s = %.6g: N %d -> %d, L %g -> %g", param, last.lam, d.N, disc.N, d.L, disc.L)
+    q = plate.as_dict()
+    q[param] = last.lam
+    pl = Plate(**q)
+    x = _transfer(StartPoint(pl, last.y[:-1], basis, d.N, d.L), disc)
+    tx = _transfer(StartPoint(pl, last.t[:-1], basis, d.N, d.L), disc)
+    cn2 = Continuation(disc.system, cn.p, cn.k, cn.opts)
+    cn2.disc = disc
+    y = np.append(x, last.lam)
+    t = np.append(tx, last.t[-1])
+    t /= math.sqrt(cn2.dot(t, t))
+    pt, res = cn2.solve_at(y, t, cn2.row(t), cn2.row(t) @ y)
+    if pt is None:
+        log.warning("re-discretised point does not converge: %s", res.message)
+        return None
+    return cn2, pt

@@ -76,6 +76,7 @@ class Basis:
     D2: np.ndarray = field(init=False, repr=False, compare=False)
     _x: np.ndarray = field(init=False, repr=False, compare=False)
     _lam: np.ndarray = field(init=False, repr=False, compare=False)
+    _to_coef: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         if self.kind not in BASES:
@@ -107,6 +108,8 @@ class Basis:
         set_(self, "w", 0.5 * self.L * w)
         set_(self, "D", scale * D)
         set_(self, "D2", (scale * D) @ (scale * D))
+        V = (npcheb.chebvander if self.kind == "chebyshev" else npleg.legvander)(x, N)
+        set_(self, "_to_coef", np.linalg.inv(V))
 
     def interpolate(self, values, S_new):
         """Evaluate the interpolating polynomial of nodal ``values`` at ``S_new``.
@@ -133,10 +136,7 @@ class Basis:
         Used to estimate the discretisation error: the size of the last few
         coefficients against the largest.
         """
-        values = np.asarray(values, dtype=float)
-        if self.kind == "chebyshev":
-            return npcheb.chebfit(self._x, values, self.N)
-        return npleg.legfit(self._x, values, self.N)
+        return self._to_coef @ np.asarray(values, dtype=float)
 
     def tail(self, values, k=3):
         """Largest of the last ``k`` coefficients, relative to the largest coefficient."""

@@ -98,6 +98,10 @@ class BVPSystem:
     monitor : int
         Index of the state component reported as the branch's scalar measure
         (``phi0`` for the plate).
+    resolved : callable(x, p) -> str or None
+        Returns a message when an accepted solution is no longer resolved by
+        the discretisation (the continuation then ends the branch with reason
+        ``"resolution: ..."`` so that the caller can re-discretise).
     """
 
     compiled: CompiledBVP
@@ -106,6 +110,7 @@ class BVPSystem:
     param_names: tuple
     check: Optional[Callable] = None
     monitor: int = 0
+    resolved: Optional[Callable] = None
 
     @property
     def n(self):

@@ -333,6 +333,11 @@ class Continuation:
                     break
                 ds = max(0.5 * ds, o.ds_min)
                 continue
+            if self.system.resolved is not None:
+                why = self.system.resolved(b.y[:-1], self._params(b.lam))
+                if why:
+                    end = f"resolution: {why}"
+                    break
             # where does the step leave the window or the monitor range?
             landing = []
             if b.lam > hi or b.lam < lo:

@@ -63,7 +63,7 @@ def onset_S0(T0, theta_e, S0_max, S0_min=0.0, n_grid=None):
         if fa == 0.0:
             roots.append(a)
         elif fa * fb < 0:
-            roots.append(optimize.brentq(onset_function, a, b, args=(T0, theta_e), xtol=1e-15, rtol=4e-16))
+            roots.append(optimize.brentq(lambda s: onset_function(T0, s, theta_e), a, b, xtol=1e-15, rtol=1e-15))
     if f[-1] == 0.0:
         roots.append(grid[-1])
     return np.array(roots)
@@ -88,7 +88,7 @@ def onset_roots(param, fixed, lo, hi):
         grid = np.linspace(lo, hi, 4000)
         g = lambda t: onset_function(T0, S0, t)
         f = g(grid)
-        out = [optimize.brentq(g, a, b, xtol=1e-15, rtol=4e-16)
+        out = [optimize.brentq(g, a, b, xtol=1e-15, rtol=1e-15)
                for a, b, fa, fb in zip(grid[:-1], grid[1:], f[:-1], f[1:]) if fa * fb < 0]
         return np.array(out)
     raise ValueError(f"no exact onset in {param!r}")

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..core.basis import Basis
 from ..core.bvp import BVPSystem, CompiledBVP
-from .model import PARAMS, plate_residual
+from .model import PARAMS, X_TAIL_MIN, c_coefficient, plate_residual
 
 
 def _domain(x):
@@ -18,16 +18,39 @@ def _domain(x):
     return None
 
 
+def _resolved(basis, tol):
+    """Accept a solution only while the tail condition and the polynomial resolve it.
+
+    * ``L + c >= X_TAIL_MIN``: the Airy series of the far-end condition is valid;
+    * ``|Phi(L)| <= tol**(1/3)``: the tail is linear to ``tol`` (sin Phi - Phi ~ Phi**3);
+    * the last Chebyshev/Legendre coefficients below ``10 tol`` of the largest.
+    """
+    cut = tol ** (1.0 / 3.0)
+
+    def resolved(x, p):
+        c = c_coefficient(p[1], p[2], p[3], x[0])
+        if basis.L + c < X_TAIL_MIN:
+            return f"L + c = {basis.L + c:.3g} < {X_TAIL_MIN:g} (domain too short for c = {c:.4g})"
+        if abs(x[-1]) > cut:
+            return f"|Phi(L)| = {abs(x[-1]):.2e} > tol**(1/3) (domain too short)"
+        t = basis.tail(x)
+        if np.max(np.abs(x)) > 1e-8 and t > 10 * tol:
+            return f"coefficient tail {t:.1e} > 10 tol (N too small)"
+        return None
+    return resolved
+
+
 class PlateDiscretisation:
     """The plate on ``basis`` with ``N`` and ``L``: nodes, compiled residual, BVP system."""
 
-    def __init__(self, basis, N, L, far="robin"):
+    def __init__(self, basis, N, L, far="robin", tol=1e-10):
         self.basis = Basis(basis, N, L)
         x, p, r = plate_residual(self.basis, far)
         self.compiled = CompiledBVP(x, p, r, name=f"plate_{basis}_{N}")
         mass = np.ones(N + 1)
         mass[[0, N]] = 0.0
-        self.system = BVPSystem(self.compiled, self.basis.w, mass, PARAMS, check=_domain, monitor=0)
+        self.system = BVPSystem(self.compiled, self.basis.w, mass, PARAMS, check=_domain, monitor=0,
+                                resolved=_resolved(self.basis, tol))
         self.far = far
 
     @property
@@ -40,6 +63,6 @@ class PlateDiscretisation:
 
 
 @lru_cache(maxsize=32)
-def discretisation(basis, N, L, far="robin"):
+def discretisation(basis, N, L, far="robin", tol=1e-10):
     """Cached :class:`PlateDiscretisation` (the CasADi graph is built once per key)."""
-    return PlateDiscretisation(basis, int(N), float(L), far)
+    return PlateDiscretisation(basis, int(N), float(L), far, tol)
