@@ -1,0 +1,225 @@
+"""Command line: ``elastobif trace | info | plot``.
+
+Each subcommand turns its flags into one library call. Errors in the input are
+one line on stderr and exit code 2; only this module prints.
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import os
+import re
+import shlex
+import sys
+import time
+
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UsageError(message)
+
+
+def angle(text):
+    """A number in radians, or with a ``deg`` suffix in degrees."""
+    t = str(text).strip().lower()
+    m = re.fullmatch(r"(.+?)\s*(deg|°)", t)
+    try:
+        v = float(m.group(1)) * math.pi / 180 if m else float(t)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an angle: {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"not a finite angle: {text!r}")
+    return v
+
+
+def number(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"not a finite number: {text!r}")
+    return v
+
+
+def integer(text):
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
+
+
+def number_list(text):
+    return [number(v) for v in str(text).split(",") if v.strip()]
+
+
+def build_parser():
+    p = _Parser(prog="elastobif", description="Continuation and bifurcations of the elastocapillary plate.")
+    p.add_argument("--version", action="store_true", help="print the version and exit")
+    sub = p.add_subparsers(dest="command", parser_class=_Parser)
+
+    t = sub.add_parser("trace", help="trace a bifurcation diagram into an HDF5 archive")
+    t.add_argument("--param", required=True, help="continued parameter: T0, S0, theta_e or dtheta")
+    t.add_argument("--stop", required=True, type=number, help="end value of the parameter")
+    t.add_argument("--T0", type=number, default=None, help="bending strength (default 0)")
+    t.add_argument("--S0", type=number, default=None, help="buckling strength (default 0)")
+    t.add_argument("--theta-e", type=angle, default=None, help="contact angle, radians or e.g. 45deg (default pi/4)")
+    t.add_argument("--dtheta", type=angle, default=None, help="hysteresis, radians or deg (default 0)")
+    t.add_argument("--at", type=number_list, default=[], help="comma-separated values to store exactly")
+    t.add_argument("--no-switch", action="store_true", help="do not follow branches from branch points")
+    t.add_argument("--depth", type=integer, default=1, help="levels of branch switching (default 1)")
+    t.add_argument("--basis", default="chebyshev", choices=["chebyshev", "legendre"])
+    t.add_argument("--N", type=integer, default=None, help="polynomial degree (default: automatic)")
+    t.add_argument("--L", type=number, default=None, help="domain length (default: automatic)")
+    t.add_argument("--tol", type=number, default=1e-10)
+    t.add_argument("--ds-max", type=number, default=None)
+    t.add_argument("--max-steps", type=integer, default=2000)
+    t.add_argument("--phi0-max", type=number, default=1.5)
+    t.add_argument("--no-eigen", action="store_true", help="skip the stability computation")
+    t.add_argument("--from", dest="from_", default=None, metavar="FILE:LABEL", help="restart from a stored point")
+    t.add_argument("-o", "--output", required=True, help="archive to write (.h5)")
+    t.add_argument("--plot", default=None, help="also draw the diagram to this PNG")
+    t.add_argument("--quiet", action="store_true", help="no progress on stderr")
+
+    i = sub.add_parser("info", help="table of the branches and special points of an archive")
+    i.add_argument("file")
+
+    g = sub.add_parser("plot", help="draw Phi(0) against the parameter")
+    g.add_argument("file")
+    g.add_argument("-o", "--output", required=True)
+    return p
+
+
+class _Progress:
+    def __init__(self, quiet):
+        self.quiet = quiet
+        self.last = 0.0
+        self.t0 = time.perf_counter()
+
+    def __call__(self, info):
+        if self.quiet:
+            return
+        now = time.perf_counter()
+        if now - self.last > 0.1:
+            self.last = now
+            sys.stderr.write(f"\r  branch {info['branch']:>3}  point {info['points']:>5}  "
+                             f"{info['param']} = {info['value']:<14.8g} {now - self.t0:6.1f} s ")
+            sys.stderr.flush()
+
+    def done(self):
+        if not self.quiet:
+            sys.stderr.write("\r" + " " * 72 + "\r")
+            sys.stderr.flush()
+
+
+def cmd_trace(a, argv):
+    import elastobif as eb
+    from .archive import check_writable
+    check_writable(a.output)
+    if a.plot:
+        check_writable(a.plot)
+    if a.from_:
+        path, sep, label = a.from_.rpartition(":")
+        if not sep or not path or not label:
+            raise UsageError(f"--from must be FILE:LABEL, got {a.from_!r}")
+        diag0 = eb.load(path)
+        try:
+            start = diag0.point(label)
+        except KeyError as exc:
+            raise UsageError(str(exc.args[0])) from None
+        changes = {k: v for k, v in (("T0", a.T0), ("S0", a.S0), ("theta_e", a.theta_e), ("dtheta", a.dtheta))
+                   if v is not None}
+        if changes:
+            raise UsageError("with --from, the parameters come from the stored point; drop "
+                             + ", ".join("--" + k.replace("_", "-") for k in changes))
+    else:
+        start = eb.Plate(T0=a.T0 or 0.0, S0=a.S0 or 0.0,
+                         theta_e=a.theta_e if a.theta_e is not None else math.pi / 4,
+                         dtheta=a.dtheta or 0.0)
+    if a.N is not None and a.N < 8:
+        raise UsageError(f"--N must be at least 8, got {a.N}")
+    prog = _Progress(a.quiet)
+    t0 = time.perf_counter()
+    try:
+        diag = eb.trace(start, a.param, a.stop, at=a.at, switch=not a.no_switch, depth=a.depth, tol=a.tol,
+                        basis=a.basis, N=a.N, L=a.L, eigen=not a.no_eigen, ds_max=a.ds_max,
+                        max_steps=a.max_steps, phi0_max=a.phi0_max, archive=a.output, progress=prog,
+                        command="elastobif " + " ".join(shlex.quote(v) for v in argv))
+    finally:
+        prog.done()
+    dt = time.perf_counter() - t0
+    if a.plot:
+        from .plot import save_diagram_png
+        save_diagram_png(diag, a.plot)
+    if not a.quiet:
+        n = sum(len(b) for b in diag.branches)
+        b0 = diag.branches[0]
+        print(f"{len(diag.branches)} branches, {n} points, {len(diag.special)} special points "
+              f"in {dt:.2f} s ({b0.basis}, N = {b0.N}, L = {b0.L:g}) -> {a.output}")
+        for s in diag.special:
+            if s.kind != "AT":
+                print(f"  {s.label:>5}  {s.kind}  {diag.branches[s.branch].param} = {s.value:.12g}  phi0 = {s.phi0:.6g}")
+    return 0
+
+
+def cmd_info(a):
+    import elastobif as eb
+    print(eb.load(a.file).table())
+    return 0
+
+
+def cmd_plot(a):
+    import elastobif as eb
+    from .archive import check_writable
+    from .plot import save_diagram_png
+    diag = eb.load(a.file)
+    check_writable(a.output)
+    if not diag.branches:
+        raise UsageError(f"{a.file} holds no branches")
+    save_diagram_png(diag, a.output)
+    return 0
+
+
+def main(argv=None):
+    argv = list(sys.argv[1:] if argv is None else argv)
+    logging.basicConfig(level=logging.WARNING, format="elastobif: %(message)s")
+    try:
+        a = build_parser().parse_args(argv)
+        if a.version:
+            from . import __version__
+            print(__version__)
+            return 0
+        if a.command is None:
+            raise UsageError("a command is required: trace, info or plot (see --help)")
+        if a.command == "trace":
+            if getattr(a, "quiet", False):
+                logging.getLogger().setLevel(logging.ERROR)
+            return cmd_trace(a, argv)
+        if a.command == "info":
+            return cmd_info(a)
+        return cmd_plot(a)
+    except UsageError as exc:
+        print(f"elastobif: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except (ValueError, KeyError) as exc:
+        msg = exc.args[0] if exc.args else type(exc).__name__
+        print(f"elastobif: error: {msg}", file=sys.stderr)
+        return EXIT_USAGE
+    except RuntimeError as exc:
+        print(f"elastobif: failed: {exc}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        print("elastobif: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
