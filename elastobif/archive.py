@@ -5,6 +5,7 @@ Layout (schema 1)::
     /                      attrs: format="elastobif-diagram", schema_version, package_version,
                                   command, created (ISO 8601, UTC), complete (bool)
     /branches/<NNN>/       attrs: param, basis, N, L, tol, end_reason, parent,
+                                  error_truncation, error_discretisation (estimates, max over the branch),
                                   T0, S0, theta_e, dtheta (the fixed parameters)
         S                  (N+1,)      nodes on [0, L]
         values             (n,)        continued parameter
@@ -60,6 +61,8 @@ def _write(diag, f):
         h.attrs["N"] = b.N
         h.attrs["L"] = b.L
         h.attrs["tol"] = b.tol
+        h.attrs["error_truncation"] = b.error_truncation
+        h.attrs["error_discretisation"] = b.error_discretisation
         for key in PARAMS:
             h.attrs[key] = b.fixed[key]
         h.create_dataset("S", data=b.S)
@@ -128,7 +131,9 @@ def load(path):
                 a = h.attrs
                 b = Branch(param=_s(a["param"]), basis=_s(a["basis"]), N=int(a["N"]), L=float(a["L"]),
                            tol=float(a["tol"]), fixed={k: float(a[k]) for k in PARAMS},
-                           S=h["S"][()], end_reason=_s(a["end_reason"]), parent=_s(a["parent"]))
+                           S=h["S"][()], end_reason=_s(a["end_reason"]), parent=_s(a["parent"]),
+                           error_truncation=float(a.get("error_truncation", 0.0)),
+                           error_discretisation=float(a.get("error_discretisation", 0.0)))
                 b.values = list(h["values"][()])
                 b.phi0 = list(h["phi0"][()])
                 b.profiles = list(h["profiles"][()])

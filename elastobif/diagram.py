@@ -64,6 +64,11 @@ class Branch:
     kinds: list = field(default_factory=list)
     end_reason: str = ""
     parent: str = ""
+    #: largest estimate over the branch of the far-end truncation error
+    #: (``|Phi(L)|**3 / 6`` for the Airy tail condition, ``|Phi(L)|`` for Dirichlet)
+    error_truncation: float = 0.0
+    #: largest absolute size of the last three polynomial coefficients over the branch
+    error_discretisation: float = 0.0
 
     def append(self, value, profile, n_unstable, eigs, kind=""):
         self.values.append(float(value))
@@ -148,13 +153,14 @@ class Diagram:
         state = "complete" if self.complete else "INCOMPLETE"
         lines.append(f"diagram: {len(self.branches)} branches, {len(self.special)} special points ({state})")
         lines.append(f"{'branch':>6} {'param':>8} {'points':>6} {'from':>10} {'to':>10} "
-                     f"{'phi0 range':>22} {'basis':>9} {'N':>4} {'L':>6}  parent  end")
+                     f"{'phi0 range':>22} {'basis':>9} {'N':>4} {'L':>6} {'err est':>8}  parent  end")
         for j, b in enumerate(self.branches):
             v = np.asarray(b.values)
             ph = np.asarray(b.phi0)
             if len(v):
                 lines.append(f"{j:>6} {b.param:>8} {len(v):>6} {v[0]:>10.6g} {v[-1]:>10.6g} "
-                             f"{ph.min():>10.4g} .. {ph.max():<9.4g} {b.basis:>9} {b.N:>4} {b.L:>6.3g}  "
+                             f"{ph.min():>10.4g} .. {ph.max():<9.4g} {b.basis:>9} {b.N:>4} {b.L:>6.3g} "
+                             f"{max(b.error_truncation, b.error_discretisation):>8.1e}  "
                              f"{b.parent or '-':>6}  {b.end_reason}")
         if self.special:
             lines.append("")

@@ -12,7 +12,7 @@ import numpy as np
 from scipy import special
 
 from .archive import LiveArchive
-from .core.continuation import ContinuationOptions, Continuation
+from .core.continuation import ContPoint, ContinuationOptions, Continuation
 from .core.newton import newton
 from .core.switching import branch_starts
 from .diagram import Branch, Diagram, SpecialPoint, StartPoint
@@ -128,6 +128,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         L = _real("L", L)
         if L <= 0:
             raise ValueError(f"L must be positive, got {L!r}")
+    user_resolution = N is not None or L is not None
     if N is None or L is None:
         phi_s = float(x_start.profile[0]) if x_start is not None else 0.0
         N_auto, L_auto = resolution(plate, param, lo, hi, tol, basis, phi_s)
@@ -142,6 +143,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     pvec = np.array([getattr(plate, name) for name in PARAMS])
     cont = Continuation(disc.system, pvec, k, opts)
     cont.disc = disc
+    cont.refine = not user_resolution
 
     meta = {"command": command, "created": _dt.datetime.now(_dt.timezone.utc).isoformat()}
     diag = Diagram(meta=meta, complete=False)
@@ -158,6 +160,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     first = cont.initial_point(np.append(res.y, v0), t0)
 
     counters = {"BP": 0, "LP": 0, "AT": 0}
+    diag_disc = []
     nan_eigs = np.full(opts.n_eigs, np.nan + 0j)
 
     def new_branch(parent, cn, lam0):
@@ -166,10 +169,15 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
                    S=d.basis.S.copy(), parent=parent)
         b.fixed[param] = lam0
         diag.branches.append(b)
+        diag_disc.append(d)
         return len(diag.branches) - 1, b
 
     def store(bi, b, pt, label_it=True):
         kind = pt.kind if label_it else ""
+        x = pt.y[:-1]
+        d = diag_disc[bi]
+        b.error_truncation = max(b.error_truncation, abs(x[-1]) ** 3 / 6 if far == "robin" else abs(x[-1]))
+        b.error_discretisation = max(b.error_discretisation, float(np.abs(d.basis.coefficients(x)[-3:]).max()))
         b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else nan_eigs, kind)
         if kind:
             counters[kind] += 1
@@ -180,12 +188,15 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
             live.update()
 
     def run_branch(cn, first_pt, parent, skip_first, known, first_ds=None):
-        """One branch, re-discretised (as a new, linked branch) whenever it outgrows N or L."""
-        segments = []
+        """One branch; when it outgrows N or L, every point so far is solved again on a
+        finer discretisation and the branch goes on there (one branch, one discretisation)."""
+        bi, b = new_branch(parent, cn, first_pt.lam)
+        # the first point is new only on the primary branch
+        store(bi, b, first_pt, label_it=not parent)
+        points = [first_pt]
+        special = [0] if (first_pt.kind and not parent) else []
+        refinements = 0
         while True:
-            bi, b = new_branch(parent, cn, first_pt.lam)
-            # the first point is new only on the primary branch
-            store(bi, b, first_pt, label_it=not parent and not segments)
             saved = cn.opts
             if first_ds is not None:
                 cn.opts = replace(opts, ds=first_ds)
@@ -194,19 +205,42 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
                                 on_point=lambda pt: store(bi, b, pt))
             finally:
                 cn.opts = saved
+            offset = len(points) - 1
+            points.extend(result.points[1:])
+            special.extend(offset + i for i in result.special if i > 0)
             b.end_reason = result.end_reason
-            log.info("branch %d: %d points, ended: %s", bi, len(b), b.end_reason)
-            if live is not None:
-                live.update(force=True)
-            segments.append((bi, result, cn))
-            if not result.end_reason.startswith("resolution") or len(segments) > 8:
-                return segments
-            nxt = _refine(cn, result, plate, param, lo, hi, tol, basis, far, opts)
+            if not result.end_reason.startswith("resolution") or refinements >= 8:
+                break
+            refinements += 1
+            nxt = _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, result.end_reason)
             if nxt is None:
                 b.end_reason += " (N would exceed 400)"
-                return segments
-            cn, first_pt = nxt
-            parent, skip_first, first_ds = f"b{bi}:{len(b) - 1}", False, None
+                break
+            cn, points = nxt
+            _rewrite(bi, b, cn, points)
+            first_pt, skip_first, first_ds = points[-1], False, None
+        log.info("branch %d: %d points (N = %d, L = %g), ended: %s", bi, len(b), b.N, b.L, b.end_reason)
+        if live is not None:
+            live.update(force=True)
+        from .core.continuation import BranchResult
+        return [(bi, BranchResult(points, b.end_reason, sorted(set(special))), cn)]
+
+    def _rewrite(bi, b, cn, points):
+        """Replace the stored points of branch ``bi`` by ``points`` on ``cn``'s discretisation."""
+        d = cn.disc
+        kinds = list(b.kinds)
+        b.N, b.L, b.S = d.N, d.L, d.basis.S.copy()
+        diag_disc[bi] = d
+        b.values, b.phi0, b.profiles, b.n_unstable, b.eigenvalues, b.kinds = [], [], [], [], [], []
+        b.error_truncation = b.error_discretisation = 0.0
+        for pt, kind in zip(points, kinds):
+            b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else nan_eigs, kind)
+            x = pt.y[:-1]
+            b.error_truncation = max(b.error_truncation, abs(x[-1]) ** 3 / 6 if far == "robin" else abs(x[-1]))
+            b.error_discretisation = max(b.error_discretisation, float(np.abs(d.basis.coefficients(x)[-3:]).max()))
+        for sp in diag.special:
+            if sp.branch == bi:
+                sp.value, sp.phi0 = b.values[sp.index], b.phi0[sp.index]
 
     try:
         segs = run_branch(cont, first, "", False, [])
@@ -236,37 +270,49 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     return diag
 
 
-def _refine(cn, result, plate, param, lo, hi, tol, basis, far, opts):
-    """A finer discretisation for the end of ``result`` and the point moved onto it."""
+def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why):
+    """A finer discretisation for the end of a branch, and the branch's points solved on it.
+
+    Each point is solved again on its own Keller hyperplane (its tangent through
+    itself), which is regular at folds too; a point that is exactly the straight
+    plate is exact on any mesh and is copied.
+    """
     from .core.continuation import Continuation
     from .diagram import StartPoint
-    last = result.points[-1]
+    last = points[-1]
     d = cn.disc
     p = cn._params(last.lam)
     ph = float(last.y[0])
     ahead = math.copysign(min(abs(ph) + 0.15, opts.phi0_max + 0.03), ph if ph != 0 else 1.0)
     cs = [c_coefficient(p[1], p[2], p[3], v) for v in (0.0, ph, ahead)]
     N_new, L_new = choose_resolution(min(cs), max(cs), tol, basis)
-    N_new = max(N_new, d.N + 8 if "tail" in result.end_reason else d.N)
-    if "tail" in result.end_reason:
+    if "N too small" in why:
         N_new = max(N_new, int(math.ceil(d.N * 1.5 / 2) * 2))
+    N_new = max(N_new, d.N)
     L_new = max(L_new, d.L)
     if N_new > 400:
         return None
     disc = discretisation(basis, N_new, L_new, far, tol)
     log.info("re-discretising at %s = %.6g: N %d -> %d, L %g -> %g", param, last.lam, d.N, disc.N, d.L, disc.L)
-    q = plate.as_dict()
-    q[param] = last.lam
-    pl = Plate(**q)
-    x = _transfer(StartPoint(pl, last.y[:-1], basis, d.N, d.L), disc)
-    tx = _transfer(StartPoint(pl, last.t[:-1], basis, d.N, d.L), disc)
     cn2 = Continuation(disc.system, cn.p, cn.k, cn.opts)
-    cn2.disc = disc
-    y = np.append(x, last.lam)
-    t = np.append(tx, last.t[-1])
-    t /= math.sqrt(cn2.dot(t, t))
-    pt, res = cn2.solve_at(y, t, cn2.row(t), cn2.row(t) @ y)
-    if pt is None:
-        log.warning("re-discretised point does not converge: %s", res.message)
-        return None
-    return cn2, pt
+    cn2.disc, cn2.refine = disc, cn.refine
+    moved = []
+    for pt in points:
+        q = plate.as_dict()
+        q[param] = pt.lam
+        pl = Plate(**q)
+        x = _transfer(StartPoint(pl, pt.y[:-1], basis, d.N, d.L), disc)
+        tx = _transfer(StartPoint(pl, pt.t[:-1], basis, d.N, d.L), disc)
+        y = np.append(x, pt.lam)
+        t = np.append(tx, pt.t[-1])
+        t /= math.sqrt(cn2.dot(t, t))
+        if not np.any(pt.y[:-1]):
+            new = ContPoint(y, t, pt.det_sign, pt.logdet, pt.n_unstable, pt.eigs, pt.kind, 0)
+        else:
+            new, res = cn2.solve_at(y, t, cn2.row(t), cn2.row(t) @ y)
+            if new is None:
+                log.warning("point at %s = %.6g does not converge on the finer mesh: %s", param, pt.lam, res.message)
+                return None
+            new.kind = pt.kind
+        moved.append(new)
+    return cn2, moved

@@ -149,6 +149,9 @@ class Continuation:
         self.opts = opts
         self.n = system.n
         self.W = np.asarray(system.weights, dtype=float)
+        #: end a branch that its discretisation no longer resolves (so that the
+        #: caller can refine); when False, only warn once
+        self.refine = True
 
     # -- small linear-algebra helpers ------------------------------------
     def dot(self, a, b):
@@ -314,6 +317,7 @@ class Continuation:
         pts = [first]
         special = [0] if first.kind else []
         cos_max = math.cos(o.angle_max)
+        warned = False
         end = None
         steps = 0
         while end is None:
@@ -335,7 +339,12 @@ class Continuation:
                 continue
             if self.system.resolved is not None:
                 why = self.system.resolved(b.y[:-1], self._params(b.lam))
-                if why:
+                if why and not self.refine:
+                    if not warned:
+                        log.warning("%s at %s = %.6g (N, L fixed by the user: going on)",
+                                    why, self.system.param_names[self.k], b.lam)
+                        warned = True
+                elif why:
                     end = f"resolution: {why}"
                     break
             # where does the step leave the window or the monitor range?

@@ -210,7 +210,7 @@ def choose_resolution(c_min, c_max, tol, basis="chebyshev", N_max=400):
     ``sqrt(tol) * 1e-3`` from its largest value over ``[c, inf)``, and with
     ``L + c >= X_TAIL_MIN``, for every ``c`` in ``[c_min, c_max]``. ``N`` is the
     smallest even degree whose interpolant of ``Ai(S + c)`` on ``[0, L]`` has a
-    coefficient tail below ``tol / 100``, plus 25% for the nonlinear profiles.
+    coefficient tail below ``tol / 100``, plus 50% for the nonlinear profiles.
 
     Returns
     -------
@@ -239,7 +239,7 @@ def choose_resolution(c_min, c_max, tol, basis="chebyshev", N_max=400):
             if b.tail(mode, k=2) < tol * 1e-2:
                 break
             N += 4
-    N = min(N_max, int(math.ceil(N * 1.25 / 2) * 2))
+    N = min(N_max, int(math.ceil(N * 1.5 / 2) * 2))
     return N, L
 
 

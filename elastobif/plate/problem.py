@@ -23,7 +23,7 @@ def _resolved(basis, tol):
 
     * ``L + c >= X_TAIL_MIN``: the Airy series of the far-end condition is valid;
     * ``|Phi(L)| <= tol**(1/3)``: the tail is linear to ``tol`` (sin Phi - Phi ~ Phi**3);
-    * the last Chebyshev/Legendre coefficients below ``10 tol`` of the largest.
+    * the last Chebyshev/Legendre coefficients below ``tol`` of the largest.
     """
     cut = tol ** (1.0 / 3.0)
 
@@ -34,8 +34,8 @@ def _resolved(basis, tol):
         if abs(x[-1]) > cut:
             return f"|Phi(L)| = {abs(x[-1]):.2e} > tol**(1/3) (domain too short)"
         t = basis.tail(x)
-        if np.max(np.abs(x)) > 1e-8 and t > 10 * tol:
-            return f"coefficient tail {t:.1e} > 10 tol (N too small)"
+        if np.max(np.abs(x)) > 1e-8 and t > tol:
+            return f"coefficient tail {t:.1e} > tol (N too small)"
         return None
     return resolved
 
