@@ -17,13 +17,16 @@ Layout (schema 1)::
     /special/              kind, branch, index, value, phi0, label: one row per special point
 
 Writing is atomic: a file is written beside the target and renamed over it, so
-a reader (or a run killed at any moment) only ever sees a whole archive. A run
+a reader (or a run killed at any moment) only ever sees a whole archive. The
+HDF5 user block (the first 512 bytes) holds a SHA-256 of the rest of the file,
+checked before HDF5 opens it: a damaged file is reported, never half-read. A run
 in progress is marked ``complete = False`` until it ends.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
 import os
 import time
 
@@ -79,13 +82,40 @@ def _write(diag, f):
     s.create_dataset("label", data=np.array([p.label for p in sp], dtype="S32"))
 
 
+USERBLOCK = 512
+_MAGIC = b"elastobif archive\nsha256 "
+
+
+def _seal(path):
+    """Write the SHA-256 of everything after the user block into the user block."""
+    with open(path, "r+b") as fh:
+        fh.seek(USERBLOCK)
+        digest = hashlib.sha256(fh.read()).hexdigest().encode()
+        head = _MAGIC + digest + b"\n"
+        fh.seek(0)
+        fh.write(head + b"\0" * (USERBLOCK - len(head)))
+
+
+def _verify(path):
+    """Raise ArchiveError unless the file's checksum matches (before HDF5 reads a byte:
+    a damaged HDF5 file can crash the HDF5 library instead of raising)."""
+    with open(path, "rb") as fh:
+        head = fh.read(USERBLOCK)
+        if not head.startswith(_MAGIC):
+            raise ArchiveError(f"{path!r} is not an elastobif archive (no elastobif header)")
+        digest = head[len(_MAGIC):len(_MAGIC) + 64].decode("ascii", "replace")
+        if hashlib.sha256(fh.read()).hexdigest() != digest:
+            raise ArchiveError(f"archive {path!r} is damaged (checksum mismatch: truncated or corrupt)")
+
+
 def save(diag, path):
-    """Write ``diag`` to ``path`` atomically (temporary file, then rename)."""
+    """Write ``diag`` to ``path`` atomically (temporary file, checksum, then rename)."""
     path = os.fspath(path)
     tmp = f"{path}.part{os.getpid()}"
     try:
-        with h5py.File(tmp, "w") as f:
+        with h5py.File(tmp, "w", userblock_size=USERBLOCK) as f:
             _write(diag, f)
+        _seal(tmp)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
@@ -113,6 +143,12 @@ def load(path):
     path = os.fspath(path)
     if not os.path.exists(path):
         raise ArchiveError(f"archive {path!r} does not exist")
+    if os.path.isdir(path):
+        raise ArchiveError(f"archive {path!r} is a directory")
+    try:
+        _verify(path)
+    except OSError as exc:
+        raise ArchiveError(f"cannot read archive {path!r}: {exc.strerror}") from None
     try:
         f = h5py.File(path, "r")
     except OSError:

@@ -115,9 +115,26 @@ class _Progress:
             sys.stderr.flush()
 
     def done(self):
-        if not self.quiet:
+        if not self.quiet and self.last > 0:
             sys.stderr.write("\r" + " " * 72 + "\r")
             sys.stderr.flush()
+
+
+def split_from(text):
+    """``FILE:LABEL`` -> (FILE, LABEL); the label may hold a colon (``b1:-1``), so the
+    file is the shortest prefix that exists, else everything before the label."""
+    parts = text.split(":")
+    for i in range(1, len(parts)):
+        path = ":".join(parts[:i])
+        if os.path.isfile(path):
+            label = ":".join(parts[i:])
+            if not label:
+                break
+            return path, label
+    m = re.fullmatch(r"(.+?):((?:b-?\d+:-?\d+)|[^:]+)", text)
+    if not m:
+        raise UsageError(f"--from must be FILE:LABEL, got {text!r}")
+    return m.group(1), m.group(2)
 
 
 def cmd_trace(a, argv):
@@ -127,9 +144,7 @@ def cmd_trace(a, argv):
     if a.plot:
         check_writable(a.plot)
     if a.from_:
-        path, sep, label = a.from_.rpartition(":")
-        if not sep or not path or not label:
-            raise UsageError(f"--from must be FILE:LABEL, got {a.from_!r}")
+        path, label = split_from(a.from_)
         diag0 = eb.load(path)
         try:
             start = diag0.point(label)

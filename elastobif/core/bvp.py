@@ -95,9 +95,10 @@ class BVPSystem:
     param_names : tuple of str
     check : callable(x) -> str or None
         Returns a message when ``x`` leaves the domain where the residual is defined.
-    monitor : int
+    monitor : int or None
         Index of the state component reported as the branch's scalar measure
-        (``phi0`` for the plate).
+        (``phi0`` for the plate), which ends a branch at ``phi0_max``; ``None``
+        for none.
     resolved : callable(x, p) -> str or None
         Returns a message when an accepted solution is no longer resolved by
         the discretisation (the continuation then ends the branch with reason
@@ -109,7 +110,7 @@ class BVPSystem:
     mass: np.ndarray
     param_names: tuple
     check: Optional[Callable] = None
-    monitor: int = 0
+    monitor: Optional[int] = 0
     resolved: Optional[Callable] = None
 
     @property

@@ -355,7 +355,7 @@ class Continuation:
                 e = np.zeros(self.n + 1)
                 e[-1] = 1.0
                 landing.append((frac, e, edge, "stop" if edge == stop else "window"))
-            if abs(b.y[mon]) > o.phi0_max and abs(a.y[mon]) <= o.phi0_max:
+            if mon is not None and abs(b.y[mon]) > o.phi0_max and abs(a.y[mon]) <= o.phi0_max:
                 target = math.copysign(o.phi0_max, b.y[mon])
                 frac = (target - a.y[mon]) / (b.y[mon] - a.y[mon])
                 e = np.zeros(self.n + 1)
@@ -393,7 +393,7 @@ class Continuation:
                 step_pts.append(q)
                 if q.kind == "BP" and end is None and len(pts) > 1:
                     hit = next((kp for kp in known if abs(kp[0] - q.lam) < 1e-7 * max(1.0, abs(q.lam))
-                                and abs(kp[1] - q.y[mon]) < 1e-6), None)
+                                and (mon is None or abs(kp[1] - q.y[mon]) < 1e-6)), None)
                     if hit is not None:
                         end = "reached known branch point"
                         q.kind = ""

@@ -1,7 +1,11 @@
 """Newton's method with the exact Jacobian, for square systems.
 
 Converged means both the residual (max norm) and the Newton step (max norm)
-from the returned point are below ``tol``. The LU factorisation at the returned
+from the returned point are below ``tol``. A residual row may instead sit at
+the rounding level of its own evaluation, ``8 eps sum_j |J_ij| |y_j|``: with
+``N`` in the hundreds a collocated second derivative has entries of order
+``N**4 / L**2``, and no iteration can push that row's residual below its
+rounding error (the step criterion still has to hold). The LU factorisation at the returned
 point is part of the result, so that callers can reuse it (tangent, determinant
 sign) without factorising again.
 """
@@ -81,13 +85,15 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False):
         if not (np.all(np.isfinite(F)) and np.all(np.isfinite(J))):
             return NewtonResult(y, False, "non-finite values", "non-finite residual or Jacobian", k, math.nan)
         res = float(np.max(np.abs(F)))
+        floor = 8 * np.finfo(float).eps * (np.abs(J) @ np.abs(y))
+        res_ok = bool(np.all(np.abs(F) <= tol + floor))
         lu = sla.lu_factor(J, check_finite=False)
         dmin = np.min(np.abs(np.diag(lu[0])))
         if dmin == 0.0 or dmin < 1e-14 * np.max(np.abs(np.diag(lu[0]))):
             return NewtonResult(y, False, "singular Jacobian", "singular Jacobian", k, res)
         dy = sla.lu_solve(lu, -F, check_finite=False)
         step_norm = float(np.max(np.abs(dy)))
-        if res <= tol and step_norm <= tol:
+        if res_ok and step_norm <= tol:
             return NewtonResult(y, True, "converged", "converged", k, res, lu)
         if k == max_iter:
             break

@@ -59,6 +59,22 @@ class Plate:
             object.__setattr__(self, name, float(v))
         check_params(asdict(self))
 
+    @classmethod
+    def from_physical(cls, H, E, rho, gamma, theta_e, dtheta=0.0, g=9.81):
+        """The plate of thickness ``H``, modulus ``E``, density ``rho`` in a liquid of
+        surface tension ``gamma`` (SI numbers, or strings with units: ``"0.8mm"``,
+        ``"66kPa"``, ``"45deg"``)."""
+        from .units import lengths, quantity
+        ls = lengths(quantity(H), quantity(E), quantity(rho), quantity(gamma), quantity(g))
+        return cls(T0=ls.T0, S0=ls.S0, theta_e=quantity(theta_e), dtheta=quantity(dtheta))
+
+    @classmethod
+    def from_ratio(cls, H_over_Hc, r, theta_e, dtheta=0.0):
+        """The plate at thickness ``H/Hc`` for ``r = l_EG/l_gamma`` (MODEL.md)."""
+        from .units import from_ratio
+        T0, S0 = from_ratio(H_over_Hc, r)
+        return cls(T0=T0, S0=S0, theta_e=theta_e, dtheta=dtheta)
+
     def with_(self, **kw):
         """A copy with some parameters changed (validated)."""
         return replace(self, **kw)

@@ -1,0 +1,154 @@
+"""The command line, run as a user runs it: ``python -m elastobif ...`` in a subprocess."""
+
+import math
+import os
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import elastobif as eb
+from elastobif.cli import main
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+THETA_PI_4 = "0.7853981633974483"
+GOOD = ["trace", "--param", "T0", "--stop", "6", "--S0", "10", "--theta-e", THETA_PI_4, "--at", "3.5,4"]
+
+
+def run(args, cwd, timeout=300):
+    return subprocess.run([sys.executable, "-m", "elastobif", *map(str, args)], cwd=cwd,
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def stderr_lines(text):
+    """Non-blank lines of stderr (a progress line cleared with \\r counts as a line)."""
+    return [ln for ln in re.split(r"[\r\n]", text) if ln.strip()]
+
+
+def assert_no_complete_archive(path):
+    if path.exists():
+        assert eb.load(path).complete is False
+
+
+def _bad_cases():
+    base = ["trace", "--param", "T0", "--stop", "6", "--S0", "10"]
+    return {
+        "theta_e=4": base + ["--theta-e", "4"],
+        "S0=nan": ["trace", "--param", "T0", "--stop", "6", "--S0", "nan"],
+        "stop=inf": ["trace", "--param", "T0", "--stop", "inf", "--S0", "10"],
+        "param=foo": ["trace", "--param", "foo", "--stop", "6", "--S0", "10"],
+        "stop=start": ["trace", "--param", "T0", "--T0", "1", "--stop", "1", "--S0", "10"],
+        "N=4": base + ["--N", "4"],
+        "from-missing": ["trace", "--param", "T0", "--stop", "6", "--from", "{tmp}/missing.h5:BP1"],
+        "from-corrupt": ["trace", "--param", "T0", "--stop", "6", "--from", "{tmp}/corrupt.h5:BP1"],
+    }
+
+
+BAD = _bad_cases()
+
+
+@pytest.mark.parametrize("name", list(BAD))
+def test_bad_input(name, tmp_path):
+    (tmp_path / "corrupt.h5").write_bytes(np.random.default_rng(1).bytes(3000))
+    out = tmp_path / "out.h5"
+    args = [a.replace("{tmp}", str(tmp_path)) for a in BAD[name]] + ["-o", out]
+    p = run(args, tmp_path)
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    assert "Traceback" not in p.stderr
+    lines = stderr_lines(p.stderr)
+    assert len(lines) == 1, p.stderr
+    assert "error" in lines[0]
+    assert_no_complete_archive(out)
+
+
+def test_unwritable_output(tmp_path):
+    target = "/nonexistent_dir/x.h5"
+    p = run(GOOD + ["-o", target], tmp_path)
+    assert p.returncode == 2, (p.returncode, p.stderr)
+    assert "Traceback" not in p.stderr
+    lines = stderr_lines(p.stderr)
+    assert len(lines) == 1, p.stderr
+    assert "error" in lines[0]
+    assert not os.path.exists(target)
+
+
+@pytest.mark.parametrize("args", [
+    ["trace", "--param", "T0", "--stop", "6", "--theta-e", "4", "-o", "{out}", "--quiet"],
+    ["trace", "--param", "T0", "--stop", "6", "--N", "4", "-o", "{out}", "--quiet"],
+    ["info", "{tmp}/missing.h5"],
+])
+def test_bad_input_in_process(args, tmp_path, capsys):
+    out = tmp_path / "out.h5"
+    argv = [a.replace("{out}", str(out)).replace("{tmp}", str(tmp_path)) for a in args]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    lines = stderr_lines(err)
+    assert len(lines) == 1 and "error" in lines[0], err
+    assert_no_complete_archive(out)
+
+
+@pytest.fixture(scope="module")
+def good_run(tmp_path_factory):
+    d = tmp_path_factory.mktemp("cli")
+    p = run(GOOD + ["-o", "out.h5"], d)
+    return d, p
+
+
+def test_good_trace(good_run):
+    d, p = good_run
+    assert p.returncode == 0, p.stderr
+    assert "Traceback" not in p.stderr
+    diag = eb.load(d / "out.h5")
+    assert diag.complete is True
+    assert len(diag.branches) == 3
+    bp = next(s for s in diag.special if s.label == "BP1")
+    np.testing.assert_allclose(bp.value, 2.891616200409, rtol=0, atol=1e-10)
+    assert diag.branches[0].fixed == {"T0": 0.0, "S0": 10.0, "theta_e": math.pi / 4, "dtheta": 0.0}
+    assert sorted(s.value for s in diag.special if s.kind == "AT" and s.branch == 0) == [3.5, 4.0]
+
+
+def test_info(good_run):
+    d, _ = good_run
+    p = run(["info", "out.h5"], d)
+    assert p.returncode == 0, p.stderr
+    assert "BP1" in p.stdout
+    assert "complete" in p.stdout
+
+
+def test_plot(good_run):
+    d, _ = good_run
+    p = run(["plot", "out.h5", "-o", "out.png"], d)
+    assert p.returncode == 0, p.stderr
+    png = (d / "out.png").read_bytes()
+    assert png[:8] == PNG_MAGIC
+    assert len(png) > 1000
+
+
+def test_restart_from_branch_and_index(good_run):
+    """``--from FILE:b1:-1``: the last point of branch 1 (T0 = 6, bent), continued in S0."""
+    d, _ = good_run
+    src = eb.load(d / "out.h5")
+    start = src.point("b1:-1")
+    p = run(["trace", "--from", "out.h5:b1:-1", "--param", "S0", "--stop", "12", "-o", "restart.h5",
+             "--quiet"], d)
+    assert p.returncode == 0, p.stderr
+    diag = eb.load(d / "restart.h5")
+    assert diag.complete is True
+    b0 = diag.branches[0]
+    assert b0.param == "S0"
+    assert b0.fixed == {**start.plate.as_dict()}
+    assert b0.fixed["T0"] == 6.0
+    assert b0.values[0] == 10.0 and b0.values[-1] == 12.0
+    np.testing.assert_allclose(b0.phi0[0], start.profile[0], rtol=0, atol=1e-10)
+
+
+def test_restart_from_special_label(good_run):
+    d, _ = good_run
+    p = run(["trace", "--from", "out.h5:AT4", "--param", "dtheta", "--stop", "0.1", "-o", "r2.h5",
+             "--quiet", "--no-switch", "--no-eigen"], d)
+    assert p.returncode == 0, p.stderr
+    diag = eb.load(d / "r2.h5")
+    b0 = diag.branches[0]
+    assert b0.fixed["T0"] == 4.0 and b0.values[0] == 0.0 and b0.values[-1] == 0.1
