@@ -4,9 +4,10 @@ Layout (schema 1)::
 
     /                      attrs: format="elastobif-diagram", schema_version, package_version,
                                   command, created (ISO 8601, UTC), complete (bool)
-    /branches/<NNN>/       attrs: param, basis, N, L, tol, end_reason, parent,
+    /branches/<NNN>/       attrs: param, basis, N, L, tol, end_reason, parent, coords, group,
                                   error_truncation, error_discretisation (estimates, max over the branch),
-                                  T0, S0, theta_e, dtheta (the fixed parameters)
+                                  the fixed parameters: T0, S0, theta_e, dtheta (coords "plate")
+                                  or H_over_Hc, r, theta_e, dtheta (coords "thickness")
         S                  (N+1,)      nodes on [0, L]
         values             (n,)        continued parameter
         phi0               (n,)        Phi(0)
@@ -34,7 +35,7 @@ import h5py
 import numpy as np
 
 from .diagram import Branch, Diagram, SpecialPoint
-from .plate.model import PARAMS
+from .plate.model import COORDS
 
 FORMAT = "elastobif-diagram"
 SCHEMA_VERSION = 1
@@ -59,14 +60,14 @@ def _write(diag, f):
     g = f.create_group("branches")
     for j, b in enumerate(diag.branches):
         h = g.create_group(f"{j:03d}")
-        for key in ("param", "basis", "end_reason", "parent"):
+        for key in ("param", "basis", "end_reason", "parent", "coords", "group"):
             h.attrs[key] = getattr(b, key)
         h.attrs["N"] = b.N
         h.attrs["L"] = b.L
         h.attrs["tol"] = b.tol
         h.attrs["error_truncation"] = b.error_truncation
         h.attrs["error_discretisation"] = b.error_discretisation
-        for key in PARAMS:
+        for key in COORDS[b.coords]:
             h.attrs[key] = b.fixed[key]
         h.create_dataset("S", data=b.S)
         for key, arr in b.freeze().items():
@@ -165,8 +166,12 @@ def load(path):
             for name in sorted(f["branches"]):
                 h = f["branches"][name]
                 a = h.attrs
+                coords = _s(a.get("coords", "plate"))
+                if coords not in COORDS:
+                    raise ArchiveError(f"{path!r}: branch {name} has unknown coords {coords!r}")
                 b = Branch(param=_s(a["param"]), basis=_s(a["basis"]), N=int(a["N"]), L=float(a["L"]),
-                           tol=float(a["tol"]), fixed={k: float(a[k]) for k in PARAMS},
+                           tol=float(a["tol"]), fixed={k: float(a[k]) for k in COORDS[coords]},
+                           coords=coords, group=_s(a.get("group", "")),
                            S=h["S"][()], end_reason=_s(a["end_reason"]), parent=_s(a["parent"]),
                            error_truncation=float(a.get("error_truncation", 0.0)),
                            error_discretisation=float(a.get("error_discretisation", 0.0)))

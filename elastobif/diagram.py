@@ -8,7 +8,7 @@ from typing import Optional
 
 import numpy as np
 
-from .plate.model import PARAMS, Plate
+from .plate.model import Plate
 
 
 @dataclass
@@ -44,7 +44,7 @@ class Branch:
         Leading eigenvalues (largest real part first).
     S : ndarray, shape (N+1,)
     fixed : dict
-        All four parameters; the continued one holds the branch's first value.
+        All four parameters (of ``coords``); the continued one holds the branch's first value.
     kinds : list of str
         Per point: ``""``, ``"BP"``, ``"LP"`` or ``"AT"``.
     """
@@ -64,6 +64,10 @@ class Branch:
     kinds: list = field(default_factory=list)
     end_reason: str = ""
     parent: str = ""
+    #: parameter coordinates of ``fixed`` and ``param``: "plate" or "thickness"
+    coords: str = "plate"
+    #: a name shared by the branches of one trace in a scene (for styling)
+    group: str = ""
     #: largest estimate over the branch of the far-end truncation error
     #: (``|Phi(L)|**3 / 6`` for the Airy tail condition, ``|Phi(L)|`` for Dirichlet)
     error_truncation: float = 0.0
@@ -96,7 +100,7 @@ class Branch:
         """The :class:`Plate` of point ``i``."""
         q = dict(self.fixed)
         q[self.param] = self.values[i]
-        return Plate(**q)
+        return Plate.from_coords(q, self.coords)
 
 
 @dataclass

@@ -16,7 +16,7 @@ from .core.continuation import ContPoint, ContinuationOptions, Continuation
 from .core.newton import newton
 from .core.switching import branch_starts
 from .diagram import Branch, Diagram, SpecialPoint, StartPoint
-from .plate.model import PARAMS, Plate, c_coefficient, c_range, choose_resolution, check_params
+from .plate.model import ALL_PARAMS, COORDS, Plate, c_coefficient, c_range, choose_resolution, coords_of, to_plate
 from .plate.problem import discretisation
 
 log = logging.getLogger(__name__)
@@ -96,8 +96,10 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     -------
     Diagram
     """
-    if param not in PARAMS:
-        raise ValueError(f"param must be one of {', '.join(PARAMS)}, got {param!r}")
+    if param not in ALL_PARAMS:
+        raise ValueError(f"param must be one of {', '.join(ALL_PARAMS)}, got {param!r}")
+    coords = coords_of(param)
+    names = COORDS[coords]
     if isinstance(start, StartPoint):
         plate, x_start = start.plate, start
     elif isinstance(start, Plate):
@@ -108,10 +110,8 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     v0 = getattr(plate, param)
     if stop == v0:
         raise ValueError(f"stop ({stop!r}) equals the start value of {param}")
-    q = plate.as_dict()
-    q[param] = stop
     try:
-        check_params(q)
+        plate.with_param(param, stop)
     except ValueError as exc:
         raise ValueError(f"stop={stop!r} is outside the range of {param}: {exc}") from None
     at = tuple(_real("at", v) for v in at)
@@ -136,11 +136,11 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
             N_auto, L_auto = max(N_auto, x_start.N), max(L_auto, x_start.L)
         N = N if N is not None else N_auto
         L = L if L is not None else L_auto
-    disc = discretisation(basis, int(N), float(L), far, tol)
+    disc = discretisation(basis, int(N), float(L), far, tol, coords)
     log.info("trace %s from %g to %g: basis %s, N = %d, L = %g", param, v0, stop, basis, disc.N, disc.L)
 
-    k = PARAMS.index(param)
-    pvec = np.array([getattr(plate, name) for name in PARAMS])
+    k = names.index(param)
+    pvec = np.array([getattr(plate, name) for name in names])
     cont = Continuation(disc.system, pvec, k, opts)
     cont.disc = disc
     cont.refine = not user_resolution
@@ -165,8 +165,8 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
 
     def new_branch(parent, cn, lam0):
         d = cn.disc
-        b = Branch(param=param, basis=basis, N=d.N, L=d.L, tol=tol, fixed=plate.as_dict(),
-                   S=d.basis.S.copy(), parent=parent)
+        b = Branch(param=param, basis=basis, N=d.N, L=d.L, tol=tol, fixed=plate.coords(coords),
+                   S=d.basis.S.copy(), parent=parent, coords=coords)
         b.fixed[param] = lam0
         diag.branches.append(b)
         diag_disc.append(d)
@@ -212,7 +212,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
             if not result.end_reason.startswith("resolution") or refinements >= 8:
                 break
             refinements += 1
-            nxt = _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, result.end_reason)
+            nxt = _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, result.end_reason, coords)
             if nxt is None:
                 b.end_reason += " (N would exceed 400)"
                 break
@@ -270,7 +270,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     return diag
 
 
-def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why):
+def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why, coords="plate"):
     """A finer discretisation for the end of a branch, and the branch's points solved on it.
 
     Each point is solved again on its own Keller hyperplane (its tangent through
@@ -281,10 +281,10 @@ def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why):
     from .diagram import StartPoint
     last = points[-1]
     d = cn.disc
-    p = cn._params(last.lam)
+    _, S0, th, dth = to_plate(cn._params(last.lam), coords)
     ph = float(last.y[0])
     ahead = math.copysign(min(abs(ph) + 0.15, opts.phi0_max + 0.03), ph if ph != 0 else 1.0)
-    cs = [c_coefficient(p[1], p[2], p[3], v) for v in (0.0, ph, ahead)]
+    cs = [c_coefficient(S0, th, dth, v) for v in (0.0, ph, ahead)]
     N_new, L_new = choose_resolution(min(cs), max(cs), tol, basis)
     if "N too small" in why:
         N_new = max(N_new, int(math.ceil(d.N * 1.5 / 2) * 2))
@@ -292,15 +292,13 @@ def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why):
     L_new = max(L_new, d.L)
     if N_new > 400:
         return None
-    disc = discretisation(basis, N_new, L_new, far, tol)
+    disc = discretisation(basis, N_new, L_new, far, tol, coords)
     log.info("re-discretising at %s = %.6g: N %d -> %d, L %g -> %g", param, last.lam, d.N, disc.N, d.L, disc.L)
     cn2 = Continuation(disc.system, cn.p, cn.k, cn.opts)
     cn2.disc, cn2.refine = disc, cn.refine
     moved = []
     for pt in points:
-        q = plate.as_dict()
-        q[param] = pt.lam
-        pl = Plate(**q)
+        pl = plate.with_param(param, pt.lam)
         x = _transfer(StartPoint(pl, pt.y[:-1], basis, d.N, d.L), disc)
         tx = _transfer(StartPoint(pl, pt.t[:-1], basis, d.N, d.L), disc)
         y = np.append(x, pt.lam)

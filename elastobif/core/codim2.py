@@ -44,12 +44,15 @@ def trivial_branch_point_system(x, p, r, x_star, k1, weights, v0, name="bp2"):
         State ``(v, lam1)``; no monitored component.
     """
     n = x.numel()
-    v = ca.SX.sym("v", n)
-    lam1 = ca.SX.sym("lam1")
+    sym = ca.MX if isinstance(x, ca.MX) else ca.SX
+    v = sym.sym("v", n)
+    lam1 = sym.sym("lam1")
     J = ca.jacobian(r, x)
     p_used = ca.vertcat(*[lam1 if i == k1 else p[i] for i in range(p.numel())])
     J = ca.substitute(J, ca.vertcat(x, p), ca.vertcat(ca.DM(x_star), p_used))
     ell = ca.DM(np.asarray(weights) * np.asarray(v0))
+    if sym is ca.MX:
+        ell = ca.MX(ell)
     g = ca.vertcat(ca.mtimes(J, v), ca.dot(ell, v) - 1.0)
     z = ca.vertcat(v, lam1)
     compiled = CompiledBVP(z, p, g, name=name)

@@ -21,6 +21,26 @@ from scipy import special
 
 PARAMS = ("T0", "S0", "theta_e", "dtheta")
 
+#: Two coordinate systems for the parameters. ``"plate"``: the dimensionless
+#: numbers themselves. ``"thickness"``: the experimental ones of MODEL.md, the
+#: thickness ``H/Hc`` and ``r = l_EG/l_gamma``, with
+#: ``T0 = (H/Hc)**(-7/3)`` and ``S0 = (H/Hc)**(-5/3) r**(1/7)``.
+COORDS = {"plate": PARAMS, "thickness": ("H_over_Hc", "r", "theta_e", "dtheta")}
+ALL_PARAMS = PARAMS + ("H_over_Hc", "r")
+
+
+def coords_of(param):
+    """The coordinate system in which ``param`` is a coordinate."""
+    return "thickness" if param in ("H_over_Hc", "r") else "plate"
+
+
+def to_plate(p, coords, lib=np):
+    """``(T0, S0, theta_e, dtheta)`` from a parameter vector in ``coords``."""
+    if coords == "plate":
+        return p[0], p[1], p[2], p[3]
+    x, r = p[0], p[1]
+    return x ** (-7.0 / 3.0), x ** (-5.0 / 3.0) * r ** (1.0 / 7.0), p[2], p[3]
+
 #: smallest ``L + c`` at which the asymptotic series of Ai'/Ai is trusted for
 #: the far-end condition (relative error of q below 1e-9 there, and it
 #: multiplies the tiny Phi(L)).
@@ -81,6 +101,39 @@ class Plate:
 
     def as_dict(self):
         return asdict(self)
+
+    @property
+    def H_over_Hc(self):
+        """Thickness in units of ``Hc``: ``T0**(-3/7)`` (needs ``T0 > 0``)."""
+        if self.T0 <= 0:
+            raise ValueError("H/Hc is defined for T0 > 0 only")
+        return self.T0 ** (-3.0 / 7.0)
+
+    @property
+    def r(self):
+        """``l_EG / l_gamma = S0**7 / T0**5`` (needs ``T0 > 0``)."""
+        if self.T0 <= 0:
+            raise ValueError("r is defined for T0 > 0 only")
+        return self.S0**7 / self.T0**5
+
+    def coords(self, coords):
+        """The parameter vector (a dict) in ``coords``."""
+        return {name: getattr(self, name) for name in COORDS[coords]}
+
+    def with_param(self, name, value):
+        """A copy with one parameter (in either coordinate system) set."""
+        if coords_of(name) == "plate":
+            return replace(self, **{name: value})
+        q = self.coords("thickness")
+        q[name] = value
+        return Plate.from_ratio(q["H_over_Hc"], q["r"], self.theta_e, self.dtheta)
+
+    @classmethod
+    def from_coords(cls, values, coords):
+        """The plate from a dict of parameters in ``coords``."""
+        if coords == "plate":
+            return cls(**{k: values[k] for k in PARAMS})
+        return cls.from_ratio(values["H_over_Hc"], values["r"], values["theta_e"], values["dtheta"])
 
 
 def check_params(p):
@@ -163,16 +216,25 @@ def c_coefficient(S0, theta_e, dtheta, phi0, lib=np):
     return S0 * (lib.cos(theta_e - dtheta / 2) + lib.cos(theta_e + dtheta / 2)) / lib.cos(phi0)
 
 
-def plate_residual(basis, far="robin"):
+#: above this degree the graph is built from MX (matrix) nodes: an SX graph
+#: expands the dense ``D2 @ phi`` into N**2 scalar nodes and its Jacobian takes
+#: seconds to build at N = 100 and minutes at N = 200, while MX keeps the
+#: product as one node (build in 0.1 s). Below it SX evaluates faster.
+SX_MAX_N = 64
+
+
+def plate_residual(basis, far="robin", coords="plate"):
     """CasADi residual of the plate BVP on ``basis``.
 
     Returns ``(x, p, r)``: state symbols (shape (N+1,)), parameter symbols
-    ``(T0, S0, theta_e, dtheta)`` and the residual expression (shape (N+1,)).
+    (the four of ``COORDS[coords]``) and the residual expression (shape (N+1,)).
+    SX symbols up to ``N = SX_MAX_N``, MX above.
     """
     N = basis.N
-    x = ca.SX.sym("phi", N + 1)
-    p = ca.SX.sym("p", 4)
-    T0, S0, th, dth = p[0], p[1], p[2], p[3]
+    sym = ca.SX if N <= SX_MAX_N else ca.MX
+    x = sym.sym("phi", N + 1)
+    p = sym.sym("p", 4)
+    T0, S0, th, dth = to_plate(p, coords, lib=ca)
     thL, thR = th - dth / 2, th + dth / 2
     phi0 = x[0]
     c = c_coefficient(S0, th, dth, phi0, lib=ca)
@@ -196,9 +258,8 @@ def c_range(plate, param, lo, hi, phi0=0.0):
     vals = np.linspace(lo, hi, 41)
     cs = []
     for v in vals:
-        q = plate.as_dict()
-        q[param] = v
-        cs.append(c_coefficient(q["S0"], q["theta_e"], q["dtheta"], phi0))
+        q = plate.with_param(param, v)
+        cs.append(c_coefficient(q.S0, q.theta_e, q.dtheta, phi0))
     return min(cs), max(cs)
 
 

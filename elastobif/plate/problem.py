@@ -9,7 +9,7 @@ import numpy as np
 
 from ..core.basis import Basis
 from ..core.bvp import BVPSystem, CompiledBVP
-from .model import PARAMS, X_TAIL_MIN, c_coefficient, plate_residual
+from .model import COORDS, X_TAIL_MIN, c_coefficient, plate_residual, to_plate
 
 
 def _domain(x):
@@ -18,7 +18,7 @@ def _domain(x):
     return None
 
 
-def _resolved(basis, tol):
+def _resolved(basis, tol, coords):
     """Accept a solution only while the tail condition and the polynomial resolve it.
 
     * ``L + c >= X_TAIL_MIN``: the Airy series of the far-end condition is valid;
@@ -28,7 +28,8 @@ def _resolved(basis, tol):
     cut = tol ** (1.0 / 3.0)
 
     def resolved(x, p):
-        c = c_coefficient(p[1], p[2], p[3], x[0])
+        _, S0, th, dth = to_plate(p, coords)
+        c = c_coefficient(S0, th, dth, x[0])
         if basis.L + c < X_TAIL_MIN:
             return f"L + c = {basis.L + c:.3g} < {X_TAIL_MIN:g} (domain too short for c = {c:.4g})"
         if abs(x[-1]) > cut:
@@ -43,14 +44,15 @@ def _resolved(basis, tol):
 class PlateDiscretisation:
     """The plate on ``basis`` with ``N`` and ``L``: nodes, compiled residual, BVP system."""
 
-    def __init__(self, basis, N, L, far="robin", tol=1e-10):
+    def __init__(self, basis, N, L, far="robin", tol=1e-10, coords="plate"):
         self.basis = Basis(basis, N, L)
-        x, p, r = plate_residual(self.basis, far)
+        x, p, r = plate_residual(self.basis, far, coords)
+        self.coords = coords
         self.compiled = CompiledBVP(x, p, r, name=f"plate_{basis}_{N}")
         mass = np.ones(N + 1)
         mass[[0, N]] = 0.0
-        self.system = BVPSystem(self.compiled, self.basis.w, mass, PARAMS, check=_domain, monitor=0,
-                                resolved=_resolved(self.basis, tol))
+        self.system = BVPSystem(self.compiled, self.basis.w, mass, COORDS[coords], check=_domain, monitor=0,
+                                resolved=_resolved(self.basis, tol, coords))
         self.far = far
 
     @property
@@ -63,6 +65,6 @@ class PlateDiscretisation:
 
 
 @lru_cache(maxsize=32)
-def discretisation(basis, N, L, far="robin", tol=1e-10):
+def discretisation(basis, N, L, far="robin", tol=1e-10, coords="plate"):
     """Cached :class:`PlateDiscretisation` (the CasADi graph is built once per key)."""
-    return PlateDiscretisation(basis, int(N), float(L), far, tol)
+    return PlateDiscretisation(basis, int(N), float(L), far, tol, coords)
