@@ -15,6 +15,9 @@ Layout (schema 1)::
         n_unstable         (n,)        eigenvalues with positive real part (-1: not computed)
         eigenvalues        (n, k)      leading eigenvalues, complex
         kinds              (n,)        "", "BP", "LP" or "AT"
+    /curves/<NNN>/         onset curves: attrs param, along, kind ("numeric" or "exact"), label,
+                                  basis, N, L, tol, coords, end_reason, fixed_<name>;
+                                  values (n,), along_values (n,), modes (n, N+1) (numeric), S
     /special/              kind, branch, index, value, phi0, label: one row per special point
 
 Writing is atomic: a file is written beside the target and renamed over it, so
@@ -73,6 +76,20 @@ def _write(diag, f):
         for key, arr in b.freeze().items():
             h.create_dataset(key, data=arr)
         h.create_dataset("kinds", data=np.array(b.kinds, dtype="S2"))
+    c = f.create_group("curves")
+    for j, cv in enumerate(diag.curves):
+        h = c.create_group(f"{j:03d}")
+        for key in ("param", "along", "basis", "end_reason", "coords", "kind", "label"):
+            h.attrs[key] = getattr(cv, key)
+        h.attrs["N"], h.attrs["L"], h.attrs["tol"] = cv.N, cv.L, cv.tol
+        for key, val in cv.fixed.items():
+            h.attrs["fixed_" + key] = val
+        h.create_dataset("S", data=np.asarray(cv.S, dtype=float))
+        h.create_dataset("values", data=np.asarray(cv.values, dtype=float))
+        h.create_dataset("along_values", data=np.asarray(cv.along_values, dtype=float))
+        n = len(cv.values)
+        h.create_dataset("modes", data=np.asarray(cv.modes, dtype=float).reshape(n, -1) if n and len(cv.modes)
+                         else np.zeros((0, 0)))
     s = f.create_group("special")
     sp = diag.special
     s.create_dataset("kind", data=np.array([p.kind for p in sp], dtype="S2"))
@@ -184,6 +201,20 @@ def load(path):
                 if not (len(b.values) == len(b.phi0) == len(b.profiles) == len(b.n_unstable) == len(b.kinds)):
                     raise ArchiveError(f"{path!r}: branch {name} has datasets of different lengths")
                 diag.branches.append(b)
+            if "curves" in f:
+                from .onset import OnsetCurve
+                for name in sorted(f["curves"]):
+                    h = f["curves"][name]
+                    a = h.attrs
+                    cv = OnsetCurve(param=_s(a["param"]), along=_s(a["along"]), basis=_s(a["basis"]),
+                                    N=int(a["N"]), L=float(a["L"]), tol=float(a["tol"]),
+                                    fixed={k[6:]: float(a[k]) for k in a if k.startswith("fixed_")},
+                                    S=h["S"][()], end_reason=_s(a["end_reason"]), coords=_s(a["coords"]),
+                                    kind=_s(a["kind"]), label=_s(a["label"]))
+                    cv.values = list(h["values"][()])
+                    cv.along_values = list(h["along_values"][()])
+                    cv.modes = list(h["modes"][()])
+                    diag.curves.append(cv)
             s = f["special"]
             cols = [s[k][()] for k in ("kind", "branch", "index", "value", "phi0", "label")]
             for kind, br, idx, val, ph, lab in zip(*cols):

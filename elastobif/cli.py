@@ -1,4 +1,4 @@
-"""Command line: ``elastobif trace | info | plot``.
+"""Command line: ``elastobif trace | info | plot | scene | units``.
 
 Each subcommand turns its flags into one library call. Errors in the input are
 one line on stderr and exit code 2; only this module prints.
@@ -95,6 +95,17 @@ def build_parser():
     g = sub.add_parser("plot", help="draw Phi(0) against the parameter")
     g.add_argument("file")
     g.add_argument("-o", "--output", required=True)
+
+    s = sub.add_parser("scene", help="compute a scene file (branches/NAME.toml) into NAME.h5 and NAME.png")
+    s.add_argument("files", nargs="+")
+    s.add_argument("--quiet", action="store_true")
+
+    u = sub.add_parser("units", help="dimensionless numbers and lengths of a physical plate")
+    u.add_argument("--H", required=True, help="thickness, e.g. 0.8mm")
+    u.add_argument("--E", required=True, help="Young's modulus, e.g. 66kPa")
+    u.add_argument("--rho", required=True, help="density, e.g. 1020 (kg/m3)")
+    u.add_argument("--gamma", required=True, help="surface tension, e.g. 0.05 (N/m)")
+    u.add_argument("--g", default="9.81", help="gravity (default 9.81 m/s2)")
     return p
 
 
@@ -203,6 +214,33 @@ def cmd_plot(a):
     return 0
 
 
+def cmd_scene(a):
+    from .scenes import run_scene
+    for path in a.files:
+        t0 = time.perf_counter()
+        diag = run_scene(path)
+        if not a.quiet:
+            n = sum(len(b) for b in diag.branches)
+            print(f"{path}: {len(diag.branches)} branches, {n} points, {len(diag.curves)} curves, "
+                  f"{len(diag.special)} special points in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def cmd_units(a):
+    from .plate.units import lengths, quantity
+    ls = lengths(quantity(a.H), quantity(a.E), quantity(a.rho), quantity(a.gamma), quantity(a.g))
+    print(f"T0      = {ls.T0:.6g}")
+    print(f"S0      = {ls.S0:.6g}")
+    print(f"l_chi   = {ls.l_chi * 1e3:.6g} mm")
+    print(f"l_EC    = {ls.l_EC * 1e3:.6g} mm")
+    print(f"l_gamma = {ls.l_gamma * 1e3:.6g} mm")
+    print(f"l_EG    = {ls.l_EG:.6g} m")
+    print(f"Hc      = {ls.Hc * 1e3:.6g} mm")
+    print(f"r       = {ls.r:.6g}")
+    print(f"H/Hc    = {quantity(a.H) / ls.Hc:.6g}")
+    return 0
+
+
 def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
     logging.basicConfig(level=logging.WARNING, format="elastobif: %(message)s")
@@ -220,6 +258,12 @@ def main(argv=None):
             return cmd_trace(a, argv)
         if a.command == "info":
             return cmd_info(a)
+        if a.command == "scene":
+            if a.quiet:
+                logging.getLogger().setLevel(logging.ERROR)
+            return cmd_scene(a)
+        if a.command == "units":
+            return cmd_units(a)
         return cmd_plot(a)
     except UsageError as exc:
         print(f"elastobif: error: {exc}", file=sys.stderr)

@@ -123,6 +123,22 @@ class Diagram:
     special: list = field(default_factory=list)
     meta: dict = field(default_factory=dict)
     complete: bool = True
+    #: onset curves (elastobif.onset.OnsetCurve), numeric and exact
+    curves: list = field(default_factory=list)
+
+    def extend(self, other, group=""):
+        """Append ``other``'s branches, special points and curves (a scene's traces
+        in one archive). Labels of ``other`` get the prefix ``group + "/"``."""
+        offset = len(self.branches)
+        for b in other.branches:
+            b.group = group
+            if b.parent and group:
+                b.parent = f"{group}/{b.parent}"
+            self.branches.append(b)
+        for s in other.special:
+            label = f"{group}/{s.label}" if group else s.label
+            self.special.append(SpecialPoint(s.kind, s.branch + offset, s.index, s.value, s.phi0, label))
+        self.curves.extend(other.curves)
 
     def save(self, path):
         from .archive import save

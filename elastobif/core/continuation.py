@@ -152,6 +152,10 @@ class Continuation:
         #: end a branch that its discretisation no longer resolves (so that the
         #: caller can refine); when False, only warn once
         self.refine = True
+        #: range of the monitored component (default ``+-phi0_max``) and the
+        #: end reason when a branch reaches its edge
+        self.monitor_bounds = None
+        self.monitor_reason = "phi0_max"
 
     # -- small linear-algebra helpers ------------------------------------
     def dot(self, a, b):
@@ -355,12 +359,13 @@ class Continuation:
                 e = np.zeros(self.n + 1)
                 e[-1] = 1.0
                 landing.append((frac, e, edge, "stop" if edge == stop else "window"))
-            if mon is not None and abs(b.y[mon]) > o.phi0_max and abs(a.y[mon]) <= o.phi0_max:
-                target = math.copysign(o.phi0_max, b.y[mon])
+            m_lo, m_hi = self.monitor_bounds if self.monitor_bounds is not None else (-o.phi0_max, o.phi0_max)
+            if mon is not None and not (m_lo <= b.y[mon] <= m_hi) and m_lo <= a.y[mon] <= m_hi:
+                target = m_hi if b.y[mon] > m_hi else m_lo
                 frac = (target - a.y[mon]) / (b.y[mon] - a.y[mon])
                 e = np.zeros(self.n + 1)
                 e[mon] = 1.0
-                landing.append((frac, e, target, "phi0_max"))
+                landing.append((frac, e, target, self.monitor_reason))
             if landing:
                 frac, e, target, why = min(landing, key=lambda q: q[0])
                 guess = a.y + frac * (b.y - a.y)
