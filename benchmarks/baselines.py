@@ -17,9 +17,12 @@ Two methods, each used for the three pieces of work of work_precision.py:
    continuation step starts from the previous solution (mesh, profile, p).
 2. Shooting: ``solve_ivp`` (DOP853, ``rtol = atol``) from ``S = 0`` with
    ``Phi(0) = p, Phi'(0) = T0 G(p)`` to ``S = L``; ``brentq`` on ``p`` for the
-   far-end residual ``Phi'(L) - q(L + c) Phi(L)``. The residual is divided by
-   ``sqrt(Phi(L)**2 + Phi'(L)**2)`` (same sign, same roots, O(1) size): the growing
-   mode ``Bi`` makes the raw residual span many decades.
+   far-end residual ``Phi'(L) - q(L + c) Phi(L)``. That residual measures the growing
+   mode ``Bi`` at ``L``; off the root the growing mode saturates (``|Phi(L)| = O(1)``,
+   the nonlinearity caps it), so the residual is a smoothed step in ``p`` whose linear
+   part is only ~``exp(-(4/3)((L+c)**1.5 - c**1.5))`` wide: brentq essentially
+   bisects (~25 IVP solves per point). This is the ill-conditioning of shooting
+   on the Airy problem; the root itself is still found to ~rtol.
 
 Branch points (works b and c) are located by both baselines in the same way:
 on the straight plate ``Phi = 0`` the linearised problem is
@@ -33,13 +36,14 @@ difference would be off by ``O(h)`` because of that ``p|p|`` term). A branch
 point is a parameter value where this has a nontrivial solution:
 
 * solve_bvp, work (b): an eigenvalue BVP with ``T0`` the unknown parameter,
-  normalisation ``v(0) = 1``. Work (c): for each ``S0`` the BVP ``v(L) = 1,
-  v'(L) = q`` (the decaying solution), and the pole-free onset function
-  ``f(S0) = (v'(0) - T0 G'(0) v(0)) / |(v(0), v'(0))|``, scanned on a grid
-  (continuation: previous solution as the guess) and polished with brentq,
-  every evaluation one solve_bvp call.
+  normalisation ``v(0) = 1``. Work (c): for each ``S0`` the BVP ``v(0) = 1``,
+  Airy tail at ``L``, and the onset function ``f(S0) = v'(0) - T0 G'(0)``,
+  scanned on a grid (continuation: previous solution as the guess) and polished
+  with brentq, every evaluation one solve_bvp call. (Normalising at the far end
+  instead, ``v(L) = 1``, avoids the poles of ``f`` but asks solve_bvp for
+  relative accuracy over 15 decades of ``v``: it then stalls at tol = 1e-8.)
 * shooting: integrate ``v(0) = 1, v'(0) = T0 G'(0)`` to ``L`` and brentq on the
-  normalised far-end residual, in ``T0`` (b) or in ``S0`` after a grid scan (c).
+  far-end residual, in ``T0`` (b) or in ``S0`` after a grid scan (c).
 
 Note that with the exact ``Ai'/Ai`` in the far-end condition the linear problem
 is exact at any ``L``: the accuracy of (b) and (c) measures the ODE/BVP solver.
@@ -160,25 +164,40 @@ class PlateBVP:
         return dya, dyb, dp
 
 
-def bvp_trace(T0s, tol, phi0_guess=0.05, L=L_SCENE, n_mesh=30, max_nodes=200000, **scene):
+def bvp_trace(T0s, tol, phi0_guess=0.05, L=L_SCENE, n_mesh=30, max_nodes=200000, mesh="fresh",
+              time_limit=None, **scene):
     """Natural-parameter continuation of the bent branch with solve_bvp over ``T0s`` (ascending).
 
     The first point starts from the straight plate's neutral mode ``phi0_guess Ai(S + c)/Ai(c)``
-    on ``n_mesh`` uniform nodes; every later one from the previous solution.
+    on ``n_mesh`` uniform nodes; every later one from the previous solution:
+
+    * ``mesh="fresh"``: the previous solution (its C1 interpolant ``sol.sol``) on the
+      ``n_mesh`` starting nodes, so that solve_bvp refines from a coarse mesh at every step;
+    * ``mesh="reuse"``: the previous solution on its own final mesh (``sol.x, sol.y``), the
+      first thing one writes. solve_bvp only ever inserts nodes, and the mesh balloons
+      (see work_precision.py's results).
+
     A point is a failure if solve_bvp reports failure or if it fell onto the straight plate.
-    The continuation goes on after a failure (from the last good solution).
+    The continuation goes on after a failure (from the last good solution). ``time_limit``
+    (s): the remaining points are marked failed ("time limit") once it is exceeded.
     """
     sc = dict(SCENE)
     sc.update(scene)
     prob = PlateBVP(sc["S0"], sc["theta_e"], sc["dtheta"], L)
-    x = np.linspace(0.0, L, n_mesh)
+    x0 = np.linspace(0.0, L, n_mesh)
     c = prob.c(phi0_guess)
-    phi = airy_mode(x, c, phi0_guess)
-    y = np.vstack((phi, np.gradient(phi, x)))
+    phi = airy_mode(x0, c, phi0_guess)
+    x, y = x0, np.vstack((phi, np.gradient(phi, x0)))
     pv = np.array([phi0_guess])
     out = {"phi0": [], "status": [], "nodes": [], "message": []}
     t = time.perf_counter()
     for T0 in T0s:
+        if time_limit is not None and time.perf_counter() - t > time_limit:
+            out["phi0"].append(float("nan"))
+            out["status"].append(-1)
+            out["nodes"].append(0)
+            out["message"].append("time limit")
+            continue
         prob.T0 = T0
         sol = solve_bvp(prob.fun, prob.bc, x, y, p=pv, fun_jac=prob.fun_jac, bc_jac=prob.bc_jac,
                         tol=tol, bc_tol=tol, max_nodes=max_nodes)
@@ -186,9 +205,13 @@ def bvp_trace(T0s, tol, phi0_guess=0.05, L=L_SCENE, n_mesh=30, max_nodes=200000,
         out["phi0"].append(float(sol.p[0]) if ok else float("nan"))
         out["status"].append(int(sol.status))
         out["nodes"].append(int(sol.x.size))
-        out["message"].append(sol.message if sol.status else ("straight plate" if not ok else ""))
+        out["message"].append(sol.message if sol.status else ("" if ok else "fell onto the straight plate"))
         if ok:
-            x, y, pv = sol.x, sol.y, sol.p
+            pv = sol.p
+            if mesh == "fresh":
+                x, y = x0, sol.sol(x0)
+            else:
+                x, y = sol.x, sol.y
     out["time"] = time.perf_counter() - t
     out["success"] = bool(np.all(np.isfinite(out["phi0"])))
     out["n"] = len(T0s)
@@ -209,42 +232,61 @@ def _shoot_residual(p, T0, S0, theta_e, dtheta, L, rtol, counter):
     if sol.status != 0:
         raise RuntimeError(sol.message)
     ph, dph = sol.y[0, -1], sol.y[1, -1]
-    return (dph - airy_q(L + c) * ph) / math.hypot(ph, dph)
+    return dph - airy_q(L + c) * ph
 
 
-def shoot_point(T0, guess, rtol, L=L_SCENE, **scene):
-    """Phi(0) of the bent solution at ``T0`` near ``guess > 0``: bracket, then brentq."""
+def shoot_point(T0, bracket, rtol, L=L_SCENE, **scene):
+    """Phi(0) of the bent solution at ``T0``: widen ``bracket`` (kept > 0) to a sign change, brentq.
+
+    brentq's ``xtol = rtol / 100``: the residual is noisy at the integrator's error level (the
+    adaptive step sequence changes with ``p``) and a tighter xtol only buys bisection steps on
+    that noise.
+    Returns ``(phi0, number of IVP solves)``.
+    """
     sc = dict(SCENE)
     sc.update(scene)
     counter = [0]
     f = lambda p: _shoot_residual(p, T0, sc["S0"], sc["theta_e"], sc["dtheta"], L, rtol, counter)
-    a, b = 0.8 * guess, 1.25 * guess + 0.01
+    a, b = bracket
     fa, fb = f(a), f(b)
     while fa * fb > 0:
+        w = b - a
         if b < 1.4:
-            b = min(1.4, b + 2 * (b - a))
+            b = min(1.4, b + w)
             fb = f(b)
-        else:
-            a *= 0.5
+        if fa * fb > 0 and a > 1e-3:
+            a = max(1e-3, a - w)
             fa = f(a)
-            if a < 1e-4:
-                raise RuntimeError("no bracket for the bent solution")
-    p = optimize.brentq(f, a, b, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
+        if fa * fb > 0 and a <= 1e-3 and b >= 1.4:
+            raise RuntimeError("no bracket for the bent solution")
+    p = optimize.brentq(f, a, b, xtol=max(1e-15, rtol / 100), rtol=4 * np.finfo(float).eps, maxiter=200)
     return p, counter[0]
 
 
-def shoot_trace(T0s, rtol, phi0_guess=0.05, L=L_SCENE, **scene):
-    """Bent branch by shooting over ``T0s``, the previous root as the next guess."""
+def shoot_trace(T0s, rtol, L=L_SCENE, **scene):
+    """Bent branch by shooting over ``T0s`` (ascending).
+
+    First point: brentq on ``[1e-3, 1.4]`` (``p = 0``, the straight plate, is the other root).
+    Later points: a bracket of half-width ``0.3 |dp| + 1e-4`` around the linear extrapolation
+    of the last two roots, widened until the residual changes sign.
+    """
     out = {"phi0": [], "ivp_calls": [], "message": []}
-    g = phi0_guess
+    prev = []
     t = time.perf_counter()
     for T0 in T0s:
+        if not prev:
+            br = (1e-3, 1.4)
+        else:
+            dp = prev[-1] - prev[-2] if len(prev) > 1 else 0.05
+            g = prev[-1] + dp
+            w = 0.3 * abs(dp) + 1e-4
+            br = (max(1e-3, g - w), min(1.4, g + w))
         try:
-            p, n = shoot_point(T0, g, rtol, L, **scene)
+            p, n = shoot_point(T0, br, rtol, L, **scene)
             out["phi0"].append(float(p))
             out["ivp_calls"].append(n)
             out["message"].append("")
-            g = p
+            prev.append(p)
         except (RuntimeError, ValueError) as exc:
             out["phi0"].append(float("nan"))
             out["ivp_calls"].append(0)
@@ -292,81 +334,84 @@ def bvp_bp_T0(tol, S0=10.0, theta_e=math.pi / 4, L=L_SCENE, n_mesh=30, T0_guess=
             "message": sol.message, "nodes": int(sol.x.size), "n": 1}
 
 
-class _DecayingMode:
-    """v'' = (S + c0) v on [0, L] with v(L) = 1, v'(L) = q(L + c0), by solve_bvp with warm starts."""
+def _bvp_linear(c0, L, x, y, tol, max_nodes):
+    """v'' = (S + c0) v on [0, L], v(0) = 1, v'(L) = q(L + c0) v(L), by solve_bvp."""
+    q = airy_q(L + c0)
+    fun = lambda x, y: np.vstack((y[1], (x + c0) * y[0]))
 
-    def __init__(self, L, tol, n_mesh=40, max_nodes=200000):
-        self.L, self.tol, self.max_nodes = L, tol, max_nodes
-        self.x = np.linspace(0.0, L, n_mesh)
-        self.y = None
-        self.calls = 0
-        self.fail = 0
+    def fun_jac(x, y):
+        dfdy = np.zeros((2, 2, x.size))
+        dfdy[0, 1] = 1.0
+        dfdy[1, 0] = x + c0
+        return dfdy
 
-    def solve(self, c0, guess=None):
-        q = airy_q(self.L + c0)
-        fun = lambda x, y: np.vstack((y[1], (x + c0) * y[0]))
-
-        def fun_jac(x, y):
-            dfdy = np.zeros((2, 2, x.size))
-            dfdy[0, 1] = 1.0
-            dfdy[1, 0] = x + c0
-            return dfdy
-
-        bc = lambda ya, yb: np.array([yb[0] - 1.0, yb[1] - q])
-        bc_jac = lambda ya, yb: (np.zeros((2, 2)), np.array([[1.0, 0.0], [0.0, 1.0]]))
-        x, y = guess if guess is not None else (self.x, self.y)
-        if y is None:
-            k = math.sqrt(max(self.L + c0, 1.0))
-            y = np.vstack((np.exp(k * (self.L - x)), -k * np.exp(k * (self.L - x))))
-        sol = solve_bvp(fun, bc, x, y, fun_jac=fun_jac, bc_jac=bc_jac, tol=self.tol, bc_tol=self.tol,
-                        max_nodes=self.max_nodes)
-        self.calls += 1
-        if sol.status != 0:
-            self.fail += 1
-        return sol
+    bc = lambda ya, yb: np.array([ya[0] - 1.0, yb[1] - q * yb[0]])
+    bc_jac = lambda ya, yb: (np.array([[1.0, 0.0], [0.0, 0.0]]), np.array([[0.0, 0.0], [-q, 1.0]]))
+    return solve_bvp(fun, bc, x, y, fun_jac=fun_jac, bc_jac=bc_jac, tol=tol, bc_tol=tol, max_nodes=max_nodes)
 
 
-def bvp_bp_S0(tol, T0=0.25, theta_e=2 * math.pi / 3, S0_max=8.0, n_scan=81, L=L_BUCKLING):
-    """Work (c) with solve_bvp: grid scan + brentq of the pole-free onset function in S0."""
+def bvp_bp_S0(tol, T0=0.25, theta_e=2 * math.pi / 3, S0_max=8.0, n_scan=81, L=L_BUCKLING, n_mesh=40,
+              max_nodes=200000, time_limit=None):
+    """Work (c) with solve_bvp: grid scan + brentq of the onset function in S0.
+
+    For each ``S0`` the linear BVP ``v(0) = 1``, Airy tail at ``L`` is solved (continuation
+    along the scan: previous solution and mesh as the guess; brentq evaluations start from
+    the solution at the left end of their bracket) and ``f(S0) = v'(0) - T0 G'(0)``.
+    ``f`` has poles where ``Ai(c0) = 0`` (no solution with ``v(0) = 1``): it increases between
+    them (``d(Ai'/Ai)/dc = c - q**2 < 0``, ``c0 = -S0``), so a sign change from + to - is a
+    pole and is skipped.
+    ``time_limit`` (s): give up (``success = False``, ``message = "time limit"``) once exceeded.
+    """
     g0 = dG0(theta_e)
-    mode = _DecayingMode(L, tol)
-    cache = {}
-
-    def f(S0, guess=None):
-        sol = mode.solve(2 * S0 * math.cos(theta_e), guess)
-        cache[S0] = (sol.x, sol.y)
-        v, dv = sol.y[0, 0], sol.y[1, 0]
-        return (dv - T0 * g0 * v) / math.hypot(v, dv), sol
-
+    calls, fails = [0], [0]
     t = time.perf_counter()
+
+    class TimeUp(Exception):
+        pass
+
+    def f(S0, x, y):
+        if time_limit is not None and time.perf_counter() - t > time_limit:
+            raise TimeUp
+        sol = _bvp_linear(2 * S0 * math.cos(theta_e), L, x, y, tol, max_nodes)
+        calls[0] += 1
+        fails[0] += sol.status != 0
+        return sol.y[1, 0] - T0 * g0, sol
+
     grid = np.linspace(0.0, S0_max, n_scan)
-    vals, sols = [], []
-    for s in grid:
-        fv, sol = f(s)
-        mode.x, mode.y = sol.x, sol.y        # continuation along the scan
-        vals.append(fv)
-        sols.append((sol.x, sol.y))
-    roots = []
-    for i in range(n_scan - 1):
-        if vals[i] * vals[i + 1] < 0:
-            guess = sols[i]
-            roots.append(optimize.brentq(lambda s: f(s, guess)[0], grid[i], grid[i + 1],
-                                         xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=100))
+    x = np.linspace(0.0, L, n_mesh)
+    y = np.vstack((np.exp(-x), -np.exp(-x)))
+    vals, sols, roots, msg = [], [], [], ""
+    try:
+        for s in grid:
+            fv, sol = f(s, x, y)
+            x, y = sol.x, sol.y
+            vals.append(fv)
+            sols.append((sol.x, sol.y))
+        for i in range(n_scan - 1):
+            if vals[i] < 0 < vals[i + 1]:
+                xg, yg = sols[i]
+                roots.append(optimize.brentq(lambda s: f(s, xg, yg)[0], grid[i], grid[i + 1],
+                                             xtol=1e-15, rtol=4 * np.finfo(float).eps,
+                                             maxiter=100))
+    except TimeUp:
+        msg = "time limit"
     dt = time.perf_counter() - t
-    return {"values": roots, "time": dt, "success": mode.fail == 0, "bvp_calls": mode.calls,
-            "bvp_failures": mode.fail, "n": len(roots)}
+    if fails[0]:
+        msg = (msg + "; " if msg else "") + f"{fails[0]} of {calls[0]} solve_bvp calls failed"
+    return {"values": roots, "time": dt, "success": fails[0] == 0 and not msg, "bvp_calls": calls[0],
+            "bvp_failures": fails[0], "n": len(roots), "message": msg}
 
 
 # ----------------------------------------------------------------------------- branch points: shooting
 
 def _shoot_linear(c0, a0, L, rtol):
-    """Normalised far-end residual of v(0) = 1, v'(0) = a0 on v'' = (S + c0) v."""
+    """Far-end residual of v(0) = 1, v'(0) = a0 on v'' = (S + c0) v (raw, see _shoot_residual)."""
     sol = solve_ivp(lambda s, y: (y[1], (s + c0) * y[0]), (0.0, L), (1.0, a0), method="DOP853",
                     rtol=rtol, atol=rtol)
     if sol.status != 0:
         raise RuntimeError(sol.message)
     v, dv = sol.y[0, -1], sol.y[1, -1]
-    return (dv - airy_q(L + c0) * v) / math.hypot(v, dv)
+    return dv - airy_q(L + c0) * v
 
 
 def shoot_bp_T0(rtol, S0=10.0, theta_e=math.pi / 4, L=L_SCENE, T0_bracket=(0.0, 20.0)):
@@ -381,7 +426,8 @@ def shoot_bp_T0(rtol, S0=10.0, theta_e=math.pi / 4, L=L_SCENE, T0_bracket=(0.0, 
 
     t = time.perf_counter()
     try:
-        r = optimize.brentq(f, *T0_bracket, xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=200)
+        r = optimize.brentq(f, *T0_bracket, xtol=max(1e-15, rtol / 100), rtol=4 * np.finfo(float).eps,
+                            maxiter=200)
         ok, msg = True, ""
     except (RuntimeError, ValueError) as exc:
         r, ok, msg = float("nan"), False, str(exc)
@@ -401,7 +447,8 @@ def shoot_bp_S0(rtol, T0=0.25, theta_e=2 * math.pi / 3, S0_max=8.0, n_scan=81, L
     t = time.perf_counter()
     grid = np.linspace(0.0, S0_max, n_scan)
     vals = [f(s) for s in grid]
-    roots = [optimize.brentq(f, grid[i], grid[i + 1], xtol=1e-15, rtol=4 * np.finfo(float).eps, maxiter=100)
+    roots = [optimize.brentq(f, grid[i], grid[i + 1], xtol=max(1e-15, rtol / 100), rtol=4 * np.finfo(float).eps,
+                             maxiter=100)
              for i in range(n_scan - 1) if vals[i] * vals[i + 1] < 0]
     return {"values": roots, "time": time.perf_counter() - t, "success": True, "ivp_calls": n[0],
             "n": len(roots)}

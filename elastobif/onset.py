@@ -75,8 +75,9 @@ def trace_onset(plate, param, along, stop, *, search_param=None, search_stop=Non
     search_param = search_param or param
     if param not in ALL_PARAMS or along not in ALL_PARAMS or param == along:
         raise ValueError(f"param and along must be two different names of {ALL_PARAMS}, got {param!r}, {along!r}")
-    coords = coords_of(param)
-    if coords_of(along) != coords or coords_of(search_param) != coords:
+    used = (param, along, search_param)
+    coords = "thickness" if any(coords_of(u) == "thickness" for u in used) else "plate"
+    if any(u not in COORDS[coords] for u in used):
         raise ValueError(f"{param}, {along} and {search_param} must be parameters of one coordinate system")
     if plate.dtheta != 0:
         raise ValueError("onset curves are branch points of the straight plate, which needs dtheta = 0")

@@ -231,7 +231,9 @@ def _shapes_axes(sc, diag):
     from .core.switching import null_vector
     from .plate.problem import discretisation
     plt = _pyplot()
-    bps = [s for s in diag.special if s.kind == "BP" and not diag.branches[s.branch].parent]
+    first = diag.branches[0].group if diag.branches else ""
+    bps = [s for s in diag.special if s.kind == "BP" and not diag.branches[s.branch].parent
+           and diag.branches[s.branch].group == first]
     fig, axes = plt.subplots(1, 2, figsize=(10, 4.4), dpi=120)
     amp = float(sc.plot.get("mode_amplitude", 0.4))
     ax = axes[0]
@@ -254,7 +256,11 @@ def _shapes_axes(sc, diag):
     ax.set_ylim(0, sc.plot.get("z_max", 10))
     ax.legend(fontsize=7)
     ax = axes[1]
-    picks = sc.plot.get("bent_points", [])
+    picks = sc.plot.get("bent_points", "auto")
+    if picks == "auto":
+        # the requested points on the bent branches, one side of each pitchfork
+        picks = [s.label for s in diag.special
+                 if s.kind == "AT" and diag.branches[s.branch].parent and s.phi0 > 0]
     for lab in picks:
         try:
             pt = diag.point(lab)

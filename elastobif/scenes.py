@@ -228,7 +228,7 @@ def _onset_scene(sc):
     return diag
 
 
-def threshold_roots(theta, r, x_lo=0.2, x_hi=4.0, n=4000):
+def threshold_roots(theta, r, x_lo=0.1, x_hi=4.0, n=4000):
     """Every root ``H/Hc`` in ``[x_lo, x_hi]`` of the onset equation at ``theta_e``, fixed ``r``."""
     from scipy import optimize
     from .plate.linear import onset_function
