@@ -156,8 +156,11 @@ def machine_info():
     try:
         commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
                                 text=True, timeout=10).stdout.strip() or None
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "elastobif"],
+                               cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.split("\n")
+        dirty = [line.strip() for line in dirty if line.strip()]
     except (OSError, subprocess.SubprocessError):
-        commit = None
+        commit, dirty = None, None
     return {
         "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
         "cpu_model": cpu,
@@ -171,6 +174,7 @@ def machine_info():
         "matplotlib": matplotlib.__version__,
         "elastobif": eb.__version__,
         "git_commit": commit,
+        "elastobif_files_modified_vs_commit": dirty,
         "loadavg_at_start": list(os.getloadavg()),
         "note": "timings are wall-clock on a shared machine: compare loadavg_at_start/at_end",
     }

@@ -278,12 +278,15 @@ def _shapes_axes(sc, diag):
     return fig, axes
 
 
-def scene_figure(sc, diag, path):
-    """Draw a scene's figure from its diagram to ``path``."""
+def scene_figure(sc, diag, path=None):
+    """Draw a scene's figure from its diagram to ``path``; without a path, return the figure."""
     plt = _pyplot()
     fig, _ = {"diagram": _diagram_panels, "onset": _onset_axes, "threshold": _threshold_axes,
               "shapes": _shapes_axes}[sc.kind](sc, diag)
     fig.suptitle(f"{sc.title}" + (f"  ({sc.figure})" if sc.figure else ""), fontsize=10)
     fig.tight_layout()
+    if path is None:
+        return fig
     fig.savefig(path)
     plt.close(fig)
+    return None

@@ -307,10 +307,11 @@ def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why, coords
         if not np.any(pt.y[:-1]):
             new = ContPoint(y, t, pt.det_sign, pt.logdet, pt.n_unstable, pt.eigs, pt.kind, 0)
         else:
-            new, res = cn2.solve_at(y, t, cn2.row(t), cn2.row(t) @ y)
+            # stability was decided on a mesh that resolved this point: keep it
+            new, res = cn2.solve_at(y, t, cn2.row(t), cn2.row(t) @ y, eigen=False)
             if new is None:
                 log.warning("point at %s = %.6g does not converge on the finer mesh: %s", param, pt.lam, res.message)
                 return None
-            new.kind = pt.kind
+            new.kind, new.n_unstable, new.eigs = pt.kind, pt.n_unstable, pt.eigs
         moved.append(new)
     return cn2, moved

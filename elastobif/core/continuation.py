@@ -61,6 +61,9 @@ class ContinuationOptions:
     angle_max : float
         Largest angle (radians) between successive tangents before a step is
         rejected and halved.
+    max_corrector : float
+        Largest distance from predictor to corrected point, relative to ``ds``,
+        before a step is rejected and halved (a guard against branch jumping).
     eigen : bool
         Compute the eigenvalues (stability) at every stored point.
     n_eigs : int
@@ -75,6 +78,7 @@ class ContinuationOptions:
     phi0_max: float = 1.5
     max_newton: int = 12
     angle_max: float = 0.3
+    max_corrector: float = 0.5
     eigen: bool = True
     n_eigs: int = 6
 
@@ -97,6 +101,7 @@ class ContinuationOptions:
         if not self.phi0_max < math.pi / 2:
             raise ValueError(f"phi0_max must be below pi/2, got {self.phi0_max!r}")
         pos("angle_max", self.angle_max)
+        pos("max_corrector", self.max_corrector)
         for name in ("max_steps", "max_newton", "n_eigs"):
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
@@ -156,6 +161,7 @@ class Continuation:
         #: end reason when a branch reaches its edge
         self.monitor_bounds = None
         self.monitor_reason = "phi0_max"
+        self._warned = False
 
     # -- small linear-algebra helpers ------------------------------------
     def dot(self, a, b):
@@ -243,6 +249,14 @@ class Continuation:
         def f(s):
             pt, res = self.keller(a, s, eigen=False)
             if pt is None:
+                # exactly at a branch point of a trivial branch the bordered
+                # matrix is singular: step off it by a hair (the test function
+                # is continuous, so Brent's bracket is unharmed)
+                for ds_ in (1e-9 * s_b, -1e-9 * s_b):
+                    pt, res = self.keller(a, s + ds_, eigen=False)
+                    if pt is not None:
+                        break
+            if pt is None:
                 raise _LocateError(res.message)
             cache[s] = pt
             return test(pt)
@@ -253,7 +267,7 @@ class Continuation:
             s_star = optimize.brentq(lambda s: f(s) if 0 < s < s_b else (fa if s <= 0 else fb),
                                      0.0, s_b, xtol=1e-14, rtol=4 * np.finfo(float).eps, maxiter=100)
         except (_LocateError, ValueError, RuntimeError) as exc:
-            log.warning("could not locate %s: %s", kind, exc)
+            log.info("could not locate %s: %s", kind, exc)
             return None
         pt, res = self.keller(a, s_star)
         if pt is None:
@@ -287,6 +301,10 @@ class Continuation:
             def det_test(p):
                 return p.det_sign * math.exp(min(p.logdet - ref, 700.0))
             pt = self._locate(a, b, det_test, "BP")
+            if pt is None and depth == 0:
+                # no continuous branch between a and b carries the sign change:
+                # the corrector most likely jumped to a neighbouring branch
+                raise _StepRejected("det Jx changes sign but no branch point lies between the points")
             if pt is not None:
                 out.append(pt)
         return out
@@ -321,7 +339,6 @@ class Continuation:
         pts = [first]
         special = [0] if first.kind else []
         cos_max = math.cos(o.angle_max)
-        warned = False
         end = None
         steps = 0
         while end is None:
@@ -333,7 +350,13 @@ class Continuation:
             b, res = self.keller(a, ds)
             # the first tangent from a branch point is a direction to leave by,
             # not the branch's tangent: no angle test on that step
-            turn_ok = (skip_first and len(pts) == 1) or (b is not None and self.dot(a.t, b.t) >= cos_max)
+            leaving = skip_first and len(pts) == 1
+            turn_ok = leaving or (b is not None and self.dot(a.t, b.t) >= cos_max)
+            # a corrector that lands far from its predictor may have jumped to
+            # another branch (near a sharp fold or an imperfect pitchfork)
+            if b is not None and turn_ok and not leaving:
+                d = b.y - (a.y + ds * a.t)
+                turn_ok = math.sqrt(self.dot(d, d)) <= o.max_corrector * ds
             if b is None or not turn_ok:
                 if ds <= o.ds_min:
                     why = res.message if b is None else "tangent turns too fast"
@@ -341,16 +364,6 @@ class Continuation:
                     break
                 ds = max(0.5 * ds, o.ds_min)
                 continue
-            if self.system.resolved is not None:
-                why = self.system.resolved(b.y[:-1], self._params(b.lam))
-                if why and not self.refine:
-                    if not warned:
-                        log.warning("%s at %s = %.6g (N, L fixed by the user: going on)",
-                                    why, self.system.param_names[self.k], b.lam)
-                        warned = True
-                elif why:
-                    end = f"resolution: {why}"
-                    break
             # where does the step leave the window or the monitor range?
             landing = []
             if b.lam > hi or b.lam < lo:
@@ -376,10 +389,32 @@ class Continuation:
                         end = f"{why}: landing failed ({res.message})"
                         break
                     continue
+                # the constraint is linear in one coordinate: Newton leaves it within
+                # rounding of the target; make it the target exactly
+                c.y[np.flatnonzero(e)[0]] = target
                 b = c
                 end = why
+            if self.system.resolved is not None:
+                why = self.system.resolved(b.y[:-1], self._params(b.lam))
+                if why and not self.refine:
+                    if not self._warned:
+                        log.warning("%s at %s = %.6g (N, L fixed by the user: going on)",
+                                    why, self.system.param_names[self.k], b.lam)
+                        self._warned = True
+                elif why:
+                    end = f"resolution: {why}"
+                    break
             # events and exact parameter values between a and b
-            inserted = [] if (skip_first and len(pts) == 1) else self.events_between(a, b)
+            try:
+                inserted = [] if (skip_first and len(pts) == 1) else self.events_between(a, b)
+            except _StepRejected as exc:
+                if ds > 64 * o.ds_min:
+                    log.debug("step rejected at %s = %.8g: %s", self.system.param_names[self.k], a.lam, exc)
+                    ds *= 0.5
+                    end = None
+                    continue
+                log.warning("%s near %s = %.8g", exc, self.system.param_names[self.k], a.lam)
+                inserted = []
             for v in at:
                 if (a.lam - v) * (b.lam - v) < 0 or (v == b.lam and end is not None):
                     if v == b.lam:
@@ -421,4 +456,8 @@ class Continuation:
 
 
 class _LocateError(Exception):
+    pass
+
+
+class _StepRejected(Exception):
     pass

@@ -27,7 +27,8 @@ class NewtonResult:
     Attributes
     ----------
     y : ndarray
-        Last iterate (the solution when ``success``).
+        Last iterate (the solution when ``success``: the iterate at which both
+        criteria held, plus its final Newton step).
     success : bool
     status : str
         ``"converged"``, ``"no convergence"``, ``"singular Jacobian"``,
@@ -37,7 +38,8 @@ class NewtonResult:
     residual : float
         Max norm of the residual at ``y``.
     lu : tuple or None
-        ``scipy.linalg.lu_factor`` of the Jacobian at ``y`` (when converged).
+        ``scipy.linalg.lu_factor`` of the Jacobian at the last iterate (when
+        converged), which is within ``tol`` of ``y``.
     """
 
     y: np.ndarray
@@ -94,7 +96,10 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False):
         dy = sla.lu_solve(lu, -F, check_finite=False)
         step_norm = float(np.max(np.abs(dy)))
         if res_ok and step_norm <= tol:
-            return NewtonResult(y, True, "converged", "converged", k, res, lu)
+            # take the last step too: it costs nothing and, Newton being
+            # quadratic, leaves an error of order step**2 instead of step. The
+            # LU stays that of the Jacobian at y, within tol of the returned point.
+            return NewtonResult(y + dy, True, "converged", "converged", k, res, lu)
         if k == max_iter:
             break
         if damped:

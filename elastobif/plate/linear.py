@@ -26,18 +26,26 @@ def bending_factor(theta_e):
 
 
 def airy_log_derivative(x):
-    """``Ai'(x) / Ai(x)``; infinite at the zeros of Ai."""
-    ai, aip, _, _ = special.airy(x)
-    return aip / ai
+    """``Ai'(x) / Ai(x)``; infinite at the zeros of Ai. Exponentially scaled
+    Airy functions for ``x > 0`` (the scale cancels), so large ``x`` does not underflow."""
+    x = np.asarray(x, dtype=float)
+    ai, aip, _, _ = special.airy(np.minimum(x, 0.0))
+    eai, eaip, _, _ = special.airye(np.maximum(x, 0.0))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(x > 0, eaip / eai, aip / ai)
 
 
 def onset_function(T0, S0, theta_e):
     """Left-hand side of the onset equation, written without the poles of Ai'/Ai.
 
-    Returns ``2 T0 sin cos(.) Ai(c) + Ai'(c)``: the same roots, smooth everywhere.
+    Returns ``2 T0 sin cos(.) Ai(c) + Ai'(c)`` (times ``exp(2/3 c**1.5)`` for
+    ``c > 0``): the same roots and signs, smooth everywhere.
     """
-    c = 2.0 * S0 * np.cos(theta_e)
-    ai, aip, _, _ = special.airy(c)
+    c = np.asarray(2.0 * S0 * np.cos(theta_e), dtype=float)
+    # exponentially scaled for c > 0: same sign, same roots, no underflow
+    ai, aip, _, _ = special.airy(np.minimum(c, 0.0))
+    eai, eaip, _, _ = special.airye(np.maximum(c, 0.0))
+    ai, aip = np.where(c > 0, eai, ai), np.where(c > 0, eaip, aip)
     return bending_factor(theta_e) * T0 * ai + aip
 
 

@@ -1,0 +1,70 @@
+"""Hysteresis (dtheta != 0): the pitchfork unfolds; folds are true folds; the
+branches tend to the dtheta = 0 ones as dtheta -> 0."""
+
+import math
+
+import numpy as np
+import pytest
+
+import elastobif as eb
+
+R, X = 250.0, 1.71   # fig:h4
+
+
+@pytest.fixture(scope="module")
+def bp_theta():
+    d = eb.trace(eb.Plate.from_ratio(X, R, 0.1), "theta_e", 3.0, switch=False, eigen=False, tol=1e-9)
+    (bp,) = [s for s in d.special if s.kind == "BP"]
+    return bp.value
+
+
+@pytest.fixture(scope="module")
+def smooth():
+    """The branch connected to the nearly straight plate, for three hystereses."""
+    return {dt: eb.trace(eb.Plate.from_ratio(X, R, 0.1, dt), "theta_e", 3.0, tol=1e-9, phi0_max=1.2)
+            for dt in (0.1, 0.01, 0.001)}
+
+
+def test_no_straight_solution_with_hysteresis(smooth):
+    b = smooth[0.1].branches[0]
+    assert np.all(np.asarray(b.phi0) > 0)
+
+
+@pytest.mark.parametrize("dt", [0.1, 0.01, 0.001])
+def test_folds_are_true_folds(smooth, dt):
+    d = smooth[dt]
+    folds = [s for s in d.special if s.kind == "LP"]
+    assert folds, "the unfolded pitchfork turns at a fold"
+    for s in folds:
+        b = d.branches[s.branch]
+        v, nu, i = np.asarray(b.values), np.asarray(b.n_unstable), s.index
+        assert 0 < i < len(v) - 1
+        # d(param)/ds changes sign: the fold value is a local extremum of the branch
+        assert (v[i - 1] - v[i]) * (v[i + 1] - v[i]) > 0
+        # and one eigenvalue crosses zero there
+        assert abs(int(nu[i + 1]) - int(nu[i - 1])) == 1
+
+
+def test_branches_tend_to_symmetric_ones(smooth, bp_theta):
+    """As dtheta -> 0 the fold tends to the branch point and Phi(0) below it to 0."""
+    fold_gap, phi_at_1 = [], []
+    for dt in (0.1, 0.01, 0.001):
+        d = smooth[dt]
+        (lp,) = [s for s in d.special if s.kind == "LP"][:1]
+        fold_gap.append(abs(lp.value - bp_theta))
+        b = d.branches[0]
+        v, ph = np.asarray(b.values), np.asarray(b.phi0)
+        k = int(np.argmin(np.abs(v - 1.0)))
+        phi_at_1.append(abs(ph[k]))
+    assert np.all(np.diff(fold_gap) < 0), fold_gap
+    assert np.all(np.diff(phi_at_1) < 0), phi_at_1
+    assert fold_gap[-1] < 0.05 and phi_at_1[-1] < 1e-3
+
+
+def test_mirror_symmetry_with_hysteresis():
+    """(Phi, dtheta) -> (-Phi, -dtheta) maps solutions to solutions."""
+    a = eb.trace(eb.Plate.from_ratio(X, R, 0.1, 0.1), "theta_e", 1.5, tol=1e-10, switch=False)
+    b = eb.trace(eb.Plate.from_ratio(X, R, 0.1, -0.1), "theta_e", 1.5, tol=1e-10, switch=False)
+    ba, bb = a.branches[0], b.branches[0]
+    np.testing.assert_allclose(bb.values, ba.values, rtol=0, atol=1e-10)
+    np.testing.assert_allclose(np.asarray(bb.profiles), -np.asarray(ba.profiles), rtol=0, atol=1e-10)
