@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench setup clean
+.PHONY: demo test bench figures setup clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -22,8 +22,18 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+SCENES := bendingonset bifurcationbending bucklingonset bifurcationbuckling shapes h h3 h4
+
+figures: $(STAMP)
+	@mkdir -p docs
+	@for s in $(SCENES); do \
+		$(BIN)/elastobif scene branches/$$s.toml || exit 1; \
+		cp branches/$$s.png docs/$$s.png; \
+	done
+
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_core.py
+	$(BIN)/python benchmarks/work_precision.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info
