@@ -228,17 +228,23 @@ def _onset_scene(sc):
     return diag
 
 
-def threshold_roots(theta, r, x_lo=0.1, x_hi=4.0, n=4000):
-    """Every root ``H/Hc`` in ``[x_lo, x_hi]`` of the onset equation at ``theta_e``, fixed ``r``."""
+def threshold_roots(theta, r, x_lo=0.1, x_hi=4.0, n=4000, n_max=None):
+    """Roots ``H/Hc`` in ``[x_lo, x_hi]`` of the onset equation at ``theta_e``, fixed ``r``:
+    all of them, or the ``n_max`` largest (the threshold and the next modes)."""
     from scipy import optimize
     from .plate.linear import onset_function
 
     def f(x):
         return onset_function(x ** (-7 / 3), x ** (-5 / 3) * r ** (1 / 7), theta)
-    xs = np.geomspace(x_lo, x_hi, n)
+    xs = np.geomspace(x_lo, x_hi, n)[::-1]
     fx = f(xs)
-    return [optimize.brentq(f, a, b, xtol=1e-14, rtol=1e-15)
-            for a, b, fa, fb in zip(xs[:-1], xs[1:], fx[:-1], fx[1:]) if fa * fb < 0]
+    roots = []
+    for a, b, fa, fb in zip(xs[:-1], xs[1:], fx[:-1], fx[1:]):
+        if fa * fb < 0:
+            roots.append(optimize.brentq(f, b, a, xtol=1e-14, rtol=1e-15))
+            if n_max is not None and len(roots) >= n_max:
+                break
+    return sorted(roots)
 
 
 def threshold_laws(theta, r, n=1):
@@ -261,7 +267,7 @@ def _threshold_scene(sc):
     n_modes = int(raw.get("modes", 4))
     diag = Diagram(meta={"command": f"elastobif scene {sc.path}"}, complete=False)
     thetas = np.linspace(th_lo, th_hi, int(raw.get("samples", 600)))
-    table = [sorted(threshold_roots(t, r), reverse=True) for t in thetas]
+    table = [sorted(threshold_roots(t, r, n_max=n_modes), reverse=True) for t in thetas]
     plate0 = Plate.from_ratio(1.0, r, thetas[0])
     for m in range(n_modes):
         th = np.array([t for t, roots in zip(thetas, table) if len(roots) > m])
