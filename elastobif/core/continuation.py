@@ -347,7 +347,8 @@ class Continuation:
                 break
             steps += 1
             a = pts[-1]
-            b, res = self.keller(a, ds)
+            # stability only once the step is accepted (below)
+            b, res = self.keller(a, ds, eigen=False)
             # the first tangent from a branch point is a direction to leave by,
             # not the branch's tangent: no angle test on that step
             leaving = skip_first and len(pts) == 1
@@ -382,7 +383,7 @@ class Continuation:
             if landing:
                 frac, e, target, why = min(landing, key=lambda q: q[0])
                 guess = a.y + frac * (b.y - a.y)
-                c, res = self.solve_at(guess, a.t, e, target)
+                c, res = self.solve_at(guess, a.t, e, target, eigen=False)
                 if c is None:
                     ds = max(0.5 * ds, o.ds_min)
                     if ds <= o.ds_min:
@@ -404,6 +405,8 @@ class Continuation:
                 elif why:
                     end = f"resolution: {why}"
                     break
+            if o.eigen:
+                self.add_eigen(b)
             # events and exact parameter values between a and b
             try:
                 inserted = [] if (skip_first and len(pts) == 1) else self.events_between(a, b)
