@@ -110,23 +110,31 @@ def build_parser():
 
 
 class _Progress:
+    """A progress line on stderr: redrawn in place on a terminal, otherwise a
+    plain line every few seconds (logs stay readable)."""
+
     def __init__(self, quiet):
         self.quiet = quiet
-        self.last = 0.0
+        self.tty = sys.stderr.isatty()
+        self.every = 0.1 if self.tty else 5.0
         self.t0 = time.perf_counter()
+        self.last = self.t0
+        self.shown = False
 
     def __call__(self, info):
         if self.quiet:
             return
         now = time.perf_counter()
-        if now - self.last > 0.1:
+        if now - self.last > self.every:
             self.last = now
-            sys.stderr.write(f"\r  branch {info['branch']:>3}  point {info['points']:>5}  "
-                             f"{info['param']} = {info['value']:<14.8g} {now - self.t0:6.1f} s ")
+            text = (f"  branch {info['branch']:>3}  point {info['points']:>5}  "
+                    f"{info['param']} = {info['value']:<14.8g} {now - self.t0:6.1f} s")
+            sys.stderr.write(("\r" + text + " ") if self.tty else (text + "\n"))
             sys.stderr.flush()
+            self.shown = True
 
     def done(self):
-        if not self.quiet and self.last > 0:
+        if not self.quiet and self.shown and self.tty:
             sys.stderr.write("\r" + " " * 72 + "\r")
             sys.stderr.flush()
 
