@@ -34,7 +34,7 @@ import numpy as np
 import scipy.linalg as sla
 from scipy import optimize
 
-from .newton import newton, lu_logdet
+from .newton import newton, lu_logdet, lu_solve
 from .stability import eigenvalues
 
 log = logging.getLogger(__name__)
@@ -204,7 +204,7 @@ class Continuation:
         n = self.n
         e = np.zeros(n + 1)
         e[n] = 1.0
-        z = sla.lu_solve(res.lu, e, check_finite=False)
+        z = lu_solve(res.lu, e)
         sB, lB = lu_logdet(res.lu)
         det_sign = sB * math.copysign(1.0, z[-1]) if z[-1] != 0 else 0.0
         logdet = lB + (math.log(abs(z[-1])) if z[-1] != 0 else -math.inf)

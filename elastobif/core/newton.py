@@ -17,7 +17,7 @@ from dataclasses import dataclass
 from typing import Any, Optional
 
 import numpy as np
-import scipy.linalg as sla
+from scipy.linalg import lapack
 
 
 @dataclass
@@ -38,7 +38,7 @@ class NewtonResult:
     residual : float
         Max norm of the residual at ``y``.
     lu : tuple or None
-        ``scipy.linalg.lu_factor`` of the Jacobian at the last iterate (when
+        :func:`lu_factor` of the Jacobian at the last iterate (when
         converged), which is within ``tol`` of ``y``.
     """
 
@@ -49,6 +49,24 @@ class NewtonResult:
     iterations: int
     residual: float
     lu: Optional[Any] = None
+
+
+def lu_factor(A):
+    """LU with partial pivoting, ``(lu, piv)`` as ``scipy.linalg.lu_factor`` returns it.
+
+    LAPACK's getrf called directly: the scipy wrapper's checks cost as much as
+    the factorisation itself at the sizes of the hot path (N ~ 40).
+    """
+    lu, piv, info = lapack.dgetrf(A)
+    if info < 0:
+        raise ValueError(f"dgetrf: illegal argument {-info}")
+    return lu, piv
+
+
+def lu_solve(lu, b):
+    """Solve with a factorisation from :func:`lu_factor`."""
+    x, info = lapack.dgetrs(lu[0], lu[1], b)
+    return x
 
 
 def lu_logdet(lu):
@@ -89,11 +107,11 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False):
         res = float(np.max(np.abs(F)))
         floor = 8 * np.finfo(float).eps * (np.abs(J) @ np.abs(y))
         res_ok = bool(np.all(np.abs(F) <= tol + floor))
-        lu = sla.lu_factor(J, check_finite=False)
+        lu = lu_factor(J)
         dmin = np.min(np.abs(np.diag(lu[0])))
         if dmin == 0.0 or dmin < 1e-14 * np.max(np.abs(np.diag(lu[0]))):
             return NewtonResult(y, False, "singular Jacobian", "singular Jacobian", k, res)
-        dy = sla.lu_solve(lu, -F, check_finite=False)
+        dy = lu_solve(lu, -F)
         step_norm = float(np.max(np.abs(dy)))
         if res_ok and step_norm <= tol:
             # take the last step too: it costs nothing and, Newton being
