@@ -33,6 +33,7 @@ figures: $(STAMP)
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_core.py
+	$(BIN)/python benchmarks/profile_step.py
 	$(BIN)/python benchmarks/work_precision.py
 
 clean:

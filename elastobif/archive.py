@@ -230,7 +230,7 @@ class LiveArchive:
     """Keeps an archive on disk in step with a diagram that is being computed.
 
     Each :meth:`update` rewrites the whole archive atomically, at most once per
-    ``interval`` seconds (forced at branch ends and at the end), marked
+    ``interval`` seconds (and at the end, or when forced), marked
     incomplete until :meth:`close` with ``complete=True``. A kill leaves the last
     snapshot: whole, readable, and at most ``interval`` behind.
     """

@@ -221,7 +221,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
             first_pt, skip_first, first_ds = points[-1], False, None
         log.info("branch %d: %d points (N = %d, L = %g), ended: %s", bi, len(b), b.N, b.L, b.end_reason)
         if live is not None:
-            live.update(force=True)
+            live.update()
         from .core.continuation import BranchResult
         return [(bi, BranchResult(points, b.end_reason, sorted(set(special))), cn)]
 
