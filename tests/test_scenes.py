@@ -101,3 +101,39 @@ def test_restart_inside_a_scene(tmp_path):
     b = [br for br in d.branches if br.group == "b"]
     assert len(b) == 1 and b[0].values[-1] == 0.05
     assert b[0].values[0] == 0.0 and b[0].fixed["T0"] == 3.5
+
+
+def test_h4_scene(tmp_path):
+    """Hysteresis scene: restarts in dtheta then theta_e; folds marked; paper's axes."""
+    path = _copy(tmp_path, "h4")
+    diag = run_scene(path)
+    groups = {b.group for b in diag.branches}
+    assert groups == {"d0", "smooth", "disc_down", "disc_up"}  # "hyst" is not plotted
+    assert any(s.kind == "LP" for s in diag.special)
+    # the disconnected branch: Phi(0) < 0 all along, dtheta = 0.1
+    for b in diag.branches:
+        if b.group.startswith("disc"):
+            assert b.fixed["dtheta"] == 0.1 and max(b.phi0) < 0
+    ax = scene_figure(load_scene(path), diag).axes[0]
+    assert ax.get_xlabel() == "θe" and ax.get_ylabel() == r"$\Phi(0)$"
+
+
+def test_shapes_scene(tmp_path):
+    path = _copy(tmp_path, "shapes")
+    diag = run_scene(path)
+    fig = scene_figure(load_scene(path), diag)
+    left, right = fig.axes[:2]
+    assert left.get_ylabel() == r"$z/\ell_\chi$" and right.get_xlabel() == r"$x/\ell_\chi$"
+    # one neutral mode per branch point of the first trace, and the bent points
+    assert len(left.get_lines()) == 5
+    assert len(right.get_lines()) >= 2
+
+
+def test_threshold_figure_axes(tmp_path):
+    p = tmp_path / "hh.toml"
+    p.write_text('kind = "threshold"\nfigure = "fig:h"\nr = 250\ntheta_range = [0.1, 3.0]\nsamples = 40\n'
+                 'modes = 2\n')
+    diag = run_scene(p)
+    assert len([c for c in diag.curves if c.kind == "exact"]) >= 2
+    ax = scene_figure(load_scene(p), diag).axes[0]
+    assert ax.get_xlabel() == r"$\theta_e$" and ax.get_ylabel() == r"$H/\mathcal{H}$"
