@@ -46,6 +46,10 @@ def to_plate(p, coords, lib=np):
 #: multiplies the tiny Phi(L)).
 X_TAIL_MIN = 6.0
 
+#: largest |c| accepted for c < 0: the oscillatory part of the plate is as long
+#: as -c, and at c = -200 the neutral modes need N of several hundred
+C_MIN = 200.0
+
 
 @dataclass(frozen=True)
 class Plate:
@@ -296,6 +300,11 @@ def choose_resolution(c_min, c_max, tol, basis="chebyshev", N_max=400):
     """
     from ..core.basis import Basis
 
+    if not (math.isfinite(c_min) and math.isfinite(c_max)):
+        raise ValueError(f"c = S0 (cos theta_L + cos theta_R) / cos Phi(0) is not finite ({c_min}, {c_max})")
+    if c_min < -C_MIN:
+        raise ValueError(f"S0 cos(theta_e) is too negative (c = {c_min:.4g} < -{C_MIN:g}): the plate would "
+                         f"oscillate over a length {-c_min:.3g} that no affordable N resolves")
     cs = np.unique(np.linspace(c_min, c_max, 9))
     log_eps = 0.5 * math.log(tol) + math.log(1e-3)
     L = 1.0
@@ -316,6 +325,8 @@ def choose_resolution(c_min, c_max, tol, basis="chebyshev", N_max=400):
             if b.tail(mode, k=2) < tol * 1e-2:
                 break
             N += 4
+        else:
+            raise ValueError(f"no N up to {N_max} resolves the plate to tol={tol:g} at c = {c:.4g}")
     N = min(N_max, int(math.ceil(N * 1.5 / 2) * 2))
     return N, L
 
