@@ -214,7 +214,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
             refinements += 1
             nxt = _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, result.end_reason, coords)
             if nxt is None:
-                b.end_reason += " (N would exceed 400)"
+                b.end_reason += " (no affordable finer discretisation: N would exceed 400)"
                 break
             cn, points = nxt
             _rewrite(bi, b, cn, points)
@@ -285,7 +285,11 @@ def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why, coords
     ph = float(last.y[0])
     ahead = math.copysign(min(abs(ph) + 0.15, opts.phi0_max + 0.03), ph if ph != 0 else 1.0)
     cs = [c_coefficient(S0, th, dth, v) for v in (0.0, ph, ahead)]
-    N_new, L_new = choose_resolution(min(cs), max(cs), tol, basis)
+    try:
+        N_new, L_new = choose_resolution(min(cs), max(cs), tol, basis)
+    except ValueError as exc:
+        log.info("no finer discretisation: %s", exc)
+        return None
     if "N too small" in why:
         N_new = max(N_new, int(math.ceil(d.N * 1.5 / 2) * 2))
     N_new = max(N_new, d.N)
