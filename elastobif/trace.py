@@ -174,10 +174,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
 
     def store(bi, b, pt, label_it=True):
         kind = pt.kind if label_it else ""
-        x = pt.y[:-1]
-        d = diag_disc[bi]
-        b.error_truncation = max(b.error_truncation, abs(x[-1]) ** 3 / 6 if far == "robin" else abs(x[-1]))
-        b.error_discretisation = max(b.error_discretisation, float(np.abs(d.basis.coefficients(x)[-3:]).max()))
+        _note_errors(b, diag_disc[bi].basis, pt.y[:-1], far)
         b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else nan_eigs, kind)
         if kind:
             counters[kind] += 1
@@ -235,9 +232,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         b.error_truncation = b.error_discretisation = 0.0
         for pt, kind in zip(points, kinds):
             b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else nan_eigs, kind)
-            x = pt.y[:-1]
-            b.error_truncation = max(b.error_truncation, abs(x[-1]) ** 3 / 6 if far == "robin" else abs(x[-1]))
-            b.error_discretisation = max(b.error_discretisation, float(np.abs(d.basis.coefficients(x)[-3:]).max()))
+            _note_errors(b, d.basis, pt.y[:-1], far)
         for sp in diag.special:
             if sp.branch == bi:
                 sp.value, sp.phi0 = b.values[sp.index], b.phi0[sp.index]
@@ -268,6 +263,14 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     if live is not None:
         live.close(complete=True)
     return diag
+
+
+def _note_errors(branch, basis, x, far):
+    """Keep the branch's largest truncation and discretisation error estimates up to date."""
+    trunc = abs(x[-1]) ** 3 / 6 if far == "robin" else abs(x[-1])
+    branch.error_truncation = max(branch.error_truncation, float(trunc))
+    branch.error_discretisation = max(branch.error_discretisation,
+                                      float(np.abs(basis.coefficients(x)[-3:]).max()))
 
 
 def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why, coords="plate"):
