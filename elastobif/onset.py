@@ -12,7 +12,7 @@ from .core.codim2 import trivial_branch_point_system
 from .core.continuation import ContinuationOptions, Continuation
 from .core.switching import null_vector
 from .core.continuation import ContPoint
-from .plate.model import ALL_PARAMS, COORDS, Plate, c_coefficient, choose_resolution, coords_of, plate_residual
+from .plate.model import ALL_PARAMS, COORDS, c_coefficient, choose_resolution, coords_of, plate_residual
 from .plate.problem import discretisation
 
 log = logging.getLogger(__name__)

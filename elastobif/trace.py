@@ -6,13 +6,11 @@ import datetime as _dt
 from dataclasses import replace
 import logging
 import math
-from typing import Callable, Optional, Sequence
-
 import numpy as np
 from scipy import special
 
 from .archive import LiveArchive
-from .core.continuation import ContPoint, ContinuationOptions, Continuation
+from .core.continuation import BranchResult, ContPoint, ContinuationOptions, Continuation
 from .core.newton import newton
 from .core.switching import branch_starts
 from .diagram import Branch, Diagram, SpecialPoint, StartPoint
@@ -219,7 +217,6 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         log.info("branch %d: %d points (N = %d, L = %g), ended: %s", bi, len(b), b.N, b.L, b.end_reason)
         if live is not None:
             live.update()
-        from .core.continuation import BranchResult
         return [(bi, BranchResult(points, b.end_reason, sorted(set(special))), cn)]
 
     def _rewrite(bi, b, cn, points):
@@ -280,8 +277,6 @@ def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why, coords
     itself), which is regular at folds too; a point that is exactly the straight
     plate is exact on any mesh and is copied.
     """
-    from .core.continuation import Continuation
-    from .diagram import StartPoint
     last = points[-1]
     d = cn.disc
     _, S0, th, dth = to_plate(cn._params(last.lam), coords)

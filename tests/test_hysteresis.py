@@ -1,8 +1,6 @@
 """Hysteresis (dtheta != 0): the pitchfork unfolds; folds are true folds; the
 branches tend to the dtheta = 0 ones as dtheta -> 0."""
 
-import math
-
 import numpy as np
 import pytest
 

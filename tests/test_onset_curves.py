@@ -5,7 +5,6 @@ import math
 
 import numpy as np
 import pytest
-from scipy import optimize
 
 import elastobif as eb
 from elastobif.onset import trace_onset

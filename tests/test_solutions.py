@@ -1,6 +1,5 @@
 """Stored points are solutions; the Jacobian is exact; the discretisation converges spectrally."""
 
-import math
 
 import numpy as np
 import pytest

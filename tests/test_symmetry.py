@@ -5,7 +5,6 @@ of a pitchfork are mirror images. For ``dtheta != 0``, ``(Phi, dtheta) ->
 (-Phi, -dtheta)`` does, already at the level of the discrete residual.
 """
 
-import math
 
 import numpy as np
 import pytest

@@ -28,10 +28,9 @@ from __future__ import annotations
 import logging
 import math
 from dataclasses import dataclass, field
-from typing import Callable, Optional, Sequence
+from typing import Optional
 
 import numpy as np
-import scipy.linalg as sla
 from scipy import optimize
 
 from .newton import newton, lu_logdet, lu_solve
