@@ -286,6 +286,11 @@ def main(argv=None):
     except KeyboardInterrupt:
         print("elastobif: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader went away (elastobif info FILE | head): stop quietly
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, sys.stdout.fileno())
+        return 0
 
 
 if __name__ == "__main__":

@@ -118,6 +118,10 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     opts = ContinuationOptions(tol=tol, ds=ds, ds_min=ds_min, ds_max=ds_max, max_steps=max_steps,
                                phi0_max=phi0_max, eigen=eigen)
     lo, hi = min(v0, stop), max(v0, stop)
+    ds_max_eff = opts.ds_max if opts.ds_max is not None else (hi - lo) / 25
+    if opts.ds_min > ds_max_eff:
+        raise ValueError(f"ds_min ({opts.ds_min:g}) exceeds ds_max ({ds_max_eff:g}"
+                         f"{'' if opts.ds_max is not None else ', the default: the window width / 25'})")
     if N is not None and (isinstance(N, bool) or int(N) != N or N < 8):
         raise ValueError(f"N must be an integer >= 8, got {N!r}")
     if N is not None and N > 1000:
@@ -281,7 +285,9 @@ def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why, coords
     d = cn.disc
     _, S0, th, dth = to_plate(cn._params(last.lam), coords)
     ph = float(last.y[0])
-    ahead = math.copysign(min(abs(ph) + 0.15, opts.phi0_max + 0.03), ph if ph != 0 else 1.0)
+    # look a little ahead of the branch (c grows like 1/cos Phi(0)), never past pi/2
+    ahead = math.copysign(min(abs(ph) + 0.15, opts.phi0_max + 0.03, 0.5 * (opts.phi0_max + math.pi / 2)),
+                          ph if ph != 0 else 1.0)
     cs = [c_coefficient(S0, th, dth, v) for v in (0.0, ph, ahead)]
     try:
         N_new, L_new = choose_resolution(min(cs), max(cs), tol, basis)

@@ -99,6 +99,10 @@ class ContinuationOptions:
         pos("phi0_max", self.phi0_max)
         if not self.phi0_max < math.pi / 2:
             raise ValueError(f"phi0_max must be below pi/2, got {self.phi0_max!r}")
+        if self.ds_max is not None and self.ds_min > self.ds_max:
+            raise ValueError(f"ds_min ({self.ds_min!r}) exceeds ds_max ({self.ds_max!r})")
+        if self.ds is not None and self.ds_max is not None and self.ds > self.ds_max:
+            raise ValueError(f"ds ({self.ds!r}) exceeds ds_max ({self.ds_max!r})")
         pos("angle_max", self.angle_max)
         pos("max_corrector", self.max_corrector)
         for name in ("max_steps", "max_newton", "n_eigs"):

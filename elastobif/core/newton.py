@@ -97,6 +97,8 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False):
     y = np.array(y0, dtype=float)
     step_norm = math.inf
     for k in range(max_iter + 1):
+        if not np.all(np.isfinite(y)):
+            return NewtonResult(y, False, "non-finite values", "non-finite iterate", k, math.nan)
         if check is not None:
             msg = check(y)
             if msg:
