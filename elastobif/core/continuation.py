@@ -165,6 +165,8 @@ class Continuation:
         self.monitor_bounds = None
         self.monitor_reason = "phi0_max"
         self._warned = False
+        self._e_lam = np.zeros(self.n + 1)
+        self._e_lam[-1] = 1.0
 
     # -- small linear-algebra helpers ------------------------------------
     def dot(self, a, b):
@@ -350,16 +352,32 @@ class Continuation:
                 break
             steps += 1
             a = pts[-1]
-            # stability only once the step is accepted (below)
-            b, res = self.keller(a, ds, eigen=False)
+            a_lam = a.lam
             # the first tangent from a branch point is a direction to leave by,
             # not the branch's tangent: no angle test on that step
             leaving = skip_first and len(pts) == 1
+            # a requested value within the predicted step: step onto it directly
+            # (one solve instead of a Keller step plus a landing); Keller's step
+            # where that fails (near a fold, lam is no coordinate)
+            b, pred = None, a.y + ds * a.t
+            lam_pred = pred[-1]
+            hits = [v for v in at if (a_lam - v) * (lam_pred - v) < 0] if not leaving else []
+            if hits:
+                v = min(hits, key=lambda q: abs(q - a_lam))
+                pred = a.y + (v - a_lam) / (lam_pred - a_lam) * ds * a.t
+                b, res = self.solve_at(pred, a.t, self._e_lam, v, eigen=False)
+                if b is not None:
+                    b.y[-1] = v
+                    b.kind = "AT"
+            if b is None:
+                pred = a.y + ds * a.t
+                # stability only once the step is accepted (below)
+                b, res = self.keller(a, ds, eigen=False)
             turn_ok = leaving or (b is not None and self.dot(a.t, b.t) >= cos_max)
             # a corrector that lands far from its predictor may have jumped to
             # another branch (near a sharp fold or an imperfect pitchfork)
             if b is not None and turn_ok and not leaving:
-                d = b.y - (a.y + ds * a.t)
+                d = b.y - pred
                 turn_ok = math.sqrt(self.dot(d, d)) <= o.max_corrector * ds
             if b is None or not turn_ok:
                 if ds <= o.ds_min:
@@ -421,14 +439,15 @@ class Continuation:
                     continue
                 log.warning("%s near %s = %.8g", exc, self.system.param_names[self.k], a.lam)
                 inserted = []
+            b_lam = b.lam
             for v in at:
-                if (a.lam - v) * (b.lam - v) < 0 or (v == b.lam and end is not None):
-                    if v == b.lam:
+                if (a_lam - v) * (b_lam - v) < 0 or (v == b_lam and end is not None):
+                    if v == b_lam:
                         b.kind = b.kind or "AT"
                         continue
                     e = np.zeros(self.n + 1)
                     e[-1] = 1.0
-                    frac = (v - a.lam) / (b.lam - a.lam)
+                    frac = (v - a_lam) / (b_lam - a_lam)
                     c, _ = self.solve_at(a.y + frac * (b.y - a.y), a.t, e, v)
                     if c is not None:
                         c.kind = "AT"

@@ -51,6 +51,9 @@ class NewtonResult:
     lu: Optional[Any] = None
 
 
+_EPS8 = 8 * np.finfo(float).eps
+
+
 def lu_factor(A):
     """LU with partial pivoting, ``(lu, piv)`` as ``scipy.linalg.lu_factor`` returns it.
 
@@ -97,24 +100,26 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False):
     y = np.array(y0, dtype=float)
     step_norm = math.inf
     for k in range(max_iter + 1):
-        if not np.all(np.isfinite(y)):
+        if not math.isfinite(y.sum()):
             return NewtonResult(y, False, "non-finite values", "non-finite iterate", k, math.nan)
         if check is not None:
             msg = check(y)
             if msg:
                 return NewtonResult(y, False, "domain", msg, k, math.nan)
         F, J = fun(y)
-        if not (np.all(np.isfinite(F)) and np.all(np.isfinite(J))):
-            return NewtonResult(y, False, "non-finite values", "non-finite residual or Jacobian", k, math.nan)
-        res = float(np.max(np.abs(F)))
-        floor = 8 * np.finfo(float).eps * (np.abs(J) @ np.abs(y))
-        res_ok = bool(np.all(np.abs(F) <= tol + floor))
+        absF = np.abs(F)
+        res = float(absF.max())
+        # a non-finite Jacobian shows in its LU diagonal: no separate n**2 check
         lu = lu_factor(J)
-        dmin = np.min(np.abs(np.diag(lu[0])))
-        if dmin == 0.0 or dmin < 1e-14 * np.max(np.abs(np.diag(lu[0]))):
+        udiag = np.abs(lu[0].diagonal())
+        if not (math.isfinite(res) and math.isfinite(udiag.sum())):
+            return NewtonResult(y, False, "non-finite values", "non-finite residual or Jacobian", k, math.nan)
+        dmin = udiag.min()
+        if dmin == 0.0 or dmin < 1e-14 * udiag.max():
             return NewtonResult(y, False, "singular Jacobian", "singular Jacobian", k, res)
+        res_ok = res <= tol or bool(np.all(absF <= tol + _EPS8 * (np.abs(J) @ np.abs(y))))
         dy = lu_solve(lu, -F)
-        step_norm = float(np.max(np.abs(dy)))
+        step_norm = float(np.abs(dy).max())
         if res_ok and step_norm <= tol:
             # take the last step too: it costs nothing and, Newton being
             # quadratic, leaves an error of order step**2 instead of step. The

@@ -13,6 +13,7 @@ Rows of the residual, in order:
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from dataclasses import dataclass, asdict, replace
 
 import casadi as ca
@@ -81,7 +82,7 @@ class Plate:
             if not math.isfinite(v):
                 raise ValueError(f"{name} must be finite, got {v!r}")
             object.__setattr__(self, name, float(v))
-        check_params(asdict(self))
+        check_params({name: getattr(self, name) for name in PARAMS})
 
     @classmethod
     def from_physical(cls, H, E, rho, gamma, theta_e, dtheta=0.0, g=9.81):
@@ -283,6 +284,7 @@ def _log_peak(c):
     return math.log(0.5 / math.sqrt(math.pi) * abs(c) ** -0.25 * 1.2)
 
 
+@lru_cache(maxsize=256)
 def choose_resolution(c_min, c_max, tol, basis="chebyshev", N_max=400):
     """``(N, L)`` for which the straight plate's neutral modes are resolved below ``tol``.
 
@@ -309,11 +311,13 @@ def choose_resolution(c_min, c_max, tol, basis="chebyshev", N_max=400):
     log_eps = 0.5 * math.log(tol) + math.log(1e-3)
     L = 1.0
     for c in cs:
-        Lc = max(X_TAIL_MIN - c, 1.0)
+        L0 = max(X_TAIL_MIN - c, 1.0)
         target = log_eps + _log_peak(c)
-        while _log_ai(Lc + c) > target:
-            Lc += 0.25
-        L = max(L, Lc)
+        # first point of a 0.25-grid beyond L0 where Ai(L + c) has decayed enough
+        # (log Ai decreases monotonically there: L + c >= X_TAIL_MIN > 0)
+        grid = L0 + 0.25 * np.arange(4 * int(40 + 2 * abs(c)) + 1)
+        below = np.flatnonzero(_log_ai(grid + c) <= target)
+        L = max(L, float(grid[below[0]]) if below.size else float(grid[-1]))
     L = math.ceil(L * 4) / 4
     N = 16
     for c in cs:
