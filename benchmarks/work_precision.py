@@ -537,6 +537,8 @@ def plot(out):
                         color=STYLE.get(m, {}).get("color", "k"),
                         label=f"{m}: failed" if not good else None)
         ax.set_xscale("log")
+        from matplotlib.ticker import NullFormatter
+        ax.xaxis.set_minor_formatter(NullFormatter())  # minor labels collide on short decades
         ax.set_yscale("log")
         ax.set_title(titles[work], fontsize=10)
         ax.set_xlabel(xl[work])
