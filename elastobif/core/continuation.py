@@ -361,7 +361,7 @@ class Continuation:
             # where that fails (near a fold, lam is no coordinate)
             b, pred = None, a.y + ds * a.t
             lam_pred = pred[-1]
-            hits = [v for v in at if (a_lam - v) * (lam_pred - v) < 0] if not leaving else []
+            hits = [v for v in at if (a_lam - v) * (lam_pred - v) < 0 and lo <= v <= hi] if not leaving else []
             if hits:
                 v = min(hits, key=lambda q: abs(q - a_lam))
                 pred = a.y + (v - a_lam) / (lam_pred - a_lam) * ds * a.t
