@@ -249,7 +249,6 @@ class Continuation:
     def _locate(self, a, b, test, kind):
         """Find the zero of ``test(point)`` between points ``a`` and ``b`` (Brent on s)."""
         s_b = self.dot(a.t, b.y - a.y)
-        cache = {}
 
         def f(s):
             pt, res = self.keller(a, s, eigen=False)
@@ -263,7 +262,6 @@ class Continuation:
                         break
             if pt is None:
                 raise _LocateError(res.message)
-            cache[s] = pt
             return test(pt)
         fa, fb = test(a), test(b)
         if fa == 0:
