@@ -31,13 +31,7 @@ def angle(text):
     """A number in radians, or with a ``deg`` suffix in degrees."""
     t = str(text).strip().lower()
     m = re.fullmatch(r"(.+?)\s*(deg|°)", t)
-    try:
-        v = float(m.group(1)) * math.pi / 180 if m else float(t)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"not an angle: {text!r}") from None
-    if not math.isfinite(v):
-        raise argparse.ArgumentTypeError(f"not a finite angle: {text!r}")
-    return v
+    return number(m.group(1)) * math.pi / 180 if m else number(t)
 
 
 def number(text):

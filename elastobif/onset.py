@@ -12,7 +12,7 @@ from .core.codim2 import trivial_branch_point_system
 from .core.continuation import ContinuationOptions, Continuation
 from .core.switching import null_vector
 from .core.continuation import ContPoint
-from .plate.model import ALL_PARAMS, COORDS, c_coefficient, choose_resolution, coords_of, plate_residual
+from .plate.model import ALL_PARAMS, COORDS, c_range, choose_resolution, coords_of, plate_residual
 from .plate.problem import discretisation
 
 log = logging.getLogger(__name__)
@@ -96,11 +96,7 @@ def trace_onset(plate, param, along, stop, *, search_param=None, search_stop=Non
     a0 = getattr(plate_bp, along)
     lo2, hi2 = min([a0] + stops), max([a0] + stops)
     # resolution over the along-window, at the branch point's param and its range
-    cs = []
-    for w_ in np.linspace(lo2, hi2, 41):
-        q = plate_bp.with_param(along, w_)
-        cs.append(c_coefficient(q.S0, q.theta_e, q.dtheta, 0.0))
-    N_auto, L_auto = choose_resolution(min(cs), max(cs), tol, basis)
+    N_auto, L_auto = choose_resolution(*c_range(plate_bp, along, lo2, hi2), tol, basis)
     N, L = N or N_auto, L or L_auto
     disc = discretisation(basis, int(N), float(L), "robin", tol, coords)
     k1, k2 = names.index(param), names.index(along)
@@ -115,10 +111,8 @@ def trace_onset(plate, param, along, stop, *, search_param=None, search_stop=Non
     if v[0] < 0:
         v = -v
     x, ps, r = plate_residual(disc.basis, "robin", coords)
-    system = trivial_branch_point_system(x, ps, r, np.zeros(disc.N + 1), k1, w, v,
+    system = trivial_branch_point_system(x, ps, r, np.zeros(disc.N + 1), k1, w, v, names,
                                          name=f"onset_{basis}_{disc.N}")
-    system.param_names = names
-    system.monitor = disc.N + 1  # param, the unknown: kept inside param_range
     opts = ContinuationOptions(tol=tol, eigen=False, ds_max=ds_max, max_steps=max_steps)
     curve = OnsetCurve(param, along, basis, disc.N, disc.L, tol, plate_bp.coords(coords), disc.basis.S.copy(),
                        coords=coords)

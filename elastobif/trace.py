@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import datetime as _dt
-from dataclasses import replace
 import logging
 import math
 import numpy as np
@@ -196,14 +195,8 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         special = [0] if (first_pt.kind and not parent) else []
         refinements = 0
         while True:
-            saved = cn.opts
-            if first_ds is not None:
-                cn.opts = replace(opts, ds=first_ds)
-            try:
-                result = cn.run(first_pt, lo, hi, stop, at=at, known=known, skip_first=skip_first,
-                                on_point=lambda pt: store(bi, b, pt))
-            finally:
-                cn.opts = saved
+            result = cn.run(first_pt, lo, hi, stop, at=at, known=known, skip_first=skip_first,
+                            on_point=lambda pt: store(bi, b, pt), ds=first_ds)
             offset = len(points) - 1
             points.extend(result.points[1:])
             special.extend(offset + i for i in result.special if i > 0)

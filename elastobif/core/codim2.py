@@ -22,7 +22,7 @@ import numpy as np
 from .bvp import BVPSystem, CompiledBVP
 
 
-def trivial_branch_point_system(x, p, r, x_star, k1, weights, v0, name="bp2"):
+def trivial_branch_point_system(x, p, r, x_star, k1, weights, v0, param_names=(), name="bp2"):
     """The augmented system of a branch point on the trivial branch ``x = x_star``.
 
     Parameters
@@ -37,11 +37,14 @@ def trivial_branch_point_system(x, p, r, x_star, k1, weights, v0, name="bp2"):
         Inner-product weights of the state.
     v0 : ndarray, shape (n,)
         A null vector at the start, normalised so that ``sum(weights v0**2) = 1``.
+    param_names : tuple of str
+        Names of the entries of ``p``.
 
     Returns
     -------
     BVPSystem
-        State ``(v, lam1)``; no monitored component.
+        State ``(v, lam1)``; the monitored component is ``lam1`` (so that the
+        continuation can keep it inside its physical range).
     """
     n = x.numel()
     sym = ca.MX if isinstance(x, ca.MX) else ca.SX
@@ -57,4 +60,4 @@ def trivial_branch_point_system(x, p, r, x_star, k1, weights, v0, name="bp2"):
     z = ca.vertcat(v, lam1)
     compiled = CompiledBVP(z, p, g, name=name)
     w = np.append(np.asarray(weights, dtype=float), 1.0)
-    return BVPSystem(compiled, w, np.zeros(n + 1), tuple(), check=None, monitor=None)
+    return BVPSystem(compiled, w, np.zeros(n + 1), tuple(param_names), check=None, monitor=n)

@@ -313,7 +313,8 @@ class Continuation:
         return out
 
     # -- the branch ---------------------------------------------------------
-    def run(self, first, lo, hi, stop, at=(), known=(), skip_first=False, progress=None, on_point=None):
+    def run(self, first, lo, hi, stop, at=(), known=(), skip_first=False, progress=None, on_point=None,
+            ds=None):
         """Continue from ``first`` (a ContPoint whose tangent points the way to go).
 
         Parameters
@@ -332,11 +333,14 @@ class Continuation:
         progress : callable(n_points, lam), optional
         on_point : callable(ContPoint), optional
             Called for every point after ``first`` as it is accepted, in order.
+        ds : float, optional
+            First step, instead of the options' (a short one to leave a branch point).
         """
         o = self.opts
         width = hi - lo
         ds_max = o.ds_max if o.ds_max is not None else width / 25
-        ds = o.ds if o.ds is not None else ds_max / 4
+        if ds is None:
+            ds = o.ds if o.ds is not None else ds_max / 4
         ds = min(ds, ds_max)
         mon = self.system.monitor
         pts = [first]
