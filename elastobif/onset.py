@@ -110,9 +110,9 @@ def trace_onset(plate, param, along, stop, *, search_param=None, search_stop=Non
     v = v / math.sqrt(np.sum(w * v * v))
     if v[0] < 0:
         v = -v
-    x, ps, r = plate_residual(disc.basis, "robin", coords)
-    system = trivial_branch_point_system(x, ps, r, np.zeros(disc.N + 1), k1, w, v, names,
-                                         name=f"onset_{basis}_{disc.N}")
+    x, ps, g, A = plate_residual(disc.basis, "robin", coords)
+    system = trivial_branch_point_system(x, ps, g, np.zeros(disc.N + 1), k1, w, v, names,
+                                         name=f"onset_{basis}_{disc.N}", linear=A)
     opts = ContinuationOptions(tol=tol, eigen=False, ds_max=ds_max, max_steps=max_steps)
     curve = OnsetCurve(param, along, basis, disc.N, disc.L, tol, plate_bp.coords(coords), disc.basis.S.copy(),
                        coords=coords)

@@ -3,6 +3,12 @@
 The symbolic work happens once, in :class:`CompiledBVP`; afterwards every call
 writes straight into preallocated NumPy arrays through CasADi's function buffer,
 so the hot path has no DM-to-NumPy conversion.
+
+A collocated BVP is mostly linear: the differentiation matrices act on the
+nodal values, the same for every parameter. Such a residual is given as
+``A @ x + g(x, p)`` with ``A`` a constant matrix; only ``g`` is a CasADi graph,
+and its Jacobian is sparse (for the plate: a diagonal, a column and the
+boundary rows). ``Jx = A + dg/dx`` is assembled in NumPy, exact as before.
 """
 
 from __future__ import annotations
@@ -24,8 +30,10 @@ class CompiledBVP:
     p : casadi.SX, shape (m, 1)
         Parameter symbols.
     r : casadi.SX, shape (n, 1)
-        Residual expression.
+        Residual expression; with ``linear``, only its part beyond ``linear @ x``.
     name : str
+    linear : ndarray, shape (n, n), optional
+        Constant matrix ``A`` of the residual ``A @ x + r(x, p)``.
 
     Notes
     -----
@@ -33,28 +41,40 @@ class CompiledBVP:
     the next call: copy what must be kept.
     """
 
-    def __init__(self, x, p, r, name="bvp"):
+    def __init__(self, x, p, r, name="bvp", linear=None):
         n, m = x.numel(), p.numel()
         if r.numel() != n:
             raise ValueError(f"residual has {r.numel()} rows for {n} unknowns")
-        Jx = ca.densify(ca.jacobian(r, x))
+        if linear is not None:
+            linear = np.array(linear, dtype=float, order="F")
+            if linear.shape != (n, n):
+                raise ValueError(f"linear part has shape {linear.shape}, expected ({n}, {n})")
+        self.linear = linear
+        Jx = ca.jacobian(r, x)
+        sp = Jx.sparsity()
+        # nonzeros of dr/dx in CasADi's (column-major) order, and where they go
+        # in a Fortran-ordered n x n array
+        cols = np.repeat(np.arange(n), np.diff(np.asarray(sp.colind())))
+        self._jx_flat = np.asarray(sp.row(), dtype=np.intp) + n * cols
         Jp = ca.densify(ca.jacobian(r, p))
-        self.function = ca.Function(name, [x, p], [r, Jx, Jp], ["x", "p"], ["r", "Jx", "Jp"])
+        self.function = ca.Function(name, [x, p], [r, Jx.nz[:], Jp], ["x", "p"], ["r", "Jx_nz", "Jp"])
         if self.function.has_free():
             raise ValueError(f"{name}: free symbols in the residual")
         self.residual_function = ca.Function(name + "_r", [x, p], [r], ["x", "p"], ["r"])
         self.n, self.m = n, m
         self._x = np.zeros(n)
         self._p = np.zeros(m)
+        self._g = np.zeros(n)
+        self._nz = np.zeros(self._jx_flat.size)
         self._r = np.zeros(n)
         self._Jx = np.zeros((n, n), order="F")
+        self._Jx_flat = self._Jx.reshape(-1, order="F")   # a view: CasADi's layout
         self._Jp = np.zeros((n, m), order="F")
         self._buf, self._trigger = self.function.buffer()
         self._buf.set_arg(0, memoryview(self._x))
         self._buf.set_arg(1, memoryview(self._p))
-        self._buf.set_res(0, memoryview(self._r))
-        # CasADi stores column-major; a Fortran-ordered array's ravel(order='K') is that layout
-        self._buf.set_res(1, memoryview(self._Jx.reshape(-1, order="F")))
+        self._buf.set_res(0, memoryview(self._g))
+        self._buf.set_res(1, memoryview(self._nz))
         self._buf.set_res(2, memoryview(self._Jp.reshape(-1, order="F")))
         self._rbuf, self._rtrigger = self.residual_function.buffer()
         self._rx = np.zeros(n)
@@ -69,6 +89,16 @@ class CompiledBVP:
         self._x[:] = x
         self._p[:] = p
         self._trigger()
+        A = self.linear
+        if A is None:
+            self._r[:] = self._g
+            self._Jx.fill(0.0)
+        else:
+            np.dot(A, self._x, out=self._r)
+            self._r += self._g
+            self._Jx[...] = A
+        # np.add.at would accumulate repeated indices; CasADi's nonzeros are unique
+        self._Jx_flat[self._jx_flat] += self._nz
         return self._r, self._Jx, self._Jp
 
     def residual(self, x, p):
@@ -76,7 +106,9 @@ class CompiledBVP:
         self._rx[:] = x
         self._rp[:] = p
         self._rtrigger()
-        return self._rr.copy()
+        if self.linear is None:
+            return self._rr.copy()
+        return self.linear @ self._rx + self._rr
 
 
 @dataclass

@@ -22,7 +22,7 @@ import numpy as np
 from .bvp import BVPSystem, CompiledBVP
 
 
-def trivial_branch_point_system(x, p, r, x_star, k1, weights, v0, param_names=(), name="bp2"):
+def trivial_branch_point_system(x, p, r, x_star, k1, weights, v0, param_names=(), name="bp2", linear=None):
     """The augmented system of a branch point on the trivial branch ``x = x_star``.
 
     Parameters
@@ -39,6 +39,10 @@ def trivial_branch_point_system(x, p, r, x_star, k1, weights, v0, param_names=()
         A null vector at the start, normalised so that ``sum(weights v0**2) = 1``.
     param_names : tuple of str
         Names of the entries of ``p``.
+    linear : ndarray, shape (n, n), optional
+        Constant part ``A`` of the residual ``A @ x + r`` (see
+        :class:`~elastobif.core.bvp.CompiledBVP`); it stays a constant block of
+        the augmented system, ``[[A, 0], [l, 0]]``.
 
     Returns
     -------
@@ -47,17 +51,22 @@ def trivial_branch_point_system(x, p, r, x_star, k1, weights, v0, param_names=()
         continuation can keep it inside its physical range).
     """
     n = x.numel()
-    sym = ca.MX if isinstance(x, ca.MX) else ca.SX
-    v = sym.sym("v", n)
-    lam1 = sym.sym("lam1")
+    v = ca.SX.sym("v", n)
+    lam1 = ca.SX.sym("lam1")
     J = ca.jacobian(r, x)
     p_used = ca.vertcat(*[lam1 if i == k1 else p[i] for i in range(p.numel())])
     J = ca.substitute(J, ca.vertcat(x, p), ca.vertcat(ca.DM(x_star), p_used))
-    ell = ca.DM(np.asarray(weights) * np.asarray(v0))
-    if sym is ca.MX:
-        ell = ca.MX(ell)
-    g = ca.vertcat(ca.mtimes(J, v), ca.dot(ell, v) - 1.0)
+    ell = np.asarray(weights, dtype=float) * np.asarray(v0, dtype=float)
     z = ca.vertcat(v, lam1)
-    compiled = CompiledBVP(z, p, g, name=name)
+    if linear is None:
+        g = ca.vertcat(ca.mtimes(J, v), ca.dot(ca.DM(ell), v) - 1.0)
+        compiled = CompiledBVP(z, p, g, name=name)
+    else:
+        # the augmented residual [A v + J_g v; l.v - 1]: [[A, 0], [l, 0]] is constant
+        A = np.zeros((n + 1, n + 1))
+        A[:n, :n] = linear
+        A[n, :n] = ell
+        g = ca.vertcat(ca.mtimes(J, v), -1.0)
+        compiled = CompiledBVP(z, p, g, name=name, linear=A)
     w = np.append(np.asarray(weights, dtype=float), 1.0)
     return BVPSystem(compiled, w, np.zeros(n + 1), tuple(param_names), check=None, monitor=n)

@@ -167,6 +167,10 @@ class Continuation:
         self._warned = False
         self._e_lam = np.zeros(self.n + 1)
         self._e_lam[-1] = 1.0
+        # work arrays of the bordered system (see _bordered)
+        self._pw = self.p.copy()
+        self._F = np.zeros(self.n + 1)
+        self._B = np.zeros((self.n + 1, self.n + 1), order="F")
 
     # -- small linear-algebra helpers ------------------------------------
     def dot(self, a, b):
@@ -181,17 +185,18 @@ class Continuation:
         return p
 
     def _bordered(self, row, target):
-        n, cb = self.n, self.system.compiled
+        """``F, B`` of Newton on ``r(x, lam) = 0, row . y = target``, in work arrays."""
+        n, k, cb = self.n, self.k, self.system.compiled
+        F, B, pw = self._F, self._B, self._pw
+        B[n] = row
 
         def fun(y):
-            r, Jx, Jp = cb.eval(y[:-1], self._params(y[-1]))
-            F = np.empty(n + 1)
+            pw[k] = y[n]
+            r, Jx, Jp = cb.eval(y[:n], pw)
             F[:n] = r
             F[n] = row @ y - target
-            B = np.empty((n + 1, n + 1))
             B[:n, :n] = Jx
-            B[:n, n] = Jp[:, self.k]
-            B[n] = row
+            B[:n, n] = Jp[:, k]
             return F, B
         return fun
 
@@ -199,24 +204,22 @@ class Continuation:
         chk = self.system.check
         return chk(y[:-1]) if chk is not None else None
 
-    def correct(self, y_guess, row, target, max_iter=None):
+    def correct(self, y_guess, row, target, max_iter=None, contract=False):
         """Newton on ``r = 0, row . y = target``."""
         return newton(self._bordered(row, target), y_guess, self.opts.tol,
-                      max_iter or self.opts.max_newton, check=self._check)
+                      max_iter or self.opts.max_newton, check=self._check, contract=contract)
 
     def finish(self, res, t_ref, eigen=True):
         """Turn a converged corrector into a :class:`ContPoint` (tangent, det sign, eigenvalues)."""
-        n = self.n
-        e = np.zeros(n + 1)
-        e[n] = 1.0
-        z = lu_solve(res.lu, e)
+        z = lu_solve(res.lu, self._e_lam)
         sB, lB = lu_logdet(res.lu)
-        det_sign = sB * math.copysign(1.0, z[-1]) if z[-1] != 0 else 0.0
-        logdet = lB + (math.log(abs(z[-1])) if z[-1] != 0 else -math.inf)
+        zl = z[-1]
+        det_sign = sB * math.copysign(1.0, zl) if zl != 0 else 0.0
+        logdet = lB + (math.log(abs(zl)) if zl != 0 else -math.inf)
         t = z / math.sqrt(self.dot(z, z))
         if t_ref is not None and self.dot(t, t_ref) < 0:
             t = -t
-        pt = ContPoint(res.y.copy(), t, det_sign, logdet, iterations=res.iterations)
+        pt = ContPoint(res.y, t, det_sign, logdet, iterations=res.iterations)
         if eigen and self.opts.eigen:
             self.add_eigen(pt)
         return pt
@@ -225,16 +228,36 @@ class Continuation:
         _, Jx, _ = self.system.compiled.eval(pt.y[:-1], self._params(pt.lam))
         pt.n_unstable, pt.eigs = eigenvalues(Jx, self.system.mass, self.opts.n_eigs)
 
-    def solve_at(self, y_guess, t_ref, row, target, eigen=True):
-        res = self.correct(y_guess, row, target)
+    def solve_at(self, y_guess, t_ref, row, target, eigen=True, contract=False):
+        res = self.correct(y_guess, row, target, contract=contract)
         if not res.success:
             return None, res
         return self.finish(res, t_ref, eigen), res
 
-    def keller(self, base, s, eigen=True):
+    def keller(self, base, s, eigen=True, guess=None, contract=False):
         """Point on the branch at arclength projection ``s`` from ``base`` along ``base.t``."""
         row = self.row(base.t)
-        return self.solve_at(base.y + s * base.t, base.t, row, row @ base.y + s, eigen)
+        if guess is None:
+            guess = base.y + s * base.t
+        return self.solve_at(guess, base.t, row, row @ base.y + s, eigen, contract)
+
+    def predict(self, a, prev, s):
+        """Predictor ``s`` along the branch from ``a``: the parabola through ``prev``
+        and ``a`` tangent to ``a.t`` (the tangent line without ``prev``).
+
+        Its error is ``O(s**3)`` against ``O(s**2)`` for the tangent, which saves
+        about one Newton iteration per step on a smooth branch. It is used only
+        where ``prev`` lies at least ``|s| / 5`` back (a tiny ``h`` would amplify
+        the points' own errors by ``1 / h**2``).
+        """
+        y = a.y + s * a.t
+        if prev is None:
+            return y
+        d = prev.y - a.y
+        h = -self.dot(a.t, d)
+        if not h >= 0.2 * abs(s):
+            return y
+        return y + (s / h) ** 2 * (d + h * a.t)
 
     def initial_point(self, y0, t0):
         """Polish ``y0`` at fixed parameter and return it as a point with tangent near ``t0``."""
@@ -361,20 +384,21 @@ class Continuation:
             # a requested value within the predicted step: step onto it directly
             # (one solve instead of a Keller step plus a landing); Keller's step
             # where that fails (near a fold, lam is no coordinate)
-            b, pred = None, a.y + ds * a.t
-            lam_pred = pred[-1]
+            prev = pts[-2] if len(pts) > 1 and not leaving else None
+            b = None
+            lam_pred = a_lam + ds * a.t[-1]
             hits = [v for v in at if (a_lam - v) * (lam_pred - v) < 0 and lo <= v <= hi] if not leaving else []
             if hits:
                 v = min(hits, key=lambda q: abs(q - a_lam))
-                pred = a.y + (v - a_lam) / (lam_pred - a_lam) * ds * a.t
-                b, res = self.solve_at(pred, a.t, self._e_lam, v, eigen=False)
+                pred = self.predict(a, prev, (v - a_lam) / (lam_pred - a_lam) * ds)
+                b, res = self.solve_at(pred, a.t, self._e_lam, v, eigen=False, contract=True)
                 if b is not None:
                     b.y[-1] = v
                     b.kind = "AT"
             if b is None:
-                pred = a.y + ds * a.t
+                pred = self.predict(a, prev, ds)
                 # stability only once the step is accepted (below)
-                b, res = self.keller(a, ds, eigen=False)
+                b, res = self.keller(a, ds, eigen=False, guess=pred, contract=True)
             turn_ok = leaving or (b is not None and self.dot(a.t, b.t) >= cos_max)
             # a corrector that lands far from its predictor may have jumped to
             # another branch (near a sharp fold or an imperfect pitchfork)

@@ -31,8 +31,8 @@ class NewtonResult:
         criteria held, plus its final Newton step).
     success : bool
     status : str
-        ``"converged"``, ``"no convergence"``, ``"singular Jacobian"``,
-        ``"non-finite values"`` or ``"domain"``.
+        ``"converged"``, ``"no convergence"``, ``"no contraction"``,
+        ``"singular Jacobian"``, ``"non-finite values"`` or ``"domain"``.
     message : str
     iterations : int
     residual : float
@@ -75,20 +75,32 @@ def lu_solve(lu, b):
 def lu_logdet(lu):
     """Sign and log|det| of a matrix from its ``lu_factor`` output."""
     LU, piv = lu
-    d = np.diag(LU)
-    swaps = np.count_nonzero(piv != np.arange(piv.size))
-    sign = (-1.0) ** swaps * np.prod(np.sign(d))
-    with np.errstate(divide="ignore"):
-        return float(sign), float(np.sum(np.log(np.abs(d))))
+    d = LU.diagonal()
+    if not d.all():
+        return 0.0, -math.inf
+    # scipy's piv is 0-based: row i was swapped with row piv[i] (not swapped: piv[i] == i)
+    odd = (np.count_nonzero(d < 0) + np.count_nonzero(piv != _arange(piv.size))) % 2
+    return (-1.0 if odd else 1.0), float(np.log(np.abs(d)).sum())
 
 
-def newton(fun, y0, tol, max_iter=12, check=None, damped=False):
+_ARANGE = {}
+
+
+def _arange(n):
+    a = _ARANGE.get(n)
+    if a is None:
+        a = _ARANGE[n] = np.arange(n, dtype=np.int32)
+    return a
+
+
+def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False):
     """Solve ``F(y) = 0`` by Newton's method.
 
     Parameters
     ----------
     fun : callable(y) -> (F, J)
-        Residual, shape (n,), and Jacobian, shape (n, n).
+        Residual, shape (n,), and Jacobian, shape (n, n). The arrays may be
+        buffers that the next call overwrites.
     y0 : ndarray, shape (n,)
     tol : float
     max_iter : int
@@ -96,49 +108,61 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False):
         Domain check; a message stops the iteration with status ``"domain"``.
     damped : bool
         Backtrack on the residual norm (for far-off starting guesses).
+    contract : bool
+        Fail (status ``"no contraction"``) as soon as a Newton step is longer
+        than the one before. Newton from a good guess contracts at every
+        step; a corrector that wanders off first and converges later has
+        usually found another solution (a continuation step jumping branches).
     """
     y = np.array(y0, dtype=float)
-    step_norm = math.inf
+    if not math.isfinite(y.sum()):
+        return NewtonResult(y, False, "non-finite values", "non-finite iterate", 0, math.nan)
+    step_norm = last_step = math.inf
+    getrf, getrs = lapack.dgetrf, lapack.dgetrs
     for k in range(max_iter + 1):
-        if not math.isfinite(y.sum()):
-            return NewtonResult(y, False, "non-finite values", "non-finite iterate", k, math.nan)
         if check is not None:
             msg = check(y)
             if msg:
                 return NewtonResult(y, False, "domain", msg, k, math.nan)
         F, J = fun(y)
-        absF = np.abs(F)
-        res = float(absF.max())
+        res = float(np.abs(F).max())
         # a non-finite Jacobian shows in its LU diagonal: no separate n**2 check
-        lu = lu_factor(J)
-        udiag = np.abs(lu[0].diagonal())
-        if not (math.isfinite(res) and math.isfinite(udiag.sum())):
+        LU, piv, info = getrf(J)
+        if info < 0:
+            raise ValueError(f"dgetrf: illegal argument {-info}")
+        udiag = np.abs(LU.diagonal())
+        dmin, dmax = float(udiag.min()), float(udiag.max())
+        if not (math.isfinite(res) and math.isfinite(dmax)):
             return NewtonResult(y, False, "non-finite values", "non-finite residual or Jacobian", k, math.nan)
-        dmin = udiag.min()
-        if dmin == 0.0 or dmin < 1e-14 * udiag.max():
+        if dmin == 0.0 or dmin < 1e-14 * dmax:
             return NewtonResult(y, False, "singular Jacobian", "singular Jacobian", k, res)
-        res_ok = res <= tol or bool(np.all(absF <= tol + _EPS8 * (np.abs(J) @ np.abs(y))))
-        dy = lu_solve(lu, -F)
+        dy, _ = getrs(LU, piv, F)      # J dy = F: the Newton step is -dy
         step_norm = float(np.abs(dy).max())
-        if res_ok and step_norm <= tol:
+        if not math.isfinite(step_norm):
+            return NewtonResult(y, False, "non-finite values", "non-finite Newton step", k, res)
+        if contract and step_norm > last_step and step_norm > tol:
+            return NewtonResult(y, False, "no contraction",
+                                f"Newton step grew from {last_step:.3g} to {step_norm:.3g}", k, res)
+        last_step = step_norm
+        if step_norm <= tol and (res <= tol or bool(np.all(np.abs(F) <= tol + _EPS8 * (np.abs(J) @ np.abs(y))))):
             # take the last step too: it costs nothing and, Newton being
             # quadratic, leaves an error of order step**2 instead of step. The
             # LU stays that of the Jacobian at y, within tol of the returned point.
-            return NewtonResult(y + dy, True, "converged", "converged", k, res, lu)
+            return NewtonResult(y - dy, True, "converged", "converged", k, res, (LU, piv))
         if k == max_iter:
             break
         if damped:
             t = 1.0
             while t > 1e-3:
-                y_try = y + t * dy
+                y_try = y - t * dy
                 if check is None or not check(y_try):
                     F_try, _ = fun(y_try)
                     if np.all(np.isfinite(F_try)) and np.max(np.abs(F_try)) < (1 - 0.25 * t) * res + tol:
                         break
                 t *= 0.5
-            y = y + t * dy
+            y = y - t * dy
         else:
-            y = y + dy
+            y = y - dy
     return NewtonResult(y, False, "no convergence",
                         f"no convergence in {max_iter} iterations (residual {res:.3g}, step {step_norm:.3g})",
                         max_iter, res)

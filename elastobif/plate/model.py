@@ -221,51 +221,58 @@ def c_coefficient(S0, theta_e, dtheta, phi0, lib=np):
     return S0 * (lib.cos(theta_e - dtheta / 2) + lib.cos(theta_e + dtheta / 2)) / lib.cos(phi0)
 
 
-#: above this degree the graph is built from MX (matrix) nodes: an SX graph
-#: expands the dense ``D2 @ phi`` into N**2 scalar nodes and its Jacobian takes
-#: seconds to build at N = 100 and minutes at N = 200, while MX keeps the
-#: product as one node (build in 0.1 s). Below it SX evaluates faster.
-SX_MAX_N = 64
-
-
 def plate_residual(basis, far="robin", coords="plate"):
-    """CasADi residual of the plate BVP on ``basis``.
+    """CasADi residual of the plate BVP on ``basis``, split as ``A x + g(x, p)``.
 
-    Returns ``(x, p, r)``: state symbols (shape (N+1,)), parameter symbols
-    (the four of ``COORDS[coords]``) and the residual expression (shape (N+1,)).
-    SX symbols up to ``N = SX_MAX_N``, MX above.
+    ``A`` holds the collocated derivatives, the same for every parameter: the
+    rows ``Phi'(0)``, ``Phi''(S_i)`` (interior nodes) and ``Phi'(L)``. ``g`` is
+    the rest: the meniscus torque, ``-(S + c) sin Phi`` and the Airy far-end
+    term. Only ``g`` goes into the CasADi graph, which stays ``O(N)`` nodes with
+    an ``O(N)``-sparse Jacobian (the dense ``D2 @ phi`` in scalar nodes would be
+    ``N**2`` of them, slow to evaluate and, at ``N`` in the hundreds, to build).
+
+    Returns
+    -------
+    x : casadi.SX, shape (N+1,)
+        Nodal values of ``Phi``.
+    p : casadi.SX, shape (4,)
+        The parameters of ``COORDS[coords]``.
+    g : casadi.SX, shape (N+1,)
+        Nonlinear part of the residual.
+    A : ndarray, shape (N+1, N+1)
+        Linear part: the full residual is ``A @ x + g``.
     """
     N = basis.N
-    sym = ca.SX if N <= SX_MAX_N else ca.MX
-    x = sym.sym("phi", N + 1)
-    p = sym.sym("p", 4)
+    x = ca.SX.sym("phi", N + 1)
+    p = ca.SX.sym("p", 4)
     T0, S0, th, dth = to_plate(p, coords, lib=ca)
     thL, thR = th - dth / 2, th + dth / 2
     phi0 = x[0]
     c = c_coefficient(S0, th, dth, phi0, lib=ca)
-    dphi = ca.mtimes(ca.DM(basis.D[[0, N], :]), x)
-    d2phi = ca.mtimes(ca.DM(basis.D2[1:N, :]), x)
     S = ca.DM(basis.S[1:N])
-    bulk = d2phi - (S + c) * ca.sin(x[1:N])
-    men = dphi[0] - T0 * torque_G(phi0, thL, thR)
+    men = -T0 * torque_G(phi0, thL, thR)
+    bulk = -(S + c) * ca.sin(x[1:N])
     if far == "robin":
-        end = dphi[1] - airy_ratio_large(basis.L + c) * x[N]
+        end = -airy_ratio_large(basis.L + c) * x[N]
+        A = np.vstack((basis.D[0], basis.D2[1:N], basis.D[N]))
     elif far == "dirichlet":
         end = x[N]
+        A = np.vstack((basis.D[0], basis.D2[1:N], np.zeros(N + 1)))
     else:
         raise ValueError(f"far must be 'robin' or 'dirichlet', got {far!r}")
-    r = ca.vertcat(men, bulk, end)
-    return x, p, r
+    return x, p, ca.vertcat(men, bulk, end), A
 
 
 def c_range(plate, param, lo, hi, phi0=0.0):
     """Smallest and largest ``c`` over the parameter window at ``Phi(0) = phi0``."""
-    vals = np.linspace(lo, hi, 41)
-    cs = []
-    for v in vals:
-        q = plate.with_param(param, v)
-        cs.append(c_coefficient(q.S0, q.theta_e, q.dtheta, phi0))
-    return min(cs), max(cs)
+    coords = coords_of(param)
+    names = COORDS[coords]
+    q = plate.coords(coords)
+    P = np.array([np.full(41, float(q[n])) for n in names])
+    P[names.index(param)] = np.linspace(lo, hi, 41)
+    _, S0, th, dth = to_plate(P, coords)
+    c = c_coefficient(S0, th, dth, phi0)
+    return float(c.min()), float(c.max())
 
 
 def _log_ai(x):

@@ -46,9 +46,9 @@ class PlateDiscretisation:
 
     def __init__(self, basis, N, L, far="robin", tol=1e-10, coords="plate"):
         self.basis = Basis(basis, N, L)
-        x, p, r = plate_residual(self.basis, far, coords)
+        x, p, g, A = plate_residual(self.basis, far, coords)
         self.coords = coords
-        self.compiled = CompiledBVP(x, p, r, name=f"plate_{basis}_{N}")
+        self.compiled = CompiledBVP(x, p, g, name=f"plate_{basis}_{N}", linear=A)
         mass = np.ones(N + 1)
         mass[[0, N]] = 0.0
         self.system = BVPSystem(self.compiled, self.basis.w, mass, COORDS[coords], check=_domain, monitor=0,
