@@ -124,7 +124,7 @@ SCENE_C = dict(T0=0.25, S0=0.0, theta_e=2 * math.pi / 3)
 L_AB, L_C = B.L_SCENE, B.L_BUCKLING
 N_AB = [16, 20, 24, 28, 32, 40, 48, 56, 64]
 N_C = [24, 32, 40, 48, 56, 64, 80, 96]
-TOL_AUTO = [1e-4, 1e-6, 1e-8, 1e-10, 1e-12]
+TOL_AUTO = [1e-4, 1e-5, 1e-6, 1e-7, 1e-8, 1e-9, 1e-10, 1e-11, 1e-12]
 REPEATS = 5          # elastobif warm runs; baselines under 1 s: 3 runs
 EB_TOL_FIXED_N = 1e-12   # Newton tol for the fixed-N runs (the default 1e-10 leaves ~1e-11 in Phi(0))
 

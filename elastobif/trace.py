@@ -261,10 +261,11 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
 
 def _note_errors(branch, basis, x, far):
     """Keep the branch's largest truncation and discretisation error estimates up to date."""
-    trunc = abs(x[-1]) ** 3 / 6 if far == "robin" else abs(x[-1])
-    branch.error_truncation = max(branch.error_truncation, float(trunc))
+    end = abs(float(x[-1]))
+    trunc = end**3 / 6 if far == "robin" else end
+    branch.error_truncation = max(branch.error_truncation, trunc)
     branch.error_discretisation = max(branch.error_discretisation,
-                                      float(np.abs(basis.coefficients(x)[-3:]).max()))
+                                      float(np.abs(basis.last_coefficients(x)).max()))
 
 
 def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why, coords="plate"):

@@ -138,6 +138,10 @@ class Basis:
         """
         return self._to_coef @ np.asarray(values, dtype=float)
 
+    def last_coefficients(self, values, k=3):
+        """The last ``k`` coefficients only (``k`` rows of the transform)."""
+        return self._to_coef[-k:] @ np.asarray(values, dtype=float)
+
     def tail(self, values, k=3):
         """Largest of the last ``k`` coefficients, relative to the largest coefficient."""
         a = np.abs(self.coefficients(values))

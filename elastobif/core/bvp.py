@@ -56,6 +56,7 @@ class CompiledBVP:
         # in a Fortran-ordered n x n array
         cols = np.repeat(np.arange(n), np.diff(np.asarray(sp.colind())))
         self._jx_flat = np.asarray(sp.row(), dtype=np.intp) + n * cols
+        self._bordered_flat = None
         Jp = ca.densify(ca.jacobian(r, p))
         self.function = ca.Function(name, [x, p], [r, Jx.nz[:], Jp], ["x", "p"], ["r", "Jx_nz", "Jp"])
         if self.function.has_free():
@@ -100,6 +101,35 @@ class CompiledBVP:
         # np.add.at would accumulate repeated indices; CasADi's nonzeros are unique
         self._Jx_flat[self._jx_flat] += self._nz
         return self._r, self._Jx, self._Jp
+
+    def eval_bordered(self, x, p, k, F, B):
+        """Write ``r`` into ``F[:n]``, ``dr/dx`` into ``B[:n, :n]`` and ``dr/dp_k``
+        into ``B[:n, n]``; ``B`` is Fortran-ordered, shape ``(n + 1, n + 1)``.
+
+        The bordered matrix of a continuation step, assembled in place (no
+        intermediate copies on the hot path).
+        """
+        n = self.n
+        self._x[:] = x
+        self._p[:] = p
+        self._trigger()
+        Jx = B[:n, :n]
+        A = self.linear
+        if A is None:
+            F[:n] = self._g
+            Jx.fill(0.0)
+        else:
+            F[:n] = A @ self._x
+            F[:n] += self._g
+            Jx[...] = A
+        flat = self._bordered_flat
+        if flat is None:
+            # nonzero (i, j) of the n x n block at offset i + j (n + 1) in B's memory
+            rows = self._jx_flat % n
+            cols = self._jx_flat // n
+            flat = self._bordered_flat = rows + (n + 1) * cols
+        B.reshape(-1, order="F")[flat] += self._nz
+        B[:n, n] = self._Jp[:, k]
 
     def residual(self, x, p):
         """Residual only, as a new array."""

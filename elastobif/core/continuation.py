@@ -25,6 +25,7 @@ located by Brent's method on the arclength of the Keller family.
 
 from __future__ import annotations
 
+import bisect
 import logging
 import math
 from dataclasses import dataclass, field
@@ -157,6 +158,7 @@ class Continuation:
         self.opts = opts
         self.n = system.n
         self.W = np.asarray(system.weights, dtype=float)
+        self._W1 = np.append(self.W, 1.0)     # weights of (x, lam)
         #: end a branch that its discretisation no longer resolves (so that the
         #: caller can refine); when False, only warn once
         self.refine = True
@@ -174,10 +176,10 @@ class Continuation:
 
     # -- small linear-algebra helpers ------------------------------------
     def dot(self, a, b):
-        return float(np.dot(self.W * a[:-1], b[:-1]) + a[-1] * b[-1])
+        return float(np.dot(a, self._W1 * b))
 
     def row(self, t):
-        return np.concatenate((self.W * t[:-1], t[-1:]))
+        return self._W1 * t
 
     def _params(self, lam):
         p = self.p.copy()
@@ -192,11 +194,8 @@ class Continuation:
 
         def fun(y):
             pw[k] = y[n]
-            r, Jx, Jp = cb.eval(y[:n], pw)
-            F[:n] = r
+            cb.eval_bordered(y[:n], pw, k, F, B)
             F[n] = row @ y - target
-            B[:n, :n] = Jx
-            B[:n, n] = Jp[:, k]
             return F, B
         return fun
 
@@ -216,10 +215,11 @@ class Continuation:
         zl = z[-1]
         det_sign = sB * math.copysign(1.0, zl) if zl != 0 else 0.0
         logdet = lB + (math.log(abs(zl)) if zl != 0 else -math.inf)
-        t = z / math.sqrt(self.dot(z, z))
-        if t_ref is not None and self.dot(t, t_ref) < 0:
-            t = -t
-        pt = ContPoint(res.y, t, det_sign, logdet, iterations=res.iterations)
+        wz = self._W1 * z
+        scale = 1.0 / math.sqrt(float(np.dot(z, wz)))
+        if t_ref is not None and np.dot(t_ref, wz) < 0:
+            scale = -scale
+        pt = ContPoint(res.y, z * scale, det_sign, logdet, iterations=res.iterations)
         if eigen and self.opts.eigen:
             self.add_eigen(pt)
         return pt
@@ -366,6 +366,9 @@ class Continuation:
             ds = o.ds if o.ds is not None else ds_max / 4
         ds = min(ds, ds_max)
         mon = self.system.monitor
+        at_all = sorted(set(float(v) for v in at))
+        at_set = set(at_all)
+        at_in = [v for v in at_all if lo <= v <= hi]
         pts = [first]
         special = [0] if first.kind else []
         cos_max = math.cos(o.angle_max)
@@ -387,9 +390,8 @@ class Continuation:
             prev = pts[-2] if len(pts) > 1 and not leaving else None
             b = None
             lam_pred = a_lam + ds * a.t[-1]
-            hits = [v for v in at if (a_lam - v) * (lam_pred - v) < 0 and lo <= v <= hi] if not leaving else []
-            if hits:
-                v = min(hits, key=lambda q: abs(q - a_lam))
+            v = None if leaving else _first_between(at_in, a_lam, lam_pred)
+            if v is not None:
                 pred = self.predict(a, prev, (v - a_lam) / (lam_pred - a_lam) * ds)
                 b, res = self.solve_at(pred, a.t, self._e_lam, v, eigen=False, contract=True)
                 if b is not None:
@@ -466,18 +468,14 @@ class Continuation:
                 log.warning("%s near %s = %.8g", exc, self.system.param_names[self.k], a.lam)
                 inserted = []
             b_lam = b.lam
-            for v in at:
-                if (a_lam - v) * (b_lam - v) < 0 or (v == b_lam and end is not None):
-                    if v == b_lam:
-                        b.kind = b.kind or "AT"
-                        continue
-                    e = np.zeros(self.n + 1)
-                    e[-1] = 1.0
-                    frac = (v - a_lam) / (b_lam - a_lam)
-                    c, _ = self.solve_at(a.y + frac * (b.y - a.y), a.t, e, v)
-                    if c is not None:
-                        c.kind = "AT"
-                        inserted.append(c)
+            if end is not None and b_lam in at_set:
+                b.kind = b.kind or "AT"
+            for v in _between(at_all, a_lam, b_lam):
+                frac = (v - a_lam) / (b_lam - a_lam)
+                c, _ = self.solve_at(a.y + frac * (b.y - a.y), a.t, self._e_lam, v)
+                if c is not None:
+                    c.kind = "AT"
+                    inserted.append(c)
             inserted.sort(key=lambda q: self.dot(a.t, q.y - a.y))
             step_pts = []
             for q in inserted:
@@ -504,6 +502,20 @@ class Continuation:
             elif b.iterations >= 5:
                 ds = max(ds * 0.6, o.ds_min)
         return BranchResult(pts, end, special)
+
+
+def _between(values, a, b):
+    """The entries of the sorted list ``values`` strictly between ``a`` and ``b``."""
+    lo, hi = (a, b) if a <= b else (b, a)
+    return values[bisect.bisect_right(values, lo):bisect.bisect_left(values, hi)]
+
+
+def _first_between(values, a, b):
+    """The entry of the sorted list ``values`` strictly between ``a`` and ``b`` nearest ``a``."""
+    inside = _between(values, a, b)
+    if not inside:
+        return None
+    return inside[0] if b > a else inside[-1]
 
 
 class _LocateError(Exception):

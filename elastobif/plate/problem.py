@@ -29,13 +29,13 @@ def _resolved(basis, tol, coords):
 
     def resolved(x, p):
         _, S0, th, dth = to_plate(p, coords)
-        c = c_coefficient(S0, th, dth, x[0])
+        c = c_coefficient(float(S0), float(th), float(dth), float(x[0]), lib=math)
         if basis.L + c < X_TAIL_MIN:
             return f"L + c = {basis.L + c:.3g} < {X_TAIL_MIN:g} (domain too short for c = {c:.4g})"
         if abs(x[-1]) > cut:
             return f"|Phi(L)| = {abs(x[-1]):.2e} > tol**(1/3) (domain too short)"
         t = basis.tail(x)
-        if np.max(np.abs(x)) > 1e-8 and t > tol:
+        if t > tol and np.abs(x).max() > 1e-8:
             return f"coefficient tail {t:.1e} > tol (N too small)"
         return None
     return resolved
