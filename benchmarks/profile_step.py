@@ -47,6 +47,9 @@ def _instrument(acc):
         setattr(owner, name, timed)
 
     wrap(_bvp.CompiledBVP, "eval", "residual+Jacobian")
+    wrap(_bvp.CompiledBVP, "eval_bordered", "residual+Jacobian")
+    wrap(_newton, "_getrf", "LU factor+solve")
+    wrap(_newton, "_getrs", "LU factor+solve")
     wrap(_newton, "lu_factor", "LU factor+solve")
     wrap(_newton, "lu_solve", "LU factor+solve")
     wrap(_cont, "lu_solve", "LU factor+solve")

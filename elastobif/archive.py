@@ -232,14 +232,16 @@ class LiveArchive:
     Each :meth:`update` rewrites the whole archive atomically, at most once per
     ``interval`` seconds (and at the end, or when forced), marked
     incomplete until :meth:`close` with ``complete=True``. A kill leaves the last
-    snapshot: whole, readable, and at most ``interval`` behind.
+    snapshot: whole, readable, and at most ``interval`` behind (or no file, in
+    the first ``interval``). A rewrite costs milliseconds, so a run shorter than
+    ``interval`` writes once, at the end.
     """
 
     def __init__(self, path, diag, interval=0.2):
         self.path = os.fspath(path)
         self.diag = diag
         self.interval = interval
-        self._last = -float("inf")
+        self._last = time.perf_counter()
         check_writable(self.path)
 
     def update(self, force=False):

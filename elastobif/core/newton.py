@@ -52,6 +52,8 @@ class NewtonResult:
 
 
 _EPS8 = 8 * np.finfo(float).eps
+#: LAPACK's LU, looked up at every newton() call (so that a profiler can wrap them)
+_getrf, _getrs = lapack.dgetrf, lapack.dgetrs
 
 
 def lu_factor(A):
@@ -118,7 +120,7 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False):
     if not math.isfinite(y.sum()):
         return NewtonResult(y, False, "non-finite values", "non-finite iterate", 0, math.nan)
     step_norm = last_step = math.inf
-    getrf, getrs = lapack.dgetrf, lapack.dgetrs
+    getrf, getrs = _getrf, _getrs
     for k in range(max_iter + 1):
         if check is not None:
             msg = check(y)

@@ -27,7 +27,11 @@ def _check_clean(diag, caplog, eigen):
     errors = [r for r in caplog.records if r.levelno >= logging.ERROR]
     assert not errors, [r.getMessage() for r in errors]
     assert_finite(diag, eigen=eigen)
-    assert_points_solve(diag)
+    # near |Phi(0)| = pi/2 the mesh has N ~ 126 and the collocated second
+    # derivative's entries ~ N**4 / L**2: a row's residual cannot be evaluated
+    # below ~ 8 eps sum_j |J_ij| |x_j| (2e-9 there), so only what exceeds that
+    # rounding level counts (as Newton's own criterion, core/newton.py)
+    assert_points_solve(diag, floor=True)
 
 
 def _assert_phi0_max_end(b, phi0_max):
