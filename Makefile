@@ -34,6 +34,8 @@ figures: $(STAMP)
 bench: $(STAMP)
 	$(BIN)/python benchmarks/bench_core.py
 	$(BIN)/python benchmarks/profile_step.py
+	$(BIN)/python benchmarks/anchor_auto.py
+	$(BIN)/python benchmarks/scaling.py
 	$(BIN)/python benchmarks/work_precision.py
 
 clean:
