@@ -16,17 +16,30 @@ import numpy as np
 from scipy.linalg import lapack
 
 
+_SPLITS = {}
+
+
+def _split(mass):
+    """Index arrays of the algebraic (``b``) and differential (``i``) rows of ``mass``."""
+    key = mass.tobytes()
+    out = _SPLITS.get(key)
+    if out is None:
+        b, i = np.flatnonzero(mass == 0), np.flatnonzero(mass != 0)
+        out = _SPLITS[key] = (b, i, np.ix_(i, i), np.ix_(b, b), np.ix_(b, i), np.ix_(i, b))
+    return out
+
+
 def schur_operator(J, mass):
     """The reduced operator whose eigenvalues are the finite ones of ``(J, M)``."""
-    b = np.flatnonzero(mass == 0)
-    i = np.flatnonzero(mass != 0)
-    Jii = J[np.ix_(i, i)]
+    b, i, ii, bb, bi, ib = _split(np.asarray(mass))
+    Jii = J[ii]
     if b.size == 0:
         return Jii
-    Jbb = J[np.ix_(b, b)]
-    Jbi = J[np.ix_(b, i)]
-    Jib = J[np.ix_(i, b)]
-    return Jii - Jib @ np.linalg.solve(Jbb, Jbi)
+    _, _, X, info = lapack.dgesv(J[bb], J[bi])
+    if info != 0:
+        raise np.linalg.LinAlgError(f"boundary block of the Jacobian is singular (dgesv info {info})")
+    Jii -= J[ib] @ X
+    return Jii
 
 
 def eigenvalues(J, mass, n_keep=6):
