@@ -226,7 +226,7 @@ def shape(basis, phi, n=400):
 
 
 def _shapes_axes(sc, diag):
-    from .core.basis import Basis
+    from .core.basis import cached_basis
     from .core.continuation import Continuation, ContinuationOptions, ContPoint
     from .core.switching import null_vector
     from .plate.problem import discretisation
@@ -266,7 +266,7 @@ def _shapes_axes(sc, diag):
             pt = diag.point(lab)
         except KeyError:
             continue
-        basis = Basis(pt.basis, pt.N, pt.L)
+        basis = cached_basis(pt.basis, pt.N, pt.L)
         x, z = shape(basis, pt.profile)
         ax.plot(x, z, "-", lw=1.3, label=f"{lab}: S0 = {pt.plate.S0:.3f}, $\\Phi(0)$ = {pt.profile[0]:.3f}")
     ax.set_xlabel(r"$x/\ell_\chi$")

@@ -40,8 +40,8 @@ def _transfer(sp, disc):
     """Profile of the StartPoint ``sp`` on the nodes of ``disc`` (interpolated, Airy tail beyond L)."""
     if sp.basis == disc.basis.kind and sp.N == disc.N and sp.L == disc.L:
         return np.asarray(sp.profile, dtype=float).copy()
-    from .core.basis import Basis
-    old = Basis(sp.basis, sp.N, sp.L)
+    from .core.basis import cached_basis
+    old = cached_basis(sp.basis, sp.N, sp.L)
     S = disc.basis.S
     inside = S <= sp.L
     out = np.zeros_like(S)

@@ -12,6 +12,7 @@ Everything here is plain NumPy: CasADi only ever sees ``D @ phi``.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 from numpy.polynomial import chebyshev as npcheb
@@ -147,6 +148,12 @@ class Basis:
         a = np.abs(self.coefficients(values))
         top = a.max()
         return float(a[-k:].max() / top) if top > 0 else 0.0
+
+
+@lru_cache(maxsize=64)
+def cached_basis(kind, N, L):
+    """A shared :class:`Basis` per ``(kind, N, L)`` (its matrices are read only)."""
+    return Basis(kind, int(N), float(L))
 
 
 def _clenshaw_curtis(N):

@@ -307,7 +307,7 @@ def choose_resolution(c_min, c_max, tol, basis="chebyshev", N_max=400):
     N : int
     L : float
     """
-    from ..core.basis import Basis
+    from ..core.basis import cached_basis
 
     if not (math.isfinite(c_min) and math.isfinite(c_max)):
         raise ValueError(f"c = S0 (cos theta_L + cos theta_R) / cos Phi(0) is not finite ({c_min}, {c_max})")
@@ -329,7 +329,7 @@ def choose_resolution(c_min, c_max, tol, basis="chebyshev", N_max=400):
     N = 16
     for c in cs:
         while N < N_max:
-            b = Basis(basis, N, L)
+            b = cached_basis(basis, N, L)
             lm = _log_ai(b.S + c)
             sign = np.where(b.S + c > 0, 1.0, np.sign(special.airy(np.minimum(b.S + c, 0.0))[0]))
             mode = sign * np.exp(lm - lm.max())
