@@ -19,14 +19,30 @@ import math
 import numpy as np
 
 from .continuation import ContPoint
+from .newton import lu_factor, lu_solve
 
 
 def null_vector(cont, bp):
-    """Unit (Euclidean) null vector of ``Jx`` at the branch point ``bp``, and the
-    ratio of its two smallest singular values (small = a clean simple branch point)."""
+    """Unit (Euclidean) null vector of ``Jx`` at the branch point ``bp``, and its
+    relative residual ``|Jx v| / |Jx|`` (Frobenius; small = a clean null vector).
+
+    Inverse iteration on the LU of ``Jx``: at a located branch point ``Jx`` is
+    singular to rounding, so one solve already lands on the null vector; three
+    make sure. A dense SVD would cost ~10 N**3 instead of N**3 / 3 (0.1 s at N = 192).
+    """
     _, Jx, _ = cont.system.compiled.eval(bp.y[:-1], cont._params(bp.lam))
-    _, sv, Vt = np.linalg.svd(Jx)
-    return Vt[-1].copy(), float(sv[-1] / sv[-2])
+    Jx = np.array(Jx)
+    LU, piv = lu_factor(Jx)
+    d = LU.diagonal().copy()
+    tiny = np.finfo(float).eps * max(float(np.abs(d).max()), np.finfo(float).tiny)
+    d[np.abs(d) < tiny] = tiny              # an exactly zero pivot: the iteration still works
+    np.fill_diagonal(LU, d)
+    n = Jx.shape[0]
+    v = np.cos(np.arange(n) + 0.5)          # fixed start: deterministic, not orthogonal to smooth modes
+    for _ in range(3):
+        v = lu_solve((LU, piv), v)
+        v /= np.linalg.norm(v)
+    return v, float(np.linalg.norm(Jx @ v) / np.linalg.norm(Jx))
 
 
 def branch_starts(cont, bp):
