@@ -47,7 +47,7 @@ import baselines as B  # noqa: E402
 import elastobif as eb  # noqa: E402
 from elastobif.onset import trace_onset  # noqa: E402
 
-REPEATS = 7
+REPEATS = 15
 
 #: issue 4's AUTO-07p figures: (points, seconds, accuracy it was run to)
 AUTO = {
