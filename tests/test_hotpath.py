@@ -101,3 +101,20 @@ def test_contraction_test_stops_a_diverging_newton():
     # from inside the basin it contracts at every step and converges to 0
     good = newton(fun, np.array([1.0]), 1e-12, contract=True)
     assert good.success and abs(good.y[0]) < 1e-15
+
+
+def test_codim2_system_same_with_and_without_the_linear_split():
+    import casadi as ca
+    from elastobif.core.codim2 import trivial_branch_point_system
+    from elastobif.plate.model import plate_residual
+    disc = discretisation("chebyshev", 20, 6.0)
+    x, p, g, A = plate_residual(disc.basis)
+    w = disc.basis.w
+    v0 = np.cos(np.arange(21.0))
+    v0 /= math.sqrt(np.sum(w * v0 * v0))
+    split = trivial_branch_point_system(x, p, g, np.zeros(21), 0, w, v0, linear=A)
+    whole = trivial_branch_point_system(x, p, ca.mtimes(ca.DM(A), x) + g, np.zeros(21), 0, w, v0)
+    z = np.append(_profile(disc.basis.S, 0.3), 2.5)
+    q = np.array([0.0, 4.0, 1.0, 0.0])
+    for a, b in zip(split.compiled.eval(z, q), whole.compiled.eval(z, q)):
+        assert_allclose(a, b, rtol=0, atol=1e-12 * max(1.0, np.abs(b).max()))
