@@ -15,6 +15,11 @@ at the converged point gives, without another factorisation:
   orientation is kept);
 * the sign of ``det Jx``: ``det Jx = det B * z_lam`` (Schur complement).
 
+The predictor is the parabola through the previous point, tangent at the
+current one. Every corrector of a step must contract (each Newton step shorter
+than the last); one that does not is a failed step, and ``ds`` is halved. A
+corrector that wanders before it converges has usually found another branch.
+
 Special points between two accepted points are found from sign changes:
 ``t_lam`` changes sign at a fold (LP); ``det Jx`` changes sign while ``t_lam``
 keeps its sign at a branch point (BP). Where the count of unstable eigenvalues
@@ -245,8 +250,8 @@ class Continuation:
         """Predictor ``s`` along the branch from ``a``: the parabola through ``prev``
         and ``a`` tangent to ``a.t`` (the tangent line without ``prev``).
 
-        Its error is ``O(s**3)`` against ``O(s**2)`` for the tangent, which saves
-        about one Newton iteration per step on a smooth branch. It is used only
+        Its error is ``O(s**3)`` against ``O(s**2)`` for the tangent (on the bent
+        branch of the default scene: 1.9 LUs per point instead of 2.7). It is used only
         where ``prev`` lies at least ``|s| / 5`` back (a tiny ``h`` would amplify
         the points' own errors by ``1 / h**2``).
         """
