@@ -31,7 +31,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import statistics
 import sys
 import time
@@ -44,6 +43,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import baselines as B  # noqa: E402
+from _machine import machine_info  # noqa: E402
 import elastobif as eb  # noqa: E402
 from elastobif.onset import trace_onset  # noqa: E402
 
@@ -139,10 +139,7 @@ def main():
         row.update(points=pts, error=err)
         rows[name] = row
 
-    out = {"machine": {"cpu": next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo")
-                                    if l.startswith("model name")), "?"), "cores": os.cpu_count(),
-                       "python": sys.version.split()[0], "date": time.strftime("%Y-%m-%dT%H:%M:%S"),
-                       "loadavg": list(os.getloadavg())},
+    out = {"machine": machine_info(),
            "auto_quoted": {k: {"points": v[0], "time_s": v[1], "accuracy": v[2]} for k, v in AUTO.items()},
            "elastobif": rows, "repeats": REPEATS, "wall_s": time.perf_counter() - t_all}
     (HERE / "results").mkdir(exist_ok=True)

@@ -22,7 +22,6 @@ from __future__ import annotations
 import json
 import logging
 import math
-import os
 import statistics
 import sys
 import time
@@ -35,6 +34,9 @@ from scipy.linalg import lapack
 import elastobif as eb
 from elastobif.core.stability import eigenvalues
 from elastobif.plate.problem import discretisation
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _machine import machine_info  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 N_LIST = [16, 24, 32, 48, 64, 96, 128, 192, 256, 384]
@@ -90,9 +92,7 @@ def main():
               f"(no eigen), {1e3 * row.get('per_point_eigen_s', math.nan):8.3f} ms (eigen); kernels: "
               f"r+J {1e6 * k['residual+Jacobian']:7.1f} us, LU {1e6 * k['LU']:8.1f} us, "
               f"eig {1e6 * k['eigenvalues']:9.1f} us", flush=True)
-    out = {"machine": {"cpu": next((l.split(":", 1)[1].strip() for l in open("/proc/cpuinfo")
-                                    if l.startswith("model name")), "?"), "cores": os.cpu_count(),
-                       "python": sys.version.split()[0], "date": time.strftime("%Y-%m-%dT%H:%M:%S")},
+    out = {"machine": machine_info(),
            "L": L, "rows": rows}
     (HERE / "results").mkdir(exist_ok=True)
     (HERE / "results" / "scaling.json").write_text(json.dumps(out, indent=1) + "\n")
@@ -122,7 +122,7 @@ def plot(out):
     ax.set_ylabel("time (s)")
     m = out["machine"]
     ax.set_title(f"cost per continuation point against N (default diagram, L = {out['L']:g})\n"
-                 f"{m['cpu']}, {m['cores']} cores, Python {m['python']}, {m['date'][:10]}", fontsize=9)
+                 f"{m['cpu_model']}, {m['cpu_count']} cores, Python {m['python']}, {m['date'][:10]}", fontsize=9)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()

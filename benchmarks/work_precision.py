@@ -49,14 +49,11 @@ Writes benchmarks/results/work_precision.json and work_precision.png; prints a t
 
 from __future__ import annotations
 
-import datetime as dt
 import json
 import logging
 import math
 import os
-import platform
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -68,6 +65,7 @@ RESULTS = ROOT / "benchmarks" / "results"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import baselines as B  # noqa: E402
+from _machine import machine_info  # noqa: E402
 import elastobif as eb  # noqa: E402
 
 
@@ -139,46 +137,6 @@ TIME_LIMIT = 20.0     # s, for the solve_bvp runs that can stall
 
 
 # ----------------------------------------------------------------------------- machine
-
-def machine_info():
-    import casadi
-    import matplotlib
-    import scipy
-    cpu = "unknown"
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.lower().startswith("model name"):
-                    cpu = line.split(":", 1)[1].strip()
-                    break
-    except OSError:
-        pass
-    try:
-        commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                                text=True, timeout=10).stdout.strip() or None
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", "elastobif"],
-                               cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.split("\n")
-        dirty = [line.strip() for line in dirty if line.strip()]
-    except (OSError, subprocess.SubprocessError):
-        commit, dirty = None, None
-    return {
-        "date": dt.datetime.now(dt.timezone.utc).isoformat(timespec="seconds"),
-        "cpu_model": cpu,
-        "cpu_count": os.cpu_count(),
-        "cpu_affinity": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
-        "platform": platform.platform(),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "scipy": scipy.__version__,
-        "casadi": casadi.__version__,
-        "matplotlib": matplotlib.__version__,
-        "elastobif": eb.__version__,
-        "git_commit": commit,
-        "elastobif_files_modified_vs_commit": dirty,
-        "loadavg_at_start": list(os.getloadavg()),
-        "note": "timings are wall-clock on a shared machine: compare loadavg_at_start/at_end",
-    }
-
 
 # ----------------------------------------------------------------------------- elastobif runs
 

@@ -1,11 +1,6 @@
 """HDF5 archives: round trip, a run killed mid-way, damaged files, restarts."""
 
 import dataclasses
-import os
-import signal
-import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
@@ -14,6 +9,7 @@ from numpy.testing import assert_allclose, assert_array_equal
 import elastobif as eb
 from elastobif.diagram import Branch
 
+from _cli import killed_run
 from _scenes import default_scene
 
 
@@ -85,24 +81,9 @@ def test_restart_from_loaded_point_equals_in_memory(default_diagram, tmp_path):
 
 
 def test_killed_run_leaves_a_readable_incomplete_archive(tmp_path):
-    out = tmp_path / "out.h5"
-    cmd = [sys.executable, "-m", "elastobif", "trace", "--param", "S0", "--stop", "8", "--T0", "0.25",
-           "--theta-e", "2.0943951023931953", "--ds-max", "0.02", "-o", str(out), "--quiet"]
-    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    try:
-        deadline = time.monotonic() + 60
-        while not out.exists() and time.monotonic() < deadline and proc.poll() is None:
-            time.sleep(0.05)
-        assert out.exists(), "the archive never appeared"
-        time.sleep(2.0)
-        assert proc.poll() is None, "the long job ended before it could be killed"
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-    assert proc.returncode == -signal.SIGKILL
+    args = ["trace", "--param", "S0", "--stop", "8", "--T0", "0.25", "--theta-e", "2.0943951023931953",
+            "--ds-max", "0.02"]
+    out = killed_run(args, tmp_path / "out.h5", delay=2.0, timeout=60)
     diag = eb.load(out)
     assert diag.complete is False
     assert any(len(b) > 0 for b in diag.branches)

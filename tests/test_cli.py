@@ -2,9 +2,6 @@
 
 import math
 import os
-import re
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -12,19 +9,11 @@ import pytest
 import elastobif as eb
 from elastobif.cli import main
 
+from _cli import run_cli, stderr_lines
+
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 THETA_PI_4 = "0.7853981633974483"
 GOOD = ["trace", "--param", "T0", "--stop", "6", "--S0", "10", "--theta-e", THETA_PI_4, "--at", "3.5,4"]
-
-
-def run(args, cwd, timeout=300):
-    return subprocess.run([sys.executable, "-m", "elastobif", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=timeout)
-
-
-def stderr_lines(text):
-    """Non-blank lines of stderr (a progress line cleared with \\r counts as a line)."""
-    return [ln for ln in re.split(r"[\r\n]", text) if ln.strip()]
 
 
 def assert_no_complete_archive(path):
@@ -54,7 +43,7 @@ def test_bad_input(name, tmp_path):
     (tmp_path / "corrupt.h5").write_bytes(np.random.default_rng(1).bytes(3000))
     out = tmp_path / "out.h5"
     args = [a.replace("{tmp}", str(tmp_path)) for a in BAD[name]] + ["-o", out]
-    p = run(args, tmp_path)
+    p = run_cli(args, tmp_path)
     assert p.returncode == 2, (p.returncode, p.stderr)
     assert "Traceback" not in p.stderr
     lines = stderr_lines(p.stderr)
@@ -65,7 +54,7 @@ def test_bad_input(name, tmp_path):
 
 def test_unwritable_output(tmp_path):
     target = "/nonexistent_dir/x.h5"
-    p = run(GOOD + ["-o", target], tmp_path)
+    p = run_cli(GOOD + ["-o", target], tmp_path)
     assert p.returncode == 2, (p.returncode, p.stderr)
     assert "Traceback" not in p.stderr
     lines = stderr_lines(p.stderr)
@@ -92,7 +81,7 @@ def test_bad_input_in_process(args, tmp_path, capsys):
 @pytest.fixture(scope="module")
 def good_run(tmp_path_factory):
     d = tmp_path_factory.mktemp("cli")
-    p = run(GOOD + ["-o", "out.h5"], d)
+    p = run_cli(GOOD + ["-o", "out.h5"], d)
     return d, p
 
 
@@ -111,7 +100,7 @@ def test_good_trace(good_run):
 
 def test_info(good_run):
     d, _ = good_run
-    p = run(["info", "out.h5"], d)
+    p = run_cli(["info", "out.h5"], d)
     assert p.returncode == 0, p.stderr
     assert "BP1" in p.stdout
     assert "complete" in p.stdout
@@ -119,7 +108,7 @@ def test_info(good_run):
 
 def test_plot(good_run):
     d, _ = good_run
-    p = run(["plot", "out.h5", "-o", "out.png"], d)
+    p = run_cli(["plot", "out.h5", "-o", "out.png"], d)
     assert p.returncode == 0, p.stderr
     png = (d / "out.png").read_bytes()
     assert png[:8] == PNG_MAGIC
@@ -131,7 +120,7 @@ def test_restart_from_branch_and_index(good_run):
     d, _ = good_run
     src = eb.load(d / "out.h5")
     start = src.point("b1:-1")
-    p = run(["trace", "--from", "out.h5:b1:-1", "--param", "S0", "--stop", "12", "-o", "restart.h5",
+    p = run_cli(["trace", "--from", "out.h5:b1:-1", "--param", "S0", "--stop", "12", "-o", "restart.h5",
              "--quiet"], d)
     assert p.returncode == 0, p.stderr
     diag = eb.load(d / "restart.h5")
@@ -146,7 +135,7 @@ def test_restart_from_branch_and_index(good_run):
 
 def test_restart_from_special_label(good_run):
     d, _ = good_run
-    p = run(["trace", "--from", "out.h5:AT4", "--param", "dtheta", "--stop", "0.1", "-o", "r2.h5",
+    p = run_cli(["trace", "--from", "out.h5:AT4", "--param", "dtheta", "--stop", "0.1", "-o", "r2.h5",
              "--quiet", "--no-switch", "--no-eigen"], d)
     assert p.returncode == 0, p.stderr
     diag = eb.load(d / "r2.h5")

@@ -58,6 +58,9 @@ def test_bordered_assembly_equals_plain_evaluation(basis):
         assert np.array_equal(B[:n, n], Jp[:, k])
         # the last row is the caller's: untouched
         assert np.all(np.isnan(F[n])) and np.all(np.isnan(B[n]))
+    # a C-ordered B would take the scatter in a copy and lose it: refused
+    with pytest.raises(ValueError, match="Fortran"):
+        cb.eval_bordered(x, p, 0, np.zeros(n + 1), np.zeros((n + 1, n + 1)))
 
 
 def test_lu_logdet_equals_slogdet():

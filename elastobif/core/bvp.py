@@ -55,8 +55,10 @@ class CompiledBVP:
         # nonzeros of dr/dx in CasADi's (column-major) order, and where they go
         # in a Fortran-ordered n x n array
         cols = np.repeat(np.arange(n), np.diff(np.asarray(sp.colind())))
-        self._jx_flat = np.asarray(sp.row(), dtype=np.intp) + n * cols
-        self._bordered_flat = None
+        rows = np.asarray(sp.row(), dtype=np.intp)
+        self._jx_flat = rows + n * cols
+        # the same nonzeros in the n x n block of an (n + 1) x (n + 1) bordered matrix
+        self._bordered_flat = rows + (n + 1) * cols
         Jp = ca.densify(ca.jacobian(r, p))
         self.function = ca.Function(name, [x, p], [r, Jx.nz[:], Jp], ["x", "p"], ["r", "Jx_nz", "Jp"])
         if self.function.has_free():
@@ -85,21 +87,26 @@ class CompiledBVP:
         self._rbuf.set_arg(1, memoryview(self._rp))
         self._rbuf.set_res(0, memoryview(self._rr))
 
-    def eval(self, x, p):
-        """Return ``(r, Jx, Jp)`` at ``(x, p)`` (views of internal buffers)."""
+    def _assemble(self, x, p, r, Jx, J_mem, flat):
+        """Evaluate at ``(x, p)``: ``r`` and ``Jx`` (views to fill), where ``J_mem``
+        is the memory under ``Jx`` and ``flat`` the offsets there of CasADi's nonzeros."""
         self._x[:] = x
         self._p[:] = p
         self._trigger()
         A = self.linear
         if A is None:
-            self._r[:] = self._g
-            self._Jx.fill(0.0)
+            r[:] = self._g
+            Jx.fill(0.0)
         else:
-            np.dot(A, self._x, out=self._r)
-            self._r += self._g
-            self._Jx[...] = A
-        # np.add.at would accumulate repeated indices; CasADi's nonzeros are unique
-        self._Jx_flat[self._jx_flat] += self._nz
+            np.dot(A, self._x, out=r)
+            r += self._g
+            Jx[...] = A
+        # CasADi's nonzeros are unique: a plain fancy-index add is exact (no np.add.at)
+        J_mem[flat] += self._nz
+
+    def eval(self, x, p):
+        """Return ``(r, Jx, Jp)`` at ``(x, p)`` (views of internal buffers)."""
+        self._assemble(x, p, self._r, self._Jx, self._Jx_flat, self._jx_flat)
         return self._r, self._Jx, self._Jp
 
     def eval_bordered(self, x, p, k, F, B):
@@ -107,28 +114,12 @@ class CompiledBVP:
         into ``B[:n, n]``; ``B`` is Fortran-ordered, shape ``(n + 1, n + 1)``.
 
         The bordered matrix of a continuation step, assembled in place (no
-        intermediate copies on the hot path).
+        intermediate copies on the hot path). Row ``n`` is left to the caller.
         """
+        if not B.flags.f_contiguous:
+            raise ValueError("B must be a Fortran-ordered (column-major) array")
         n = self.n
-        self._x[:] = x
-        self._p[:] = p
-        self._trigger()
-        Jx = B[:n, :n]
-        A = self.linear
-        if A is None:
-            F[:n] = self._g
-            Jx.fill(0.0)
-        else:
-            F[:n] = A @ self._x
-            F[:n] += self._g
-            Jx[...] = A
-        flat = self._bordered_flat
-        if flat is None:
-            # nonzero (i, j) of the n x n block at offset i + j (n + 1) in B's memory
-            rows = self._jx_flat % n
-            cols = self._jx_flat // n
-            flat = self._bordered_flat = rows + (n + 1) * cols
-        B.reshape(-1, order="F")[flat] += self._nz
+        self._assemble(x, p, F[:n], B[:n, :n], B.reshape(-1, order="F"), self._bordered_flat)
         B[:n, n] = self._Jp[:, k]
 
     def residual(self, x, p):

@@ -162,8 +162,8 @@ class Continuation:
         self.k = k
         self.opts = opts
         self.n = system.n
-        self.W = np.asarray(system.weights, dtype=float)
-        self._W1 = np.append(self.W, 1.0)     # weights of (x, lam)
+        #: inner-product weights of y = (x, lam): the quadrature weights, and 1 for lam
+        self._W1 = np.append(np.asarray(system.weights, dtype=float), 1.0)
         #: end a branch that its discretisation no longer resolves (so that the
         #: caller can refine); when False, only warn once
         self.refine = True

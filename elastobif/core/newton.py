@@ -81,18 +81,8 @@ def lu_logdet(lu):
     if not d.all():
         return 0.0, -math.inf
     # scipy's piv is 0-based: row i was swapped with row piv[i] (not swapped: piv[i] == i)
-    odd = (np.count_nonzero(d < 0) + np.count_nonzero(piv != _arange(piv.size))) % 2
+    odd = (np.count_nonzero(d < 0) + np.count_nonzero(piv != np.arange(piv.size))) % 2
     return (-1.0 if odd else 1.0), float(np.log(np.abs(d)).sum())
-
-
-_ARANGE = {}
-
-
-def _arange(n):
-    a = _ARANGE.get(n)
-    if a is None:
-        a = _ARANGE[n] = np.arange(n, dtype=np.int32)
-    return a
 
 
 def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False):

@@ -1,14 +1,9 @@
-"""Helpers shared by the stress tests: re-checking stored points, running the CLI.
+"""Helpers shared by the stress tests: re-checking stored points (the CLI runner is tests/_cli.py).
 
 The re-check is independent of the continuation: each stored profile is put
 back into the compiled residual of its own discretisation (basis, N, L, tol and
 parameter coordinates of its branch) and must be below the branch's ``tol``.
 """
-
-import math
-import re
-import subprocess
-import sys
 
 import numpy as np
 
@@ -81,17 +76,7 @@ def crossing_count(values, roots):
     return np.searchsorted(np.sort(roots), np.asarray(values), side="left")
 
 
-# --- the command line ------------------------------------------------------------
-
-def run_cli(args, cwd, timeout=300):
-    return subprocess.run([sys.executable, "-m", "elastobif", *map(str, args)], cwd=cwd,
-                          capture_output=True, text=True, timeout=timeout)
-
-
-def stderr_lines(text):
-    """Non-blank lines of stderr (a progress line cleared with \\r counts as a line)."""
-    return [ln for ln in re.split(r"[\r\n]", text) if ln.strip()]
-
+# --- the command line (running it: tests/_cli.py) ---------------------------------
 
 def one_line(msg):
     return "\n" not in str(msg).strip() and "\r" not in str(msg)

@@ -8,11 +8,6 @@ archive first appears; the file left behind must load, say it is incomplete,
 and hold only true solutions.
 """
 
-import os
-import signal
-import subprocess
-import sys
-import time
 
 import numpy as np
 import pytest
@@ -20,7 +15,8 @@ from numpy.testing import assert_array_equal
 
 import elastobif as eb
 
-from _stress import assert_finite, assert_points_solve, run_cli, stderr_lines
+from _cli import killed_run, run_cli, stderr_lines
+from _stress import assert_finite, assert_points_solve
 
 LONG_JOB = ["trace", "--param", "S0", "--stop", "8", "--T0", "0.25", "--theta-e", "2.0943951023931953",
             "--ds-max", "0.02", "--tol", "1e-8"]
@@ -30,36 +26,8 @@ DELAYS = np.random.default_rng(31337).uniform(0.5, 3.0, 3)
 KILLS = [(float(d), 1) for d in DELAYS] + [(float(DELAYS[0]), 2)]
 
 
-def _branches_on_disk(path):
-    try:
-        return len(eb.load(path).branches)
-    except eb.ArchiveError:
-        return 0
-
-
 def _killed_run(tmp_path, delay, n_branches=1):
-    out = tmp_path / "killed.h5"
-    cmd = [sys.executable, "-m", "elastobif", *LONG_JOB, "-o", str(out), "--quiet"]
-    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    try:
-        deadline = time.monotonic() + 120
-        while not out.exists() and time.monotonic() < deadline and proc.poll() is None:
-            time.sleep(0.01)
-        assert out.exists(), "the archive never appeared"
-        while n_branches > 1 and _branches_on_disk(out) < n_branches and time.monotonic() < deadline \
-                and proc.poll() is None:
-            time.sleep(0.2)
-        time.sleep(delay)
-        assert proc.poll() is None, f"the long job ended before it could be killed: {proc.stderr.read()!r}"
-        os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait()
-        proc.stderr.close()
-    assert proc.returncode == -signal.SIGKILL
-    return out
+    return killed_run(LONG_JOB, tmp_path / "killed.h5", delay, n_branches)
 
 
 @pytest.fixture(scope="module", params=KILLS,

@@ -23,7 +23,7 @@ import elastobif as eb
 from elastobif.core.newton import newton
 from elastobif.plate.problem import discretisation
 
-from _stress import assert_finite, assert_points_solve, point_params
+from _stress import assert_finite, assert_points_solve
 
 S0, THETA_E, DTHETA = 10.0, math.pi / 4, 0.1
 TOL = 1e-10
@@ -82,7 +82,6 @@ def test_one_eigenvalue_crosses_at_the_fold(path, fold):
 def dense(path, fold):
     """Re-trace through the fold from the point before it with a tiny ds_max."""
     _, down = path
-    b = down.branches[fold.branch]
     sp = down.point(f"b{fold.branch}:{fold.index - 1}")
     diag = eb.trace(sp, param="T0", stop=fold.value - 0.01, switch=False, eigen=False,
                     ds_max=2e-6, max_steps=4000)

@@ -19,7 +19,8 @@ from hypothesis import strategies as st
 
 import elastobif as eb
 
-from _stress import assert_finite, assert_points_solve, one_line, run_cli, stderr_lines
+from _cli import run_cli, stderr_lines
+from _stress import assert_finite, assert_points_solve, one_line
 
 SETTINGS = dict(derandomize=True, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,

@@ -8,8 +8,6 @@ three of its points in S0) must not stall there (no 'ds_min' end), must not
 report a branch point there, and every stored point must be a solution.
 """
 
-import math
-
 import numpy as np
 import pytest
 from numpy.testing import assert_allclose
