@@ -15,6 +15,8 @@ Layout (schema 1)::
         n_unstable         (n,)        eigenvalues with positive real part (-1: not computed)
         eigenvalues        (n, k)      leading eigenvalues, complex
         kinds              (n,)        "", "BP", "LP" or "AT"
+        errors             (n,)        per-point error estimate (compare with tol)
+        flags              (n,)        per point: "" or comma-separated "unresolved", "stability"
     /curves/<NNN>/         onset curves: attrs param, along, kind ("numeric" or "exact"), label,
                                   basis, N, L, tol, coords, end_reason, fixed_<name>;
                                   values (n,), along_values (n,), modes (n, N+1) (numeric), S
@@ -76,6 +78,7 @@ def _write(diag, f):
         for key, arr in b.freeze().items():
             h.create_dataset(key, data=arr)
         h.create_dataset("kinds", data=np.array(b.kinds, dtype="S2"))
+        h.create_dataset("flags", data=np.array(b.flags, dtype=h5py.string_dtype()))
     c = f.create_group("curves")
     for j, cv in enumerate(diag.curves):
         h = c.create_group(f"{j:03d}")
@@ -198,7 +201,11 @@ def load(path):
                 b.n_unstable = list(int(v) for v in h["n_unstable"][()])
                 b.eigenvalues = list(h["eigenvalues"][()])
                 b.kinds = [_s(k) for k in h["kinds"][()]]
-                if not (len(b.values) == len(b.phi0) == len(b.profiles) == len(b.n_unstable) == len(b.kinds)):
+                n = len(b.values)
+                b.errors = list(h["errors"][()]) if "errors" in h else [float("nan")] * n
+                b.flags = [_s(k) for k in h["flags"][()]] if "flags" in h else [""] * n
+                if not (len(b.values) == len(b.phi0) == len(b.profiles) == len(b.n_unstable) == len(b.kinds)
+                        == len(b.errors) == len(b.flags)):
                     raise ArchiveError(f"{path!r}: branch {name} has datasets of different lengths")
                 diag.branches.append(b)
             if "curves" in f:

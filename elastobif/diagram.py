@@ -25,6 +25,13 @@ class SpecialPoint:
     label: str
 
 
+#: end reasons of a branch that got where it was meant to go: the stop value, the
+#: other edge of the window (a branch that turned back), the monitor's limit
+#: (``phi0_max``), a branch point already traced, or its own start (a closed loop). Every other reason (``ds_min``, ``max_steps``, ``resolution``...) is an early end, reported by :meth:`Diagram.problems`.
+NORMAL_ENDS = ("stop", "window", "phi0_max", "reached known branch point", "closed loop",
+               "reached branch point")
+
+
 @dataclass
 class Branch:
     """One branch: every point's parameter value, ``Phi(0)``, profile and stability.
@@ -45,6 +52,14 @@ class Branch:
         All four parameters (of ``coords``); the continued one holds the branch's first value.
     kinds : list of str
         Per point: ``""``, ``"BP"``, ``"LP"`` or ``"AT"``.
+    errors : list of float
+        Per point: the estimated error of the stored profile (the larger of the
+        truncation and the discretisation estimates), to compare with ``tol``.
+    flags : list of str
+        Per point: ``""`` when the point is converged, resolved to ``tol`` and its
+        stability decided; otherwise comma-separated reasons, among
+        ``"unresolved"`` (estimate above ``tol``) and ``"stability"`` (the count of
+        unstable eigenvalues could not be certified on this discretisation).
     """
 
     param: str
@@ -60,6 +75,8 @@ class Branch:
     n_unstable: list = field(default_factory=list)
     eigenvalues: list = field(default_factory=list)
     kinds: list = field(default_factory=list)
+    errors: list = field(default_factory=list)
+    flags: list = field(default_factory=list)
     end_reason: str = ""
     parent: str = ""
     #: parameter coordinates of ``fixed`` and ``param``: "plate" or "thickness"
@@ -72,13 +89,25 @@ class Branch:
     #: largest absolute size of the last three polynomial coefficients over the branch
     error_discretisation: float = 0.0
 
-    def append(self, value, profile, n_unstable, eigs, kind=""):
+    def append(self, value, profile, n_unstable, eigs, kind="", error=0.0, flags=""):
         self.values.append(float(value))
         self.profiles.append(np.asarray(profile, dtype=float).copy())
         self.phi0.append(float(profile[0]))
         self.n_unstable.append(int(n_unstable))
         self.eigenvalues.append(np.asarray(eigs, dtype=complex).copy())
         self.kinds.append(kind)
+        self.errors.append(float(error))
+        self.flags.append(flags)
+
+    @property
+    def ended_early(self):
+        """True when the branch stopped before its intended end (see :data:`NORMAL_ENDS`)."""
+        return not self.end_reason.startswith(NORMAL_ENDS)
+
+    @property
+    def flagged(self):
+        """Indices of the points whose ``flags`` are not empty."""
+        return [i for i, f in enumerate(self.flags) if f]
 
     def freeze(self):
         """Lists to arrays (after the branch is complete or when saving)."""
@@ -89,6 +118,7 @@ class Branch:
             profiles=np.asarray(self.profiles, dtype=float).reshape(len(self.values), self.N + 1),
             n_unstable=np.asarray(self.n_unstable, dtype=np.int64),
             eigenvalues=np.asarray(self.eigenvalues, dtype=complex).reshape(len(self.values), k),
+            errors=np.asarray(self.errors, dtype=float),
         )
 
     def __len__(self):
@@ -137,6 +167,23 @@ class Diagram:
             label = f"{group}/{s.label}" if group else s.label
             self.special.append(SpecialPoint(s.kind, s.branch + offset, s.index, s.value, s.phi0, label))
         self.curves.extend(other.curves)
+
+    def problems(self):
+        """One line per thing a user must know before trusting the diagram: branches
+        that ended early, points that are flagged, a run that did not finish.
+        Empty when every branch reached its intended end and every point is clean."""
+        out = []
+        if not self.complete:
+            out.append("the run did not finish (archive incomplete)")
+        for j, b in enumerate(self.branches):
+            if b.ended_early:
+                out.append(f"branch {j} ended early at {b.param} = {b.values[-1]:.8g}: {b.end_reason}"
+                           if len(b) else f"branch {j} ended early: {b.end_reason}")
+            bad = b.flagged
+            if bad:
+                kinds = sorted({k for i in bad for k in b.flags[i].split(",")})
+                out.append(f"branch {j}: {len(bad)} of {len(b)} points flagged ({', '.join(kinds)})")
+        return out
 
     def save(self, path):
         from .archive import save

@@ -175,8 +175,9 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
 
     def store(bi, b, pt, label_it=True):
         kind = pt.kind if label_it else ""
-        _note_errors(b, diag_disc[bi].basis, pt.y[:-1], far)
-        b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else nan_eigs, kind)
+        err = _note_errors(b, diag_disc[bi].basis, pt.y[:-1], far)
+        b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else nan_eigs, kind,
+                 err, _flags(err, tol))
         if kind:
             counters[kind] += 1
             diag.special.append(SpecialPoint(kind, bi, len(b) - 1, pt.lam, float(pt.y[0]), f"{kind}{counters[kind]}"))
@@ -224,9 +225,11 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         diag_disc[bi] = d
         b.values, b.phi0, b.profiles, b.n_unstable, b.eigenvalues, b.kinds = [], [], [], [], [], []
         b.error_truncation = b.error_discretisation = 0.0
+        b.errors, b.flags = [], []
         for pt, kind in zip(points, kinds):
-            b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else nan_eigs, kind)
-            _note_errors(b, d.basis, pt.y[:-1], far)
+            err = _note_errors(b, d.basis, pt.y[:-1], far)
+            b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else nan_eigs, kind,
+                     err, _flags(err, tol))
         for sp in diag.special:
             if sp.branch == bi:
                 sp.value, sp.phi0 = b.values[sp.index], b.phi0[sp.index]
@@ -260,12 +263,19 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
 
 
 def _note_errors(branch, basis, x, far):
-    """Keep the branch's largest truncation and discretisation error estimates up to date."""
+    """Keep the branch's largest truncation and discretisation error estimates up to
+    date; return the point's estimate (the larger of the two)."""
     end = abs(float(x[-1]))
     trunc = end**3 / 6 if far == "robin" else end
+    disc = float(np.abs(basis.last_coefficients(x)).max())
     branch.error_truncation = max(branch.error_truncation, trunc)
-    branch.error_discretisation = max(branch.error_discretisation,
-                                      float(np.abs(basis.last_coefficients(x)).max()))
+    branch.error_discretisation = max(branch.error_discretisation, disc)
+    return max(trunc, disc)
+
+
+def _flags(err, tol):
+    """The flags of a stored point from its error estimate."""
+    return "unresolved" if err > tol else ""
 
 
 def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why, coords="plate"):
