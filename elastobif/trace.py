@@ -13,7 +13,8 @@ from .core.continuation import BranchResult, ContPoint, ContinuationOptions, Con
 from .core.newton import newton
 from .core.switching import branch_starts
 from .diagram import Branch, Diagram, SpecialPoint, StartPoint
-from .plate.model import ALL_PARAMS, COORDS, Plate, c_coefficient, c_range, choose_resolution, coords_of, to_plate
+from .plate.model import (ALL_PARAMS, COORDS, Plate, c_coefficient, c_range, choose_resolution, coords_of,
+                          X_TAIL_MIN, domain_length, kappa_range, minimal_N, to_plate, torque_slope)
 from .plate.problem import discretisation
 
 log = logging.getLogger(__name__)
@@ -25,15 +26,50 @@ def _real(name, v):
     return float(v)
 
 
-def resolution(plate, param, lo, hi, tol, basis="chebyshev", phi0=0.0):
-    """Automatic ``(N, L)`` for continuing ``plate`` in ``param`` over ``[lo, hi]``.
+def _window_scales(plate, param, lo, hi, phi0):
+    """``(c_min, c_max, kappa)`` over the window at ``Phi(0) = 0`` and at ``phi0``."""
+    c1 = c_range(plate, param, lo, hi, 0.0)
+    c2 = c_range(plate, param, lo, hi, phi0)
+    kappa = max(kappa_range(plate, param, lo, hi, 0.0), kappa_range(plate, param, lo, hi, phi0))
+    return min(c1[0], c2[0]), max(c1[1], c2[1]), _round_kappa(kappa)
+
+
+def resolution(plate, param, lo, hi, tol, basis="chebyshev", phi0=0.0, L=None):
+    """Automatic ``(N, L)`` for continuing ``plate`` in ``param`` over ``[lo, hi]``
+    (``N`` alone, for the given ``L``).
 
     See :func:`elastobif.plate.model.choose_resolution`; ``c`` is taken over the
     window at ``Phi(0) = 0`` and at the start's ``phi0``.
     """
-    c1 = c_range(plate, param, lo, hi, 0.0)
-    c2 = c_range(plate, param, lo, hi, phi0)
-    return choose_resolution(min(c1[0], c2[0]), max(c1[1], c2[1]), tol, basis)
+    c_min, c_max, kappa = _window_scales(plate, param, lo, hi, phi0)
+    return choose_resolution(c_min, c_max, tol, basis, kappa=kappa, L=L)
+
+
+def _shortfall(plate, param, lo, hi, tol, basis, phi0, N, L, far):
+    """Why a user's ``(N, L)`` cannot resolve the window to ``tol`` ("" if it can)."""
+    c_min, c_max, kappa = _window_scales(plate, param, lo, hi, phi0)
+    if far == "robin" and L + c_min < X_TAIL_MIN:
+        return (f"L = {L:g} is too short: the Airy tail condition needs L + c >= {X_TAIL_MIN:g}, "
+                f"and c reaches {c_min:.4g}")
+    if far == "dirichlet" and L < domain_length(c_min, c_max, tol):
+        return f"L = {L:g} is too short for Phi(L) = 0 at tol = {tol:g} (need {domain_length(c_min, c_max, tol):g})"
+    try:
+        Nm, _ = minimal_N(c_min, c_max, tol, basis, L, kappa)
+    except ValueError as exc:
+        return str(exc)
+    # (the boundary layer of the linearisation is checked point by point: it
+    # flags the stability, not the solution)
+    if N < Nm:
+        return f"N = {N} is below the {Nm} that resolves the neutral modes on L = {L:g} to tol = {tol:g}"
+    return ""
+
+
+def _round_kappa(kappa):
+    """``kappa`` rounded up to 2 significant digits (fewer distinct cache keys)."""
+    if kappa <= 0:
+        return 0.0
+    e = 10.0 ** (math.floor(math.log10(kappa)) - 1)
+    return math.ceil(kappa / e) * e
 
 
 def _transfer(sp, disc):
@@ -130,13 +166,19 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         if L <= 0:
             raise ValueError(f"L must be positive, got {L!r}")
     user_resolution = N is not None or L is not None
+    phi_s = float(x_start.profile[0]) if x_start is not None else 0.0
     if N is None or L is None:
-        phi_s = float(x_start.profile[0]) if x_start is not None else 0.0
-        N_auto, L_auto = resolution(plate, param, lo, hi, tol, basis, phi_s)
+        N_auto, L_auto = resolution(plate, param, lo, hi, tol, basis, phi_s, L=L)
         if x_start is not None and x_start.basis == basis:
-            N_auto, L_auto = max(N_auto, x_start.N), max(L_auto, x_start.L)
+            N_auto = max(N_auto, x_start.N)
+            L_auto = L_auto if L is not None else max(L_auto, x_start.L)
         N = N if N is not None else N_auto
         L = L if L is not None else L_auto
+    # a resolution set by the user is not refined: say a priori where it falls short
+    # of what the automatic choice would need, and flag every point it computes
+    shortfall = _shortfall(plate, param, lo, hi, tol, basis, phi_s, int(N), float(L), far) if user_resolution else ""
+    if shortfall:
+        log.warning("%s: every point is flagged unresolved", shortfall)
     disc = discretisation(basis, int(N), float(L), far, tol, coords)
     log.info("trace %s from %g to %g: basis %s, N = %d, L = %g", param, v0, stop, basis, disc.N, disc.L)
 
@@ -177,7 +219,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         kind = pt.kind if label_it else ""
         err = _note_errors(b, diag_disc[bi].basis, pt.y[:-1], far)
         b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else nan_eigs, kind,
-                 err, _flags(err, tol))
+                 err, _flags(err, tol, pt.note or shortfall, pt.stability_note))
         if kind:
             counters[kind] += 1
             diag.special.append(SpecialPoint(kind, bi, len(b) - 1, pt.lam, float(pt.y[0]), f"{kind}{counters[kind]}"))
@@ -229,7 +271,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         for pt, kind in zip(points, kinds):
             err = _note_errors(b, d.basis, pt.y[:-1], far)
             b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else nan_eigs, kind,
-                     err, _flags(err, tol))
+                     err, _flags(err, tol, pt.note or shortfall, pt.stability_note))
         for sp in diag.special:
             if sp.branch == bi:
                 sp.value, sp.phi0 = b.values[sp.index], b.phi0[sp.index]
@@ -273,9 +315,16 @@ def _note_errors(branch, basis, x, far):
     return max(trunc, disc)
 
 
-def _flags(err, tol):
-    """The flags of a stored point from its error estimate."""
-    return "unresolved" if err > tol else ""
+def _flags(err, tol, note="", stability_note=""):
+    """The flags of a stored point: ``"unresolved"`` for an error estimate above
+    ``tol`` or a reason (``note``) why its discretisation cannot resolve it;
+    ``"stability"`` when its count of unstable eigenvalues is not certified."""
+    out = []
+    if err > tol or note:
+        out.append("unresolved")
+    if stability_note:
+        out.append("stability")
+    return ",".join(out)
 
 
 def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why, coords="plate"):
@@ -287,14 +336,15 @@ def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why, coords
     """
     last = points[-1]
     d = cn.disc
-    _, S0, th, dth = to_plate(cn._params(last.lam), coords)
+    T0, S0, th, dth = (float(v) for v in to_plate(cn._params(last.lam), coords))
     ph = float(last.y[0])
     # look a little ahead of the branch (c grows like 1/cos Phi(0)), never past pi/2
     ahead = math.copysign(min(abs(ph) + 0.15, opts.phi0_max + 0.03, 0.5 * (opts.phi0_max + math.pi / 2)),
                           ph if ph != 0 else 1.0)
     cs = [c_coefficient(S0, th, dth, v) for v in (0.0, ph, ahead)]
+    kappa = max(0.0, max(-float(torque_slope(T0, th, dth, v)) for v in (0.0, ph, ahead)))
     try:
-        N_new, L_new = choose_resolution(min(cs), max(cs), tol, basis)
+        N_new, L_new = choose_resolution(min(cs), max(cs), tol, basis, kappa=_round_kappa(kappa))
     except ValueError as exc:
         log.info("no finer discretisation: %s", exc)
         return None
@@ -325,5 +375,6 @@ def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why, coords
                 log.warning("point at %s = %.6g does not converge on the finer mesh: %s", param, pt.lam, res.message)
                 return None
             new.kind, new.n_unstable, new.eigs = pt.kind, pt.n_unstable, pt.eigs
+            new.stability_note = pt.stability_note
         moved.append(new)
     return cn2, moved

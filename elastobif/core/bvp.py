@@ -156,6 +156,10 @@ class BVPSystem:
         Returns a message when an accepted solution is no longer resolved by
         the discretisation (the continuation then ends the branch with reason
         ``"resolution: ..."`` so that the caller can re-discretise).
+    certify : callable(x, p) -> str or None
+        Returns a message when the discretisation cannot certify the count of
+        unstable eigenvalues at ``x`` (an eigenfunction it does not resolve);
+        the point is then flagged ``"stability"``, not ended.
     """
 
     compiled: CompiledBVP
@@ -165,6 +169,7 @@ class BVPSystem:
     check: Optional[Callable] = None
     monitor: Optional[int] = 0
     resolved: Optional[Callable] = None
+    certify: Optional[Callable] = None
 
     @property
     def n(self):

@@ -129,6 +129,10 @@ class ContPoint:
     eigs: Optional[np.ndarray] = None
     kind: str = ""
     iterations: int = 0
+    #: why the discretisation does not resolve this point ("" when it does)
+    note: str = ""
+    #: why the count of unstable eigenvalues is not certified ("" when it is)
+    stability_note: str = ""
 
     @property
     def lam(self):
@@ -230,8 +234,11 @@ class Continuation:
         return pt
 
     def add_eigen(self, pt):
-        _, Jx, _ = self.system.compiled.eval(pt.y[:-1], self._params(pt.lam))
+        p = self._params(pt.lam)
+        _, Jx, _ = self.system.compiled.eval(pt.y[:-1], p)
         pt.n_unstable, pt.eigs = eigenvalues(Jx, self.system.mass, self.opts.n_eigs)
+        if self.system.certify is not None:
+            pt.stability_note = self.system.certify(pt.y[:-1], p) or ""
 
     def solve_at(self, y_guess, t_ref, row, target, eigen=True, contract=False):
         res = self.correct(y_guess, row, target, contract=contract)
@@ -452,6 +459,7 @@ class Continuation:
             if self.system.resolved is not None:
                 why = self.system.resolved(b.y[:-1], self._params(b.lam))
                 if why and not self.refine:
+                    b.note = why
                     if not self._warned:
                         log.warning("%s at %s = %.6g (N, L fixed by the user: going on)",
                                     why, self.system.param_names[self.k], b.lam)

@@ -85,6 +85,29 @@ def lu_logdet(lu):
     return (-1.0 if odd else 1.0), float(np.log(np.abs(d)).sum())
 
 
+def _singular(J, LU, piv, rtol=1e-14):
+    """Is ``J`` singular to rounding, judged row by row?
+
+    The plain pivot ratio ``min |U_ii| / max |U_ii|`` mixes the scales of the
+    rows: a collocated second derivative on a short domain has entries of order
+    ``N**4 / L**2`` next to boundary rows of order ``N**2 / L`` and the arclength
+    row of order ``L / N``, so a regular matrix can show a ratio of 1e-11 and a
+    matrix near a branch point one below 1e-14 long before it is singular to
+    rounding. Each pivot is compared instead with the largest entry of the row it
+    came from (partial pivoting: row ``i`` of ``U`` is row ``perm[i]`` of ``J``
+    after elimination).
+    """
+    n = piv.size
+    perm = np.arange(n)
+    for i, p in enumerate(piv):
+        if p != i:
+            perm[i], perm[p] = perm[p], perm[i]
+    scale = np.abs(J).max(axis=1)[perm]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.abs(LU.diagonal()) / scale
+    return not bool(np.all(rel >= rtol))
+
+
 def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False):
     """Solve ``F(y) = 0`` by Newton's method.
 
@@ -126,7 +149,7 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False):
         dmin, dmax = float(udiag.min()), float(udiag.max())
         if not (math.isfinite(res) and math.isfinite(dmax)):
             return NewtonResult(y, False, "non-finite values", "non-finite residual or Jacobian", k, math.nan)
-        if dmin == 0.0 or dmin < 1e-14 * dmax:
+        if dmin == 0.0 or (dmin < 1e-14 * dmax and _singular(J, LU, piv)):
             return NewtonResult(y, False, "singular Jacobian", "singular Jacobian", k, res)
         dy, _ = getrs(LU, piv, F)      # J dy = F: the Newton step is -dy
         step_norm = float(np.abs(dy).max())

@@ -18,7 +18,7 @@ from dataclasses import dataclass, asdict, replace
 
 import casadi as ca
 import numpy as np
-from scipy import special
+from scipy import optimize, special
 
 PARAMS = ("T0", "S0", "theta_e", "dtheta")
 
@@ -263,25 +263,87 @@ def plate_residual(basis, far="robin", coords="plate"):
     return x, p, ca.vertcat(men, bulk, end), A
 
 
-def c_range(plate, param, lo, hi, phi0=0.0):
-    """Smallest and largest ``c`` over the parameter window at ``Phi(0) = phi0``."""
+def _window(plate, param, lo, hi, n=41):
+    """Parameter vectors (rows of ``COORDS``) over the window, and their coordinates."""
     coords = coords_of(param)
     names = COORDS[coords]
     q = plate.coords(coords)
-    P = np.array([np.full(41, float(q[n])) for n in names])
-    P[names.index(param)] = np.linspace(lo, hi, 41)
+    P = np.array([np.full(n, float(q[k])) for k in names])
+    P[names.index(param)] = np.linspace(lo, hi, n)
+    return P, coords
+
+
+def c_range(plate, param, lo, hi, phi0=0.0):
+    """Smallest and largest ``c`` over the parameter window at ``Phi(0) = phi0``."""
+    P, coords = _window(plate, param, lo, hi)
     _, S0, th, dth = to_plate(P, coords)
     c = c_coefficient(S0, th, dth, phi0)
     return float(c.min()), float(c.max())
 
 
+def torque_slope(T0, theta_e, dtheta, phi0):
+    """``T0 G'(Phi(0))``: the coefficient of the linearised meniscus condition
+    ``v'(0) = T0 G'(Phi(0)) v(0)`` (central difference; both one-sided slopes where
+    ``G'`` jumps, the more negative one)."""
+    h = 1e-6
+    thL, thR = theta_e - dtheta / 2, theta_e + dtheta / 2
+    g = [torque_G(phi0 + d, thL, thR) for d in (-h, 0.0, h)]
+    return T0 * np.minimum((g[1] - g[0]) / h, (g[2] - g[1]) / h)
+
+
+def kappa_range(plate, param, lo, hi, phi0=0.0):
+    """Largest ``kappa = -T0 G'(Phi(0))`` over the window (0 if it is never positive).
+
+    With ``v'(0) = -kappa v(0)`` and ``kappa`` large, the linearisation has an
+    unstable mode ``~ exp(-kappa S)`` with eigenvalue ``~ kappa**2`` (on the
+    straight plate exactly ``Ai(S + c + lam)``, ``Ai'/Ai(c + lam) = -kappa``): a
+    boundary layer of width ``1/kappa`` at ``S = 0`` that the basis must resolve,
+    or the discrete spectrum loses that eigenvalue and calls the plate stable.
+    """
+    P, coords = _window(plate, param, lo, hi)
+    T0, _, th, dth = to_plate(P, coords)
+    return float(max(0.0, np.max(-torque_slope(T0, th, dth, phi0))))
+
+
+#: largest coefficient tail, relative, of the boundary-layer mode ``exp(-kappa S)``
+#: of the linearisation. It decides the count of unstable eigenvalues, not the
+#: solution, and its eigenvalue is ``~ kappa**2``, far from zero: two digits
+#: suffice. Measured on the straight plate (kappa = 275, 560, 2000), the relative
+#: error of that eigenvalue is about the tail (1e-2 gives 1%; a tail of 0.1 or
+#: more loses the eigenvalue altogether); 1e-10 would double N.
+KAPPA_TAIL = 1e-2
+
+
 def _log_ai(x):
-    """``log|Ai(x)|`` without underflow (exponentially scaled Airy for x > 0)."""
+    """``log|Ai(x)|`` without underflow: the exponentially scaled Airy function for
+    moderate ``x > 0``, its asymptotic series beyond (where ``airye`` returns NaN)."""
     x = np.asarray(x, dtype=float)
     pos = np.maximum(x, 0.0)
+    big = pos > 1e4
+    mid = np.where(big, 1.0, pos)
+    zeta = 2.0 / 3.0 * np.maximum(pos, 1e4) ** 1.5
     with np.errstate(divide="ignore"):
-        return np.where(x > 0, np.log(np.abs(special.airye(pos)[0])) - 2.0 / 3.0 * pos**1.5,
-                        np.log(np.abs(special.airy(np.minimum(x, 0.0))[0])))
+        scaled = np.log(np.abs(special.airye(mid)[0])) - 2.0 / 3.0 * mid**1.5
+        series = (-zeta - 0.25 * np.log(np.maximum(pos, 1e4)) - 0.5 * math.log(4 * math.pi)
+                  + np.log1p(-5.0 / (72.0 * zeta)))
+        neg = np.log(np.abs(special.airy(np.minimum(x, 0.0))[0]))
+    return np.where(x > 0, np.where(big, series, scaled), neg)
+
+
+def _log_ai_rel(S, c):
+    """``log|Ai(S + c)| - log(peak of |Ai| over [c, inf))`` for ``S >= 0``.
+
+    For large ``c`` both logs are ``~ -c**1.5`` and their difference would lose
+    its digits to rounding (at ``c = 1e6``, 1e-7 relative noise in the mode): there
+    ``(S + c)**1.5 - c**1.5`` is formed without cancellation and the series of
+    ``log Ai`` is used (its next term is below 1e-10 for ``x >= 1e3``)."""
+    S = np.asarray(S, dtype=float)
+    if c <= 1e3:
+        return _log_ai(S + c) - _log_peak(c)
+    a, b = np.sqrt(S + c), math.sqrt(c)
+    dz = 2.0 / 3.0 * S / (a + b) * (a * a + a * b + b * b)   # zeta(S + c) - zeta(c)
+    zx, zc = 2.0 / 3.0 * (S + c) ** 1.5, 2.0 / 3.0 * c**1.5
+    return -dz - 0.25 * np.log1p(S / c) + np.log1p(-5.0 / (72.0 * zx)) - math.log1p(-5.0 / (72.0 * zc))
 
 
 def _log_peak(c):
@@ -291,55 +353,108 @@ def _log_peak(c):
     return math.log(0.5 / math.sqrt(math.pi) * abs(c) ** -0.25 * 1.2)
 
 
+def _round_length(L):
+    """``L`` rounded up to a coarse grid (0.25 above 1, two significant digits below),
+    so that nearby windows share one discretisation (and its compiled residual)."""
+    if L >= 1.0:
+        return math.ceil(L * 4 - 1e-9) / 4
+    e = 10.0 ** (math.floor(math.log10(L)) - 1)
+    return math.ceil(L / e - 1e-9) * e
+
+
+def _decay_length(c, log_eps):
+    """Smallest ``L`` with ``L + c >= X_TAIL_MIN`` at which ``Ai(L + c)`` is below
+    ``exp(log_eps)`` times its peak over ``[c, inf)``."""
+    L0 = max(X_TAIL_MIN - c, 0.0)
+
+    def f(L):
+        return float(_log_ai_rel(L, c)) - log_eps
+    if f(L0) <= 0:
+        return L0
+    # log Ai decreases on [X_TAIL_MIN, inf), at least like -sqrt(x) per unit length
+    hi = L0 + 1.0
+    while f(hi) > 0:
+        hi = L0 + 2 * (hi - L0)
+    return optimize.brentq(f, L0, hi, xtol=1e-12 * hi, rtol=1e-10)
+
+
+def _resolving_N(basis, L, mode, target, N, N_max):
+    """Smallest even ``N`` (from ``N``, growing ~8% a step) whose interpolant of
+    ``mode(S)`` on ``[0, L]`` has a relative coefficient tail below ``target``."""
+    from ..core.basis import cached_basis
+    while True:
+        b = cached_basis(basis, N, L)
+        if b.tail(mode(b.S), k=2) < target:
+            return N
+        if N >= N_max:
+            return None
+        N = min(N_max, max(N + 4, int(math.ceil(N * 1.08 / 2) * 2)))
+
+
+def _check_c(c_min, c_max, kappa):
+    if not (math.isfinite(c_min) and math.isfinite(c_max) and math.isfinite(kappa)):
+        raise ValueError(f"c = S0 (cos theta_L + cos theta_R) / cos Phi(0) is not finite ({c_min}, {c_max})")
+    if c_min < -C_MIN:
+        raise ValueError(f"S0 cos(theta_e) is too negative (c = {c_min:.4g} < -{C_MIN:g}): the plate would "
+                         f"oscillate over a length {-c_min:.3g} that no affordable N resolves")
+
+
+def domain_length(c_min, c_max, tol):
+    """The ``L`` of :func:`choose_resolution`."""
+    _check_c(c_min, c_max, 0.0)
+    log_eps = 0.5 * math.log(tol) + math.log(1e-3)
+    return _round_length(max(_decay_length(c, log_eps) for c in np.unique(np.linspace(c_min, c_max, 9))))
+
+
 @lru_cache(maxsize=256)
-def choose_resolution(c_min, c_max, tol, basis="chebyshev", N_max=400):
+def minimal_N(c_min, c_max, tol, basis, L, kappa=0.0, N_max=400):
+    """``(N_modes, N_kappa)``: the smallest even degrees that resolve, on ``[0, L]``,
+    the neutral modes ``Ai(S + c)`` to ``tol / 100`` and the boundary layer
+    ``exp(-kappa S)`` to ``KAPPA_TAIL`` (``N_kappa = 0`` when ``kappa = 0``, and
+    ``N_max`` when more would be needed). Raises ``ValueError`` when the modes
+    need more than ``N_max``."""
+    _check_c(c_min, c_max, kappa)
+    N = 16
+    for c in np.unique(np.linspace(c_min, c_max, 9)):
+        def mode(S, c=c):
+            sign = np.where(S + c > 0, 1.0, np.sign(special.airy(np.minimum(S + c, 0.0))[0]))
+            return sign * np.exp(_log_ai_rel(S, c))
+        N = _resolving_N(basis, L, mode, tol * 1e-2, N, N_max)
+        if N is None:
+            raise ValueError(f"no N up to {N_max} resolves the plate to tol={tol:g} at c = {c:.4g} on L = {L:g}")
+    Nk = 0
+    if kappa > 0:
+        # beyond N_max the solution is still resolved; the points whose layer is
+        # not are flagged "stability" (see elastobif.plate.problem)
+        Nk = _resolving_N(basis, L, lambda S: np.exp(-kappa * S), KAPPA_TAIL, 16, N_max) or N_max
+    return N, Nk
+
+
+@lru_cache(maxsize=256)
+def choose_resolution(c_min, c_max, tol, basis="chebyshev", N_max=400, kappa=0.0, L=None):
     """``(N, L)`` for which the straight plate's neutral modes are resolved below ``tol``.
 
-    The modes that matter near onset are ``Ai(S + c)`` (MODEL.md). ``L`` is the
-    smallest length (on a grid of 0.25) at which ``Ai(L + c)`` has decayed by
+    The modes that matter near onset are ``Ai(S + c)`` (docs/model.md). ``L`` (unless
+    given) is the smallest length at which ``Ai(L + c)`` has decayed by
     ``sqrt(tol) * 1e-3`` from its largest value over ``[c, inf)``, and with
-    ``L + c >= X_TAIL_MIN``, for every ``c`` in ``[c_min, c_max]``. ``N`` is the
-    smallest even degree whose interpolant of ``Ai(S + c)`` on ``[0, L]`` has a
-    coefficient tail below ``tol / 100``, plus 50% for the nonlinear profiles.
+    ``L + c >= X_TAIL_MIN``, for every ``c`` in ``[c_min, c_max]`` (for large ``c``
+    the decay length is ``~ 1/sqrt(c)``: a boundary layer, and ``L`` is short).
+    ``N`` is the smallest even degree whose interpolant of ``Ai(S + c)`` on
+    ``[0, L]`` has a coefficient tail below ``tol / 100``, plus 50% for the
+    nonlinear profiles; and at least the degree that resolves the boundary layer
+    ``exp(-kappa S)`` of the linearised meniscus condition to ``KAPPA_TAIL`` (see
+    :func:`kappa_range`).
 
     Returns
     -------
     N : int
     L : float
     """
-    from ..core.basis import cached_basis
-
-    if not (math.isfinite(c_min) and math.isfinite(c_max)):
-        raise ValueError(f"c = S0 (cos theta_L + cos theta_R) / cos Phi(0) is not finite ({c_min}, {c_max})")
-    if c_min < -C_MIN:
-        raise ValueError(f"S0 cos(theta_e) is too negative (c = {c_min:.4g} < -{C_MIN:g}): the plate would "
-                         f"oscillate over a length {-c_min:.3g} that no affordable N resolves")
-    cs = np.unique(np.linspace(c_min, c_max, 9))
-    log_eps = 0.5 * math.log(tol) + math.log(1e-3)
-    L = 1.0
-    for c in cs:
-        L0 = max(X_TAIL_MIN - c, 1.0)
-        target = log_eps + _log_peak(c)
-        # first point of a 0.25-grid beyond L0 where Ai(L + c) has decayed enough
-        # (log Ai decreases monotonically there: L + c >= X_TAIL_MIN > 0)
-        grid = L0 + 0.25 * np.arange(4 * int(40 + 2 * abs(c)) + 1)
-        below = np.flatnonzero(_log_ai(grid + c) <= target)
-        L = max(L, float(grid[below[0]]) if below.size else float(grid[-1]))
-    L = math.ceil(L * 4) / 4
-    N = 16
-    for c in cs:
-        while N < N_max:
-            b = cached_basis(basis, N, L)
-            lm = _log_ai(b.S + c)
-            sign = np.where(b.S + c > 0, 1.0, np.sign(special.airy(np.minimum(b.S + c, 0.0))[0]))
-            mode = sign * np.exp(lm - lm.max())
-            if b.tail(mode, k=2) < tol * 1e-2:
-                break
-            N += 4
-        else:
-            raise ValueError(f"no N up to {N_max} resolves the plate to tol={tol:g} at c = {c:.4g}")
-    N = min(N_max, int(math.ceil(N * 1.5 / 2) * 2))
-    return N, L
+    _check_c(c_min, c_max, kappa)
+    if L is None:
+        L = domain_length(c_min, c_max, tol)
+    N, Nk = minimal_N(c_min, c_max, tol, basis, L, kappa, N_max)
+    return max(min(N_max, int(math.ceil(N * 1.5 / 2) * 2)), Nk), L
 
 
 AIRY_A1P = float(special.ai_zeros(1)[1][0])

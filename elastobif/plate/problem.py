@@ -9,7 +9,7 @@ import numpy as np
 
 from ..core.basis import Basis
 from ..core.bvp import BVPSystem, CompiledBVP
-from .model import COORDS, X_TAIL_MIN, c_coefficient, plate_residual, to_plate
+from .model import COORDS, KAPPA_TAIL, X_TAIL_MIN, c_coefficient, plate_residual, to_plate, torque_slope
 
 
 def _domain(x):
@@ -37,7 +37,21 @@ def _resolved(basis, tol, coords):
         t = basis.tail(x)
         if t > tol and np.abs(x).max() > 1e-8:
             return f"coefficient tail {t:.1e} > tol (N too small)"
+def _certify(basis, coords):
+    """The count of unstable eigenvalues holds only where the basis resolves the
+    boundary layer ``exp(-kappa S)`` of the linearised meniscus condition
+    (``kappa = -T0 G'(Phi(0))``, see :func:`elastobif.plate.model.kappa_range`): an
+    unresolved layer loses its eigenvalue ``~ kappa**2``, which is positive."""
+    def certify(x, p):
+        T0, _, th, dth = to_plate(p, coords)
+        kappa = -float(torque_slope(float(T0), float(th), float(dth), float(x[0])))
+        if kappa > 0:
+            tk = basis.tail(np.exp(-kappa * basis.S), k=2)
+            if tk > KAPPA_TAIL:
+                return (f"boundary layer of the linearisation (width 1/kappa = {1 / kappa:.2g}) "
+                        f"unresolved at N = {basis.N} (tail {tk:.1e})")
         return None
+    return certify
     return resolved
 
 
@@ -52,7 +66,7 @@ class PlateDiscretisation:
         mass = np.ones(N + 1)
         mass[[0, N]] = 0.0
         self.system = BVPSystem(self.compiled, self.basis.w, mass, COORDS[coords], check=_domain, monitor=0,
-                                resolved=_resolved(self.basis, tol, coords))
+                                resolved=_resolved(self.basis, tol, coords), certify=_certify(self.basis, coords))
         self.far = far
 
     @property

@@ -1,0 +1,164 @@
+"""The automatic resolution against exact oracles where it used to fail silently.
+
+* the count of unstable eigenvalues of the straight plate, exact from the Airy
+  relation ``Ai'(c + lam) / Ai(c + lam) = -kappa`` (docs/model.md), with
+  ``kappa = 2 T0 sin(theta_e) cos(pi/4 - theta_e/2)``: for large ``kappa`` the
+  unstable mode is a boundary layer ``~ exp(-kappa S)`` at ``S = 0``;
+* the branch point at huge ``S0`` (``c`` of order 1e6: the modes decay over
+  ``1/sqrt(c)``), exact from the large-argument series of ``Ai'/Ai``;
+* a domain length ``L`` given without ``N`` gets the ``N`` that resolves it; a
+  resolution the user fixes too coarse is flagged on every point.
+"""
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy import optimize, special
+
+import elastobif as eb
+from elastobif.plate.model import C_MIN, choose_resolution
+
+DEG = math.pi / 180
+
+
+def kappa_of(T0, theta_e):
+    return 2 * T0 * math.sin(theta_e) * math.cos(math.pi / 4 - theta_e / 2)
+
+
+def airy_ratio(mu):
+    """``Ai'/Ai(mu)`` for ``mu > 0``: scipy's scaled Airy up to 1e4, then the series
+    ``-sqrt(mu) - 1/(4 mu) + 5/(32 mu**2.5)`` (next term below 1e-12 there)."""
+    if mu <= 1e4:
+        ai, aip, _, _ = special.airye(mu)
+        return aip / ai
+    return -math.sqrt(mu) - 1 / (4 * mu) + 5 / (32 * mu**2.5)
+
+
+def exact_unstable_count(T0, S0, theta_e):
+    """Roots ``mu > c`` of ``Ai'(mu) + kappa Ai(mu)`` (eigenvalues ``lam = mu - c > 0``).
+
+    On ``mu > 0``, ``Ai > 0`` and ``Ai'/Ai`` decreases from ``Ai'(0)/Ai(0)`` to
+    ``-inf``: one root there iff ``Ai'/Ai(max(c, 0)) + kappa > 0``. On ``c < mu < 0``
+    (buckling, ``c >= -200``) the roots are counted as sign changes on a grid far
+    finer than the spacing of Airy zeros there (> 0.2)."""
+    kap = kappa_of(T0, theta_e)
+    c = 2 * S0 * math.cos(theta_e)
+    n = 0
+    if c < 0:
+        mu = np.linspace(c, 0.0, int(-c / 0.002) + 2)
+        ai, aip, _, _ = special.airy(mu)
+        h = aip + kap * ai
+        n += int(np.count_nonzero(np.sign(h[1:]) != np.sign(h[:-1])))
+    if airy_ratio(max(c, 1e-300)) + kap > 0:
+        n += 1
+    return n
+
+
+def largest_S0(theta_e, tol):
+    """The largest S0 (within 1%) that a trace at theta_e accepts, capped at 1e6.
+
+    For buckling angles (c = 2 S0 cos theta_e < 0) the oscillatory part of the plate
+    grows with -c until no N up to 400 resolves it; the bound is found by bisection
+    on the automatic resolution (which refuses beyond it, test_refused_beyond_affordable)."""
+    if math.cos(theta_e) >= 0:
+        return 1e6
+
+    def accepted(c):
+        try:
+            choose_resolution(c, 0.0, tol)
+            return True
+        except ValueError:
+            return False
+    lo, hi = 0.0, C_MIN
+    while hi - lo > 0.5:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if accepted(-mid) else (lo, mid)
+    return 0.99 * lo / (-2 * math.cos(theta_e))
+
+
+CASES = [(th, S0) for th in (1, 20, 45, 90, 135, 179) for S0 in (0.0, 10.0, None)]
+
+
+@pytest.mark.parametrize("theta_deg,S0", CASES)
+def test_straight_plate_stability_matches_airy_count(theta_deg, S0):
+    th = theta_deg * DEG
+    S0 = largest_S0(th, 1e-8) if S0 is None else S0
+    diag = eb.trace(eb.Plate(T0=0.0, S0=S0, theta_e=th), "T0", 1000.0, switch=False, tol=1e-8)
+    b = diag.branches[0]
+    assert b.end_reason == "stop", b.end_reason
+    checked = 0
+    for i in range(len(b)):
+        if b.phi0[i] != 0.0 or b.kinds[i] == "BP":
+            continue    # exactly at a branch point the count is ambiguous
+        if "stability" in b.flags[i]:
+            continue    # not certified, and said so (checked below)
+        pl = b.plate_at(i)
+        assert b.n_unstable[i] == exact_unstable_count(pl.T0, pl.S0, pl.theta_e), \
+            f"T0 = {pl.T0:.6g}: n_unstable {b.n_unstable[i]}, exact {exact_unstable_count(pl.T0, pl.S0, pl.theta_e)}"
+        checked += 1
+    assert checked >= 5
+    # uncertified counts only where the layer 1/kappa is too thin for N <= 400 on this L
+    for i in range(len(b)):
+        if "stability" in b.flags[i]:
+            assert b.N == 400 and kappa_of(b.values[i], th) * b.L > 3000, (b.N, b.L, b.values[i])
+            assert any("stability" in p for p in diag.problems())
+
+
+def test_leading_eigenvalue_of_the_boundary_layer_mode():
+    """theta_e = 20deg, S0 = 10, T0 = 491.6: lam ~ 7.6e4 (the issue's case), within 1%."""
+    th, S0, T0 = 20 * DEG, 10.0, 491.6
+    diag = eb.trace(eb.Plate(T0=0.0, S0=S0, theta_e=th), "T0", 500.0, at=[T0], switch=False)
+    b = diag.branches[0]
+    i = b.kinds.index("AT")
+    c, kap = 2 * S0 * math.cos(th), kappa_of(T0, th)
+    mu = optimize.brentq(lambda m: airy_ratio(m) + kap, 1.0, 4 * kap**2)
+    assert_allclose(b.eigenvalues[i][0].real, mu - c, rtol=1e-2)
+    assert b.n_unstable[i] == 1
+
+
+def test_branch_point_at_huge_S0():
+    """S0 = 1e6, theta_e = pi/4: c = sqrt(2) 1e6 and T0c = -(Ai'/Ai)(c) / (2 sin cos(pi/8))."""
+    th = math.pi / 4
+    c = 2e6 * math.cos(th)
+    T0c = -airy_ratio(c) / kappa_of(1.0, th)
+    diag = eb.trace(eb.Plate(S0=1e6, theta_e=th), "T0", 2000.0, switch=False)
+    bps = [s.value for s in diag.special if s.kind == "BP"]
+    assert len(bps) == 1
+    assert_allclose(bps[0], T0c, rtol=1e-9)
+
+
+@pytest.mark.parametrize("L", [0.1, 1000.0])
+def test_given_L_gets_its_own_N(L):
+    """--L without --N: the N that resolves that L (the branch point exact to 1e-9)."""
+    diag = eb.trace(eb.Plate(S0=10.0, theta_e=math.pi / 4), "T0", 6.0, L=L, switch=False)
+    bps = [s.value for s in diag.special if s.kind == "BP"]
+    assert len(bps) == 1
+    assert_allclose(bps[0], 2.891616200409, rtol=1e-9)
+    assert not diag.problems()
+
+
+def test_user_resolution_too_coarse_is_flagged():
+    """N fixed by the user below what the window needs: every point flagged, a problem reported."""
+    diag = eb.trace(eb.Plate(S0=10.0, theta_e=math.pi / 4), "T0", 6.0, N=16, L=40.0, switch=False)
+    assert diag.branches[0].N == 16
+    b = diag.branches[0]
+    assert all("unresolved" in f for f in b.flags)
+    assert any("flagged" in p for p in diag.problems())
+
+
+def test_error_estimate_above_tol_is_flagged():
+    """A stored point whose own estimate exceeds tol carries the flag (N fixed, no refinement)."""
+    diag = eb.trace(eb.Plate(S0=10.0, theta_e=math.pi / 4, T0=3.0), "T0", 6.0, N=42, L=4.75, switch=False)
+    b = diag.branches[0]
+    for e, f in zip(b.errors, b.flags):
+        assert (e > b.tol) <= (f == "unresolved")
+
+
+def test_refused_beyond_affordable():
+    """Beyond the largest affordable S0: a clear refusal, not a wrong answer."""
+    th = 135 * DEG
+    S0 = largest_S0(th, 1e-8) / 0.99 * 1.05
+    with pytest.raises(ValueError, match="no N up to 400"):
+        eb.trace(eb.Plate(S0=S0, theta_e=th), "T0", 1000.0, switch=False, tol=1e-8)
