@@ -141,6 +141,8 @@ class StartPoint:
     N: int
     L: float
     label: str = ""
+    #: the stored point's kind: "BP" and "LP" starts are singular (see trace)
+    kind: str = ""
 
 
 @dataclass
@@ -210,7 +212,8 @@ class Diagram:
             known = ", ".join(s.label for s in self.special) or "none"
             raise KeyError(f"no point labelled {label!r} (special points: {known}; or use b<branch>:<index>)")
         br = self.branches[b]
-        return StartPoint(br.plate_at(i), np.asarray(br.profiles[i]), br.basis, br.N, br.L, label)
+        return StartPoint(br.plate_at(i), np.asarray(br.profiles[i]), br.basis, br.N, br.L, label,
+                          br.kinds[i] if i < len(br.kinds) else "")
 
     def table(self):
         """Text table of branches and special points (what ``elastobif info`` prints)."""

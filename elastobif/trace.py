@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import logging
 import math
@@ -154,6 +155,12 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
                                phi0_max=phi0_max, eigen=eigen)
     lo, hi = min(v0, stop), max(v0, stop)
     ds_max_eff = opts.ds_max if opts.ds_max is not None else (hi - lo) / 25
+    # steps are sized on the requested window; a branch that turns back may go on
+    # past the start, as far again (within the parameter's range)
+    if opts.ds_max is None:
+        opts = dataclasses.replace(opts, ds_max=ds_max_eff)
+    back = _back_edge(plate, param, v0, stop)
+    run_lo, run_hi = min(back, stop), max(back, stop)
     if opts.ds_min > ds_max_eff:
         raise ValueError(f"ds_min ({opts.ds_min:g}) exceeds ds_max ({ds_max_eff:g}"
                          f"{'' if opts.ds_max is not None else ', the default: the window width / 25'})")
@@ -195,12 +202,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     # the first point
     x0 = _transfer(x_start, disc) if x_start is not None else np.zeros(disc.N + 1)
     cb = disc.compiled
-    res = newton(lambda x: cb.eval(x, pvec)[:2], x0, tol, max_iter=60, check=disc.system.check, damped=True)
-    if not res.success:
-        raise RuntimeError(f"no solution at the start ({param} = {v0:g}): {res.message}")
-    t0 = np.zeros(disc.N + 2)
-    t0[-1] = math.copysign(1.0, stop - v0)
-    first = cont.initial_point(np.append(res.y, v0), t0)
+    firsts = _start_points(cont, x0, v0, stop, x_start.kind if x_start is not None else "", tol)
 
     counters = {"BP": 0, "LP": 0, "AT": 0}
     diag_disc = []
@@ -228,17 +230,18 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         if live is not None:
             live.update()
 
-    def run_branch(cn, first_pt, parent, skip_first, known, first_ds=None):
+    def run_branch(cn, first_pt, parent, skip_first, known, first_ds=None, label_first=True):
         """One branch; when it outgrows N or L, every point so far is solved again on a
         finer discretisation and the branch goes on there (one branch, one discretisation)."""
         bi, b = new_branch(parent, cn, first_pt.lam)
         # the first point is new only on the primary branch
-        store(bi, b, first_pt, label_it=not parent)
+        store(bi, b, first_pt, label_it=not parent and label_first)
+        b.end_reason = ""        # while it is being computed (an interrupted run shows it)
         points = [first_pt]
-        special = [0] if (first_pt.kind and not parent) else []
+        special = [0] if (first_pt.kind == "BP" and not parent and label_first) else []
         refinements = 0
         while True:
-            result = cn.run(first_pt, lo, hi, stop, at=at, known=known, skip_first=skip_first,
+            result = cn.run(first_pt, run_lo, run_hi, stop, at=at, known=known, skip_first=skip_first,
                             on_point=lambda pt: store(bi, b, pt), ds=first_ds)
             offset = len(points) - 1
             points.extend(result.points[1:])
@@ -253,6 +256,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
                 break
             cn, points = nxt
             _rewrite(bi, b, cn, points)
+            b.end_reason = ""
             first_pt, skip_first, first_ds = points[-1], False, None
         log.info("branch %d: %d points (N = %d, L = %g), ended: %s", bi, len(b), b.N, b.L, b.end_reason)
         if live is not None:
@@ -277,7 +281,11 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
                 sp.value, sp.phi0 = b.values[sp.index], b.phi0[sp.index]
 
     try:
-        segs = run_branch(cont, first, "", False, [])
+        # a regular start gives one branch; a fold or branch point at the start gives
+        # the two halves of the branch through it (the fold labelled once)
+        segs = []
+        for j, first in enumerate(firsts):
+            segs += run_branch(cont, first, "", bool(first.kind), [], label_first=j == 0)
         queue = [(segs, 1)] if switch and depth > 0 else []
         while queue:
             segs, level = queue.pop(0)
@@ -302,6 +310,104 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     if live is not None:
         live.close(complete=True)
     return diag
+
+
+def _back_edge(plate, param, v0, stop):
+    """The edge of the window behind the start: as far back as the stop is ahead,
+    clipped to the parameter's range (``T0, S0 >= 0``; ``H/Hc`` and ``r`` down to a
+    tenth of the start; both contact angles inside ``(0, pi)``, 1e-3 from its ends)."""
+    back = v0 - (stop - v0)
+    margin = 1e-3
+    if param in ("T0", "S0"):
+        back = max(back, 0.0)
+    elif param in ("H_over_Hc", "r"):
+        back = max(back, 0.1 * v0)
+    elif param == "theta_e":
+        h = abs(plate.dtheta) / 2 + margin
+        back = min(max(back, h), math.pi - h)
+    elif param == "dtheta":
+        m = 2 * (min(plate.theta_e, math.pi - plate.theta_e) - margin)
+        back = min(max(back, -m), m)
+    for _ in range(60):
+        try:
+            plate.with_param(param, back)
+            return back
+        except ValueError:
+            back = 0.5 * (back + v0)
+    return v0
+
+
+def _start_points(cont, x0, v0, stop, kind, tol):
+    """The first point(s) of a trace: ``[point]`` at a regular start, two points
+    (the two halves of the branch) at a fold or a branch point.
+
+    A stored fold or branch point is singular: ``Jx`` has a null vector ``v``, and
+    Newton at fixed parameter does not converge (its steps stay at the rounding
+    level of ``1 / sigma_min``). A profile whose residual is already below ``tol``
+    on this discretisation is taken as it is; otherwise it is polished on the
+    hyperplane ``<v, x> = <v, x0>`` in ``(x, param)``, regular at a fold. Then:
+
+    * a fold in the new parameter (``J_param`` outside the range of ``Jx``): the
+      branch through it has tangent ``~ (v, 0)``; both halves are traced;
+    * a branch point (``J_param`` in the range): the branch that carries the
+      parameter has tangent ``(w, 1)`` with ``Jx w = -J_param``, ``w`` orthogonal to
+      ``v``; the first point is kind ``"BP"`` and switching leaves it along ``v``.
+    """
+    from .core.switching import null_vector
+    sysm = cont.system
+    cb = sysm.compiled
+    p = cont._params(v0)
+    res = newton(lambda x: cb.eval(x, p)[:2], x0, tol, max_iter=60, check=sysm.check, damped=True)
+    if res.success and kind not in ("BP", "LP"):
+        t0 = np.zeros(cont.n + 1)
+        t0[-1] = math.copysign(1.0, stop - v0)
+        return [cont.initial_point(np.append(res.y, v0), t0)]
+    x = res.y if res.success else x0
+    F, _, _ = cb.eval(x, p)
+    if not res.success and not float(np.abs(F).max()) <= tol:
+        # polish on the null-vector hyperplane (regular at a fold)
+        probe = ContPoint(np.append(x0, v0), np.zeros(cont.n + 1), 0.0, 0.0)
+        v, _ = null_vector(cont, probe)
+        row = cont.row(np.append(v, 0.0))
+        pt, res2 = cont.solve_at(np.append(x0, v0), None, row, float(row @ np.append(x0, v0)), eigen=False)
+        if pt is None or abs(pt.lam - v0) > 1e3 * tol * max(1.0, abs(v0)):
+            raise RuntimeError(f"no solution at the start ({cont.system.param_names[cont.k]} = {v0:g}): "
+                               f"{res.message}")
+        x = pt.y[:-1]
+    y = np.append(x, v0)
+    probe = ContPoint(y, np.zeros(cont.n + 1), 0.0, 0.0)
+    v, _ = null_vector(cont, probe)
+    _, Jx, Jp = cb.eval(x, p)
+    Jx, Jp = np.array(Jx), np.array(Jp)[:, cont.k] if np.ndim(Jp) == 2 else np.array(Jp)
+    # [Jx v; v' 0] is regular at a simple singular point: solve Jx w + mu v = -Jp, v.w = 0
+    n = cont.n
+    A = np.zeros((n + 1, n + 1))
+    A[:n, :n], A[:n, n], A[n, :n] = Jx, v, v
+    sol = np.linalg.solve(A, np.append(-Jp, 0.0))
+    w, mu = sol[:n], sol[n]
+    # mu = 0 exactly when Jp lies in the range of Jx (a branch point); compare it with
+    # what a fold would give, |Jp| / |Jx| (both scale alike with the rows)
+    is_bp = abs(mu) <= 1e-6 * float(np.abs(Jp).max() + np.abs(Jx @ w).max() + 1e-300) or not np.any(Jp)
+    sign = math.copysign(1.0, stop - v0)
+    if is_bp:
+        t = np.append(w, 1.0) * sign
+        t /= math.sqrt(cont.dot(t, t))
+        pt = ContPoint(y.copy(), t, 0.0, -math.inf, kind="BP")
+        if cont.opts.eigen:
+            cont.add_eigen(pt)
+        log.info("start at a branch point (%s = %.10g)", cont.system.param_names[cont.k], v0)
+        return [pt]
+    # a fold: both halves leave along +-v (tangent (v, 0) up to the curvature)
+    out = []
+    for sgn in (1.0, -1.0):
+        t = np.append(sgn * v, 0.0)
+        t /= math.sqrt(cont.dot(t, t))
+        pt = ContPoint(y.copy(), t, 0.0, -math.inf, kind="LP")
+        if cont.opts.eigen:
+            cont.add_eigen(pt)
+        out.append(pt)
+    log.info("start at a fold (%s = %.10g): tracing both halves", cont.system.param_names[cont.k], v0)
+    return out
 
 
 def _note_errors(branch, basis, x, far):

@@ -37,6 +37,10 @@ def _resolved(basis, tol, coords):
         t = basis.tail(x)
         if t > tol and np.abs(x).max() > 1e-8:
             return f"coefficient tail {t:.1e} > tol (N too small)"
+        return None
+    return resolved
+
+
 def _certify(basis, coords):
     """The count of unstable eigenvalues holds only where the basis resolves the
     boundary layer ``exp(-kappa S)`` of the linearised meniscus condition
@@ -52,7 +56,6 @@ def _certify(basis, coords):
                         f"unresolved at N = {basis.N} (tail {tk:.1e})")
         return None
     return certify
-    return resolved
 
 
 class PlateDiscretisation:
