@@ -15,7 +15,12 @@ import shlex
 import sys
 import time
 
+#: exit codes (README, "Exit codes")
+EXIT_OK = 0
+EXIT_FAILED = 1
 EXIT_USAGE = 2
+EXIT_PROBLEMS = 3
+EXIT_INTERRUPTED = 130
 
 
 class UsageError(Exception):
@@ -195,13 +200,36 @@ def cmd_trace(a, argv):
         for s in diag.special:
             if s.kind != "AT":
                 print(f"  {s.label:>5}  {s.kind}  {diag.branches[s.branch].param} = {s.value:.12g}  phi0 = {s.phi0:.6g}")
-    return 0
+    return report_problems(diag.problems())
+
+
+def verdict(problems):
+    """The last line of ``trace`` and ``scene``: all is well, or how many problems and which."""
+    if not problems:
+        return "ok: every branch reached its end, every point resolved to tol"
+    shown = problems if len(problems) <= 3 else problems[:3] + [f"and {len(problems) - 3} more (listed above)"]
+    return f"WARNING: {len(problems)} problem{'s' if len(problems) > 1 else ''}: " + "; ".join(shown)
+
+
+def report_problems(problems):
+    """Print the problem lines and the verdict (also with --quiet); return the exit code."""
+    for line in problems:
+        print(f"  problem: {line}")
+    print(verdict(problems))
+    sys.stdout.flush()
+    return EXIT_PROBLEMS if problems else EXIT_OK
 
 
 def cmd_info(a):
     import elastobif as eb
-    print(eb.load(a.file).table())
-    return 0
+    diag = eb.load(a.file)
+    print(diag.table())
+    problems = diag.problems()
+    if problems:
+        print()
+    report_problems(problems)
+    # info read the archive as asked: its problems are shown, not an exit status
+    return EXIT_OK
 
 
 def cmd_plot(a):
@@ -218,6 +246,7 @@ def cmd_plot(a):
 
 def cmd_scene(a):
     from .scenes import run_scene
+    problems = []
     for path in a.files:
         t0 = time.perf_counter()
         diag = run_scene(path)
@@ -225,7 +254,9 @@ def cmd_scene(a):
             n = sum(len(b) for b in diag.branches)
             print(f"{path}: {len(diag.branches)} branches, {n} points, {len(diag.curves)} curves, "
                   f"{len(diag.special)} special points in {time.perf_counter() - t0:.1f} s")
-    return 0
+        prefix = f"{path}: " if len(a.files) > 1 else ""
+        problems.extend(prefix + line for line in diag.problems())
+    return report_problems(problems)
 
 
 def cmd_units(a):
@@ -276,10 +307,10 @@ def main(argv=None):
         return EXIT_USAGE
     except RuntimeError as exc:
         print(f"elastobif: failed: {exc}", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     except KeyboardInterrupt:
         print("elastobif: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         # the reader went away (elastobif info FILE | head): stop quietly
         devnull = os.open(os.devnull, os.O_WRONLY)

@@ -213,26 +213,35 @@ class Diagram:
         return StartPoint(br.plate_at(i), np.asarray(br.profiles[i]), br.basis, br.N, br.L, label)
 
     def table(self):
-        """Text table of branches and special points (what ``elastobif info`` prints)."""
+        """Text table of branches and special points (what ``elastobif info`` prints).
+
+        Per branch, ``early`` is ``EARLY`` when it ended before its intended end
+        (:attr:`Branch.ended_early`) and ``flagged`` counts its flagged points; per
+        special point, ``flags`` are the point's flags. The problems themselves,
+        in words, are :meth:`problems`."""
         lines = []
         state = "complete" if self.complete else "INCOMPLETE"
         lines.append(f"diagram: {len(self.branches)} branches, {len(self.special)} special points ({state})")
         lines.append(f"{'branch':>6} {'param':>8} {'points':>6} {'from':>10} {'to':>10} "
-                     f"{'phi0 range':>22} {'basis':>9} {'N':>4} {'L':>6} {'err est':>8}  parent  end")
+                     f"{'phi0 range':>22} {'basis':>9} {'N':>4} {'L':>6} {'err est':>8} {'early':>5} {'flagged':>7}"
+                     f"  parent  end")
         for j, b in enumerate(self.branches):
             v = np.asarray(b.values)
             ph = np.asarray(b.phi0)
             if len(v):
                 lines.append(f"{j:>6} {b.param:>8} {len(v):>6} {v[0]:>10.6g} {v[-1]:>10.6g} "
                              f"{ph.min():>10.4g} .. {ph.max():<9.4g} {b.basis:>9} {b.N:>4} {b.L:>6.3g} "
-                             f"{max(b.error_truncation, b.error_discretisation):>8.1e}  "
+                             f"{max(b.error_truncation, b.error_discretisation):>8.1e} "
+                             f"{'EARLY' if b.ended_early else '-':>5} {len(b.flagged) or '-':>7}  "
                              f"{b.parent or '-':>6}  {b.end_reason}")
         if self.special:
             lines.append("")
-            lines.append(f"{'label':>6} {'kind':>4} {'branch':>6} {'index':>5} {'value':>20} {'phi0':>12} {'n_unstable':>10}")
+            lines.append(f"{'label':>6} {'kind':>4} {'branch':>6} {'index':>5} {'value':>20} {'phi0':>12} {'n_unstable':>10}"
+                         f"  flags")
             for s in self.special:
-                nu = self.branches[s.branch].n_unstable[s.index]
-                param = self.branches[s.branch].param
+                br = self.branches[s.branch]
+                nu = br.n_unstable[s.index]
+                flags = br.flags[s.index] if s.index < len(br.flags) else ""
                 lines.append(f"{s.label:>6} {s.kind:>4} {s.branch:>6} {s.index:>5} "
-                             f"{param + '=' + format(s.value, '.12g'):>20} {s.phi0:>12.4g} {nu:>10}")
+                             f"{br.param + '=' + format(s.value, '.12g'):>20} {s.phi0:>12.4g} {nu:>10}  {flags or '-'}")
         return "\n".join(lines)

@@ -141,3 +141,106 @@ def test_restart_from_special_label(good_run):
     diag = eb.load(d / "r2.h5")
     b0 = diag.branches[0]
     assert b0.fixed["T0"] == 4.0 and b0.values[0] == 0.0 and b0.values[-1] == 0.1
+
+
+# ---------------------------------------------------------------------------
+# problems: early ends and flagged points, in the verdict line and the exit code
+
+TINY = ["trace", "--param", "T0", "--stop", "3.5", "--S0", "10", "--theta-e", "45deg", "--no-switch",
+        "--ds-max", "0.5"]
+
+
+def _hand_diagram(path, end_reason="ds_min: no step above ds_min converges", flags=("", "unresolved")):
+    """A one-branch diagram built by hand (two straight-plate points), saved to ``path``."""
+    from elastobif.core.basis import cached_basis
+    from elastobif.diagram import Branch, Diagram, SpecialPoint
+    basis = cached_basis("chebyshev", 12, 4.75)
+    b = Branch(param="T0", basis="chebyshev", N=12, L=4.75, tol=1e-10,
+               fixed={"T0": 0.0, "S0": 10.0, "theta_e": math.pi / 4, "dtheta": 0.0}, S=basis.S.copy())
+    for v, f in zip((0.0, 0.5), flags):
+        b.append(v, np.zeros(13), 0, np.full(3, -1.0 + 0j), "AT" if v else "", 1e-12 if not f else 1e-6, f)
+    b.end_reason = end_reason
+    diag = Diagram(branches=[b], special=[SpecialPoint("AT", 0, 1, 0.5, 0.0, "AT1")])
+    diag.save(path)
+    return diag
+
+
+def _last_line(text):
+    return [ln for ln in text.splitlines() if ln.strip()][-1]
+
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_trace_ended_early_says_so(tmp_path, quiet):
+    """A branch stopped by --max-steps: exit 3, the problem on stdout and a WARNING verdict last."""
+    p = run_cli(TINY + ["--max-steps", "2", "-o", "early.h5"] + (["--quiet"] if quiet else []), tmp_path)
+    assert p.returncode == 3, (p.returncode, p.stdout, p.stderr)
+    diag = eb.load(tmp_path / "early.h5")
+    assert diag.branches[0].end_reason == "max_steps"
+    last = _last_line(p.stdout)
+    assert last.startswith("WARNING: 1 problem: branch 0 ended early"), p.stdout
+    assert "max_steps" in last
+    lines = [ln for ln in p.stdout.splitlines() if ln.strip()]
+    assert lines[-2].strip() == "problem: " + diag.problems()[0]
+
+
+@pytest.mark.parametrize("quiet", [False, True])
+def test_trace_clean_says_ok(tmp_path, quiet):
+    p = run_cli(TINY + ["-o", "ok.h5"] + (["--quiet"] if quiet else []), tmp_path)
+    assert p.returncode == 0, (p.returncode, p.stdout, p.stderr)
+    assert eb.load(tmp_path / "ok.h5").problems() == []
+    assert _last_line(p.stdout) == "ok: every branch reached its end, every point resolved to tol"
+    if quiet:
+        assert len(p.stdout.strip().splitlines()) == 1
+
+
+def test_trace_flagged_points_exit_3(tmp_path):
+    """N fixed too small: the bent branches' points are flagged "unresolved" -> exit 3."""
+    args = ["trace", "--param", "T0", "--stop", "3.5", "--S0", "10", "--theta-e", "45deg", "--ds-max", "0.5",
+            "--N", "12", "--no-eigen", "--quiet", "-o", "flag.h5"]
+    p = run_cli(args, tmp_path)
+    assert p.returncode == 3, (p.returncode, p.stdout, p.stderr)
+    diag = eb.load(tmp_path / "flag.h5")
+    flagged = [j for j, b in enumerate(diag.branches) if b.flagged]
+    assert flagged
+    last = _last_line(p.stdout)
+    assert last.startswith(f"WARNING: {len(diag.problems())} problem")
+    assert f"branch {flagged[0]}: " in last and "flagged (unresolved)" in last
+
+
+def test_info_marks_early_and_flagged(tmp_path):
+    _hand_diagram(tmp_path / "hand.h5")
+    p = run_cli(["info", "hand.h5"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.splitlines()
+    header = next(ln for ln in lines if ln.split()[:1] == ["branch"])
+    row = next(ln for ln in lines if ln.split()[:2] == ["0", "T0"])
+    cols = dict(zip(header.split(), row.split()))
+    assert cols["early"] == "EARLY"
+    assert cols["flagged"] == "1"
+    assert row.rstrip().endswith("ds_min: no step above ds_min converges")
+    at = next(ln for ln in lines if ln.split()[:1] == ["AT1"])
+    assert at.split()[-1] == "unresolved"
+    assert _last_line(p.stdout).startswith("WARNING: 2 problems: branch 0 ended early")
+
+
+def test_info_clean_branch_not_marked(tmp_path):
+    _hand_diagram(tmp_path / "clean.h5", end_reason="stop", flags=("", ""))
+    p = run_cli(["info", "clean.h5"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    lines = p.stdout.splitlines()
+    header = next(ln for ln in lines if ln.split()[:1] == ["branch"])
+    row = next(ln for ln in lines if ln.split()[:2] == ["0", "T0"])
+    cols = dict(zip(header.split(), row.split()))
+    assert cols["early"] == "-" and cols["flagged"] == "-"
+    assert _last_line(p.stdout).startswith("ok:")
+
+
+def test_exit_code_failed_and_usage(tmp_path, monkeypatch, capsys):
+    """RuntimeError from the library -> 1 ("failed"); documented beside 2, 3 and 130."""
+    import elastobif
+
+    def boom(*a, **k):
+        raise RuntimeError("no solution at the start")
+    monkeypatch.setattr(elastobif, "trace", boom)
+    assert main(TINY + ["-o", str(tmp_path / "x.h5")]) == 1
+    assert "failed: no solution at the start" in capsys.readouterr().err
