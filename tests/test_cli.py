@@ -244,3 +244,21 @@ def test_exit_code_failed_and_usage(tmp_path, monkeypatch, capsys):
     monkeypatch.setattr(elastobif, "trace", boom)
     assert main(TINY + ["-o", str(tmp_path / "x.h5")]) == 1
     assert "failed: no solution at the start" in capsys.readouterr().err
+
+
+SCENE = ('kind = "diagram"\n[[trace]]\nid = "a"\nplate = {{ T0 = 0.0, S0 = 10.0, theta_e = "45deg" }}\n'
+         'param = "T0"\nstop = 3.5\nswitch = false\nds_max = 0.5\nmax_steps = {max_steps}\n')
+
+
+@pytest.mark.parametrize("max_steps, code", [(2, 3), (2000, 0)])
+def test_scene_verdict(tmp_path, max_steps, code):
+    (tmp_path / "tiny.toml").write_text(SCENE.format(max_steps=max_steps))
+    p = run_cli(["scene", "tiny.toml", "--quiet"], tmp_path)
+    assert p.returncode == code, (p.returncode, p.stdout, p.stderr)
+    problems = eb.load(tmp_path / "tiny.h5").problems()
+    assert bool(problems) == (code == 3)
+    last = _last_line(p.stdout)
+    if code:
+        assert last.startswith("WARNING: 1 problem: branch 0 ended early") and "max_steps" in last
+    else:
+        assert last.startswith("ok:")
