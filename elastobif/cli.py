@@ -56,10 +56,6 @@ def integer(text):
         raise argparse.ArgumentTypeError(f"not an integer: {text!r}") from None
 
 
-def number_list(text):
-    return [number(v) for v in str(text).split(",") if v.strip()]
-
-
 def build_parser():
     p = _Parser(prog="elastobif", description="Continuation and bifurcations of the elastocapillary plate.")
     p.add_argument("--version", action="store_true", help="print the version and exit")
@@ -67,12 +63,16 @@ def build_parser():
 
     t = sub.add_parser("trace", help="trace a bifurcation diagram into an HDF5 archive")
     t.add_argument("--param", required=True, help="continued parameter: T0, S0, theta_e or dtheta")
-    t.add_argument("--stop", required=True, type=number, help="end value of the parameter")
+    t.add_argument("--stop", required=True,
+                   help="end value of the parameter (an angle, e.g. 100deg, for theta_e and dtheta)")
     t.add_argument("--T0", type=number, default=None, help="bending strength (default 0)")
     t.add_argument("--S0", type=number, default=None, help="buckling strength (default 0)")
+    t.add_argument("--H-over-Hc", type=number, default=None,
+                   help="thickness H/Hc (with --r, instead of --T0 and --S0)")
+    t.add_argument("--r", type=number, default=None, help="r = l_EG/l_gamma (with --H-over-Hc)")
     t.add_argument("--theta-e", type=angle, default=None, help="contact angle, radians or e.g. 45deg (default pi/4)")
     t.add_argument("--dtheta", type=angle, default=None, help="hysteresis, radians or deg (default 0)")
-    t.add_argument("--at", type=number_list, default=[], help="comma-separated values to store exactly")
+    t.add_argument("--at", default="", help="comma-separated values to store exactly (angles for theta_e, dtheta)")
     t.add_argument("--no-switch", action="store_true", help="do not follow branches from branch points")
     t.add_argument("--depth", type=integer, default=1, help="levels of branch switching (default 1)")
     t.add_argument("--basis", default="chebyshev", choices=["chebyshev", "legendre"])
@@ -86,10 +86,15 @@ def build_parser():
     t.add_argument("--from", dest="from_", default=None, metavar="FILE:LABEL", help="restart from a stored point")
     t.add_argument("-o", "--output", required=True, help="archive to write (.h5)")
     t.add_argument("--plot", default=None, help="also draw the diagram to this PNG")
-    t.add_argument("--quiet", action="store_true", help="no progress on stderr")
+    t.add_argument("--quiet", action="store_true",
+                   help="no progress line and no summary (warnings, problems and the verdict stay)")
 
     i = sub.add_parser("info", help="table of the branches and special points of an archive")
     i.add_argument("file")
+    fmt = i.add_mutually_exclusive_group()
+    fmt.add_argument("--json", action="store_true",
+                     help="branches (every point, without profiles), special points and problems as JSON")
+    fmt.add_argument("--csv", action="store_true", help="one CSV row per stored point")
 
     g = sub.add_parser("plot", help="draw Phi(0) against the parameter")
     g.add_argument("file")
@@ -97,7 +102,7 @@ def build_parser():
 
     s = sub.add_parser("scene", help="compute a scene file (branches/NAME.toml) into NAME.h5 and NAME.png")
     s.add_argument("files", nargs="+")
-    s.add_argument("--quiet", action="store_true")
+    s.add_argument("--quiet", action="store_true", help="no summary (warnings, problems and the verdict stay)")
 
     u = sub.add_parser("units", help="dimensionless numbers and lengths of a physical plate")
     u.add_argument("--H", required=True, help="thickness, e.g. 0.8mm")
@@ -155,9 +160,46 @@ def split_from(text):
     return m.group(1), m.group(2)
 
 
+ANGLES = ("theta_e", "dtheta")
+
+
+def param_value(text, param, option):
+    """The value of ``option`` for the continued ``param``: an angle (radians or ``deg``)
+    for ``theta_e`` and ``dtheta``, a plain number for the others."""
+    t = str(text).strip()
+    try:
+        if param in ANGLES:
+            return angle(t)
+        if re.search(r"(deg|°)\s*$", t, re.IGNORECASE):
+            raise UsageError(f"{option} {text!r}: 'deg' is for the angles ({', '.join(ANGLES)}), "
+                             f"not for --param {param}")
+        return number(t)
+    except argparse.ArgumentTypeError as exc:
+        raise UsageError(f"{option}: {exc}") from None
+
+
+def _start_plate(a):
+    import elastobif as eb
+    theta_e = a.theta_e if a.theta_e is not None else math.pi / 4
+    dtheta = a.dtheta or 0.0
+    ratio = {k: v for k, v in (("--H-over-Hc", a.H_over_Hc), ("--r", a.r)) if v is not None}
+    if ratio:
+        plate_opts = [k for k, v in (("--T0", a.T0), ("--S0", a.S0)) if v is not None]
+        if plate_opts:
+            raise UsageError(f"{' and '.join(ratio)} cannot be mixed with {' and '.join(plate_opts)}: "
+                             "give the plate either as --T0, --S0 or as --H-over-Hc, --r")
+        if len(ratio) == 1:
+            missing = "--r" if "--H-over-Hc" in ratio else "--H-over-Hc"
+            raise UsageError(f"{next(iter(ratio))} needs {missing} too")
+        return eb.Plate.from_ratio(a.H_over_Hc, a.r, theta_e, dtheta)
+    return eb.Plate(T0=a.T0 or 0.0, S0=a.S0 or 0.0, theta_e=theta_e, dtheta=dtheta)
+
+
 def cmd_trace(a, argv):
     import elastobif as eb
     from .archive import check_writable
+    stop = param_value(a.stop, a.param, "--stop")
+    at = [param_value(v, a.param, "--at") for v in str(a.at).split(",") if v.strip()]
     check_writable(a.output)
     if a.plot:
         check_writable(a.plot)
@@ -168,21 +210,19 @@ def cmd_trace(a, argv):
             start = diag0.point(label)
         except KeyError as exc:
             raise UsageError(str(exc.args[0])) from None
-        changes = {k: v for k, v in (("T0", a.T0), ("S0", a.S0), ("theta_e", a.theta_e), ("dtheta", a.dtheta))
-                   if v is not None}
+        changes = {k: v for k, v in (("T0", a.T0), ("S0", a.S0), ("theta_e", a.theta_e), ("dtheta", a.dtheta),
+                                     ("H_over_Hc", a.H_over_Hc), ("r", a.r)) if v is not None}
         if changes:
             raise UsageError("with --from, the parameters come from the stored point; drop "
                              + ", ".join("--" + k.replace("_", "-") for k in changes))
     else:
-        start = eb.Plate(T0=a.T0 or 0.0, S0=a.S0 or 0.0,
-                         theta_e=a.theta_e if a.theta_e is not None else math.pi / 4,
-                         dtheta=a.dtheta or 0.0)
+        start = _start_plate(a)
     if a.N is not None and a.N < 8:
         raise UsageError(f"--N must be at least 8, got {a.N}")
     prog = _Progress(a.quiet)
     t0 = time.perf_counter()
     try:
-        diag = eb.trace(start, a.param, a.stop, at=a.at, switch=not a.no_switch, depth=a.depth, tol=a.tol,
+        diag = eb.trace(start, a.param, stop, at=at, switch=not a.no_switch, depth=a.depth, tol=a.tol,
                         basis=a.basis, N=a.N, L=a.L, eigen=not a.no_eigen, ds_max=a.ds_max,
                         max_steps=a.max_steps, phi0_max=a.phi0_max, archive=a.output, progress=prog,
                         command="elastobif " + " ".join(shlex.quote(v) for v in argv))
@@ -223,6 +263,16 @@ def report_problems(problems):
 def cmd_info(a):
     import elastobif as eb
     diag = eb.load(a.file)
+    if a.json:
+        import json
+        print(json.dumps(diag.summary(), indent=1, allow_nan=False))
+        return EXIT_OK
+    if a.csv:
+        import csv
+        w = csv.writer(sys.stdout, lineterminator="\n")
+        w.writerow(diag.POINT_COLUMNS)
+        w.writerows(diag.point_rows())  # floats as repr: they read back exactly
+        return EXIT_OK
     print(diag.table())
     problems = diag.problems()
     if problems:
@@ -274,11 +324,109 @@ def cmd_units(a):
     return 0
 
 
+class _StderrHandler(logging.StreamHandler):
+    """Log records on the current ``sys.stderr`` (looked up at each record, so that a
+    replaced stderr, as under pytest's capsys, receives them)."""
+
+    def emit(self, record):
+        self.setStream(sys.stderr)
+        super().emit(record)
+
+
+class _Formatter(logging.Formatter):
+    def format(self, record):
+        msg = record.getMessage()
+        return f"elastobif: {record.levelname.lower()}: {msg}" if record.levelno >= logging.WARNING \
+            else f"elastobif: {msg}"
+
+
+def _logging_on():
+    """Library warnings (and worse) on stderr, whatever --quiet says: --quiet hides the
+    progress line and the summary, never a warning. Returns what to undo."""
+    logger = logging.getLogger("elastobif")
+    handler = _StderrHandler()
+    handler.setFormatter(_Formatter())
+    handler.setLevel(logging.WARNING)
+    saved = (logger.level, logger.propagate)
+    logger.addHandler(handler)
+    logger.setLevel(logging.WARNING)
+    logger.propagate = False
+    return logger, handler, saved
+
+
+def _logging_off(state):
+    logger, handler, (level, propagate) = state
+    logger.removeHandler(handler)
+    logger.setLevel(level)
+    logger.propagate = propagate
+
+
+def value_options(parser):
+    """Option strings, of the parser and its subcommands, that take a value."""
+    out = set()
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sp in action.choices.values():
+                out |= value_options(sp)
+        elif action.option_strings and action.nargs != 0:
+            out.update(action.option_strings)
+    return out
+
+
+def join_negative_values(argv, parser):
+    """``["--H", "-0.8mm"]`` -> ``["--H=-0.8mm"]`` (``-o -x`` -> ``-o-x``): argparse takes a
+    value that starts with ``-`` for an option and refuses it ("expected one argument");
+    joined, it reaches the value's own parser, whose error says what is wrong with it.
+    A following word that is itself an option (or an abbreviation of one) is left alone."""
+    takes = value_options(parser)
+    known = {o for o in _all_options(parser)}
+    out, i = [], 0
+    while i < len(argv):
+        tok = argv[i]
+        if tok == "--":
+            out.extend(argv[i:])
+            break
+        nxt = argv[i + 1] if i + 1 < len(argv) else None
+        if tok in takes and nxt is not None and nxt.startswith("-") and nxt != "-" \
+                and not _is_option(nxt, known):
+            out.append(f"{tok}={nxt}" if tok.startswith("--") else f"{tok}{nxt}")
+            i += 2
+            continue
+        out.append(tok)
+        i += 1
+    return out
+
+
+def _all_options(parser):
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sp in action.choices.values():
+                yield from _all_options(sp)
+        else:
+            yield from action.option_strings
+
+
+def _is_option(word, known):
+    name = word.split("=", 1)[0]
+    if name in known:
+        return True
+    # argparse accepts unique prefixes of long options
+    return name.startswith("--") and len(name) > 2 and any(o.startswith(name) for o in known)
+
+
 def main(argv=None):
     argv = list(sys.argv[1:] if argv is None else argv)
-    logging.basicConfig(level=logging.WARNING, format="elastobif: %(message)s")
+    state = _logging_on()
     try:
-        a = build_parser().parse_args(argv)
+        return _main(argv)
+    finally:
+        _logging_off(state)
+
+
+def _main(argv):
+    try:
+        parser = build_parser()
+        a = parser.parse_args(join_negative_values(argv, parser))
         if a.version:
             from . import __version__
             print(__version__)
@@ -286,14 +434,10 @@ def main(argv=None):
         if a.command is None:
             raise UsageError("a command is required: trace, info or plot (see --help)")
         if a.command == "trace":
-            if getattr(a, "quiet", False):
-                logging.getLogger().setLevel(logging.ERROR)
             return cmd_trace(a, argv)
         if a.command == "info":
             return cmd_info(a)
         if a.command == "scene":
-            if a.quiet:
-                logging.getLogger().setLevel(logging.ERROR)
             return cmd_scene(a)
         if a.command == "units":
             return cmd_units(a)

@@ -212,6 +212,56 @@ class Diagram:
         br = self.branches[b]
         return StartPoint(br.plate_at(i), np.asarray(br.profiles[i]), br.basis, br.N, br.L, label)
 
+    def summary(self):
+        """The diagram without its profiles, as plain Python data (what ``elastobif info
+        --json`` writes): per branch its parameters, resolution, end reason and, per
+        point, value, ``phi0``, ``n_unstable``, kind, error estimate and flags; the
+        special points; :meth:`problems`. Non-finite numbers become ``None``."""
+        def num(v):
+            v = float(v)
+            return v if np.isfinite(v) else None
+
+        branches = []
+        for j, b in enumerate(self.branches):
+            branches.append({
+                "branch": j, "param": b.param, "coords": b.coords, "group": b.group, "parent": b.parent,
+                "basis": b.basis, "N": int(b.N), "L": num(b.L), "tol": num(b.tol),
+                "fixed": {k: num(v) for k, v in b.fixed.items()},
+                "end_reason": b.end_reason, "ended_early": bool(b.ended_early),
+                "n_flagged": len(b.flagged),
+                "error_truncation": num(b.error_truncation), "error_discretisation": num(b.error_discretisation),
+                "values": [num(v) for v in b.values], "phi0": [num(v) for v in b.phi0],
+                "n_unstable": [int(v) for v in b.n_unstable], "kinds": list(b.kinds),
+                "errors": [num(v) for v in b.errors], "flags": list(b.flags),
+            })
+        special = []
+        for s in self.special:
+            br = self.branches[s.branch]
+            special.append({"label": s.label, "kind": s.kind, "branch": int(s.branch), "index": int(s.index),
+                            "param": br.param, "value": num(s.value), "phi0": num(s.phi0),
+                            "n_unstable": int(br.n_unstable[s.index]),
+                            "error": num(br.errors[s.index]) if s.index < len(br.errors) else None,
+                            "flags": br.flags[s.index] if s.index < len(br.flags) else ""})
+        return {"complete": bool(self.complete), "meta": {k: str(v) for k, v in self.meta.items()},
+                "branches": branches, "special": special, "problems": self.problems()}
+
+    #: columns of :meth:`point_rows` (``elastobif info --csv``)
+    POINT_COLUMNS = ("branch", "index", "param", "value", "phi0", "n_unstable", "kind", "label", "error",
+                     "flags", "parent", "end_reason", "ended_early")
+
+    def point_rows(self):
+        """One row (a tuple in :attr:`POINT_COLUMNS` order) per stored point: its branch,
+        index, parameter value, ``phi0``, ``n_unstable``, kind and special label, error
+        estimate, flags, and its branch's parent, end reason and whether it ended early."""
+        labels = {(s.branch, s.index): s.label for s in self.special}
+        rows = []
+        for j, b in enumerate(self.branches):
+            for i in range(len(b)):
+                rows.append((j, i, b.param, float(b.values[i]), float(b.phi0[i]), int(b.n_unstable[i]),
+                             b.kinds[i], labels.get((j, i), ""), float(b.errors[i]), b.flags[i], b.parent,
+                             b.end_reason, bool(b.ended_early)))
+        return rows
+
     def table(self):
         """Text table of branches and special points (what ``elastobif info`` prints).
 

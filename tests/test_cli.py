@@ -262,3 +262,139 @@ def test_scene_verdict(tmp_path, max_steps, code):
         assert last.startswith("WARNING: 1 problem: branch 0 ended early") and "max_steps" in last
     else:
         assert last.startswith("ok:")
+
+
+# ---------------------------------------------------------------------------
+# command-line options: thickness coordinates, angles for --stop/--at, --quiet, negative values
+
+def test_trace_from_thickness_and_angle_stop(tmp_path):
+    """--H-over-Hc/--r give the plate of Plate.from_ratio; --stop and --at take angles for theta_e."""
+    p = run_cli(["trace", "--param", "theta_e", "--stop", "100deg", "--at", "60deg", "--H-over-Hc", "1.54",
+                 "--r", "250", "--theta-e", "45deg", "--no-switch", "--ds-max", "0.2", "--no-eigen",
+                 "--quiet", "-o", "h.h5"], tmp_path)
+    assert p.returncode == 0, (p.stdout, p.stderr)
+    b = eb.load(tmp_path / "h.h5").branches[0]
+    ref = eb.Plate.from_ratio(1.54, 250, math.radians(45))
+    np.testing.assert_allclose([b.fixed["T0"], b.fixed["S0"]], [ref.T0, ref.S0], rtol=1e-15, atol=0)
+    np.testing.assert_allclose(b.values[-1], math.radians(100), rtol=1e-15, atol=0)
+    at = [v for v, k in zip(b.values, b.kinds) if k == "AT"]
+    np.testing.assert_allclose(at, [math.radians(60)], rtol=1e-15, atol=0)
+
+
+@pytest.mark.parametrize("extra, words", [
+    (["--param", "T0", "--stop", "3.5", "--S0", "10", "--H-over-Hc", "1", "--r", "250"],
+     ["--H-over-Hc and --r", "cannot be mixed", "--S0"]),
+    (["--param", "T0", "--stop", "3.5", "--T0", "1", "--r", "250"], ["cannot be mixed", "--T0"]),
+    (["--param", "T0", "--stop", "3.5", "--r", "250"], ["--r needs --H-over-Hc"]),
+    (["--param", "T0", "--stop", "3.5deg", "--S0", "10"], ["--stop", "'deg' is for the angles", "T0"]),
+    (["--param", "S0", "--stop", "3", "--at", "1,2deg"], ["--at", "'deg' is for the angles", "S0"]),
+    (["--param", "theta_e", "--stop", "100dog"], ["--stop", "not a number"]),
+    (["--param", "T0", "--stop", "-1", "--S0", "10"], ["outside the range of T0", "T0 must be >= 0"]),
+    (["--param", "T0", "--stop", "3", "--S0", "-1"], ["S0 must be >= 0"]),
+])
+def test_trace_option_errors(tmp_path, capsys, extra, words):
+    assert main(["trace", *extra, "-o", str(tmp_path / "x.h5")]) == 2
+    err = capsys.readouterr().err
+    lines = stderr_lines(err)
+    assert len(lines) == 1 and lines[0].startswith("elastobif: error: "), err
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+    assert not (tmp_path / "x.h5").exists()
+
+
+@pytest.mark.parametrize("args, words", [
+    (["units", "--H", "-0.8mm", "--E", "66kPa", "--rho", "1020", "--gamma", "0.05"], ["H must be a positive"]),
+    (["units", "--H", "0.8mm", "--E", "66kPa", "--rho", "1020", "--gamma", "-0.05"], ["gamma must be a positive"]),
+    (["trace", "--param", "T0", "--stop", "3", "--ds-max", "-0.5", "-o", "{tmp}/x.h5"], ["ds_max"]),
+    (["trace", "--param", "T0", "--stop", "3", "--S0", "--theta-e", "1", "-o", "{tmp}/x.h5"],
+     ["--S0", "expected one argument"]),
+])
+def test_negative_values_reach_their_parser(tmp_path, capsys, args, words):
+    """``--H -0.8mm``: the error says what is wrong with the value, not argparse's
+    'expected one argument' (which stays for an option followed by another option)."""
+    assert main([a.replace("{tmp}", str(tmp_path)) for a in args]) == 2
+    lines = stderr_lines(capsys.readouterr().err)
+    assert len(lines) == 1 and lines[0].startswith("elastobif: error: "), lines
+    for w in words:
+        assert w in lines[0], (w, lines[0])
+
+
+def test_quiet_keeps_warnings(tmp_path):
+    """--quiet hides the progress and the summary, not the library's warnings."""
+    args = ["trace", "--param", "T0", "--stop", "3.5", "--S0", "10", "--theta-e", "45deg", "--ds-max", "0.5",
+            "--N", "12", "--no-eigen", "--quiet", "-o", "q.h5"]
+    p = run_cli(args, tmp_path)
+    assert p.returncode == 3, (p.returncode, p.stdout, p.stderr)
+    lines = stderr_lines(p.stderr)
+    assert lines and all(ln.startswith("elastobif: warning: ") for ln in lines), p.stderr
+    assert any("N too small" in ln and "fixed by the user" in ln for ln in lines)
+    # no summary on stdout, only problems and the verdict
+    out = [ln for ln in p.stdout.splitlines() if ln.strip()]
+    assert all(ln.strip().startswith("problem: ") for ln in out[:-1]) and out[-1].startswith("WARNING")
+
+
+# ---------------------------------------------------------------------------
+# info --json / --csv
+
+def _check_json_against(doc, diag):
+    assert doc["complete"] == diag.complete
+    assert doc["problems"] == diag.problems()
+    assert len(doc["branches"]) == len(diag.branches)
+    for jb, b in zip(doc["branches"], diag.branches):
+        assert jb["param"] == b.param and jb["end_reason"] == b.end_reason and jb["parent"] == b.parent
+        assert jb["ended_early"] == b.ended_early and jb["N"] == b.N and jb["basis"] == b.basis
+        assert jb["values"] == list(b.values) and jb["phi0"] == list(b.phi0)
+        assert jb["n_unstable"] == list(b.n_unstable) and jb["kinds"] == list(b.kinds)
+        assert jb["errors"] == list(b.errors) and jb["flags"] == list(b.flags)
+        assert jb["fixed"] == b.fixed
+    assert [(s["label"], s["kind"], s["branch"], s["index"], s["value"], s["phi0"]) for s in doc["special"]] == \
+        [(s.label, s.kind, s.branch, s.index, s.value, s.phi0) for s in diag.special]
+    for js in doc["special"]:
+        assert js["flags"] == diag.branches[js["branch"]].flags[js["index"]]
+
+
+def test_info_json_hand_made(tmp_path):
+    import json
+    _hand_diagram(tmp_path / "hand.h5")
+    p = run_cli(["info", "hand.h5", "--json"], tmp_path)
+    assert p.returncode == 0, p.stderr
+    doc = json.loads(p.stdout)
+    diag = eb.load(tmp_path / "hand.h5")
+    _check_json_against(doc, diag)
+    assert doc["branches"][0]["ended_early"] is True and doc["branches"][0]["flags"] == ["", "unresolved"]
+    assert doc["special"][0]["flags"] == "unresolved"
+
+
+def test_info_json_of_a_trace(good_run):
+    import json
+    d, _ = good_run
+    p = run_cli(["info", "out.h5", "--json"], d)
+    assert p.returncode == 0, p.stderr
+    _check_json_against(json.loads(p.stdout), eb.load(d / "out.h5"))
+
+
+def test_info_csv(good_run):
+    import csv
+    import io
+    d, _ = good_run
+    p = run_cli(["info", "out.h5", "--csv"], d)
+    assert p.returncode == 0, p.stderr
+    rows = list(csv.DictReader(io.StringIO(p.stdout)))
+    diag = eb.load(d / "out.h5")
+    assert len(rows) == sum(len(b) for b in diag.branches)
+    labels = {(s.branch, s.index): s.label for s in diag.special}
+    for r in rows:
+        j, i = int(r["branch"]), int(r["index"])
+        b = diag.branches[j]
+        assert float(r["value"]) == b.values[i] and float(r["phi0"]) == b.phi0[i]
+        assert int(r["n_unstable"]) == b.n_unstable[i] and r["kind"] == b.kinds[i]
+        assert r["label"] == labels.get((j, i), "") and r["flags"] == b.flags[i]
+        assert float(r["error"]) == b.errors[i] and r["end_reason"] == b.end_reason
+        assert r["ended_early"] == str(b.ended_early)
+
+
+def test_info_json_and_csv_exclusive(tmp_path, capsys):
+    _hand_diagram(tmp_path / "hand.h5")
+    assert main(["info", str(tmp_path / "hand.h5"), "--json", "--csv"]) == 2
+    lines = stderr_lines(capsys.readouterr().err)
+    assert len(lines) == 1 and "not allowed with" in lines[0]
