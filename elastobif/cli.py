@@ -57,6 +57,7 @@ def integer(text):
 
 
 def build_parser():
+    from .plot import Y_CHOICES
     p = _Parser(prog="elastobif", description="Continuation and bifurcations of the elastocapillary plate.")
     p.add_argument("--version", action="store_true", help="print the version and exit")
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
@@ -96,9 +97,16 @@ def build_parser():
                      help="branches (every point, without profiles), special points and problems as JSON")
     fmt.add_argument("--csv", action="store_true", help="one CSV row per stored point")
 
-    g = sub.add_parser("plot", help="draw Phi(0) against the parameter")
-    g.add_argument("file")
-    g.add_argument("-o", "--output", required=True)
+    g = sub.add_parser("plot", help="draw Phi(0) (or --y) against the parameter, one or several archives")
+    g.add_argument("files", nargs="+", metavar="file", help="archives (.h5), overlaid in one figure")
+    g.add_argument("-o", "--output", required=True,
+                   help="image to write; its extension gives the format (.png, .pdf, .svg...)")
+    g.add_argument("--y", default="phi0", choices=list(Y_CHOICES),
+                   help="what is drawn against the parameter: phi0 (Phi(0), default), max_phi (largest |Phi| "
+                        "of the profile), x_end (horizontal displacement x(L)), n_unstable")
+    g.add_argument("--shapes", default="", metavar="LABEL,...",
+                   help="also draw the plate shapes x(z) of these points (BP1, b1:-1...; FILE:LABEL with "
+                        "several archives)")
 
     s = sub.add_parser("scene", help="compute a scene file (branches/NAME.toml) into NAME.h5 and NAME.png")
     s.add_argument("files", nargs="+")
@@ -202,6 +210,8 @@ def cmd_trace(a, argv):
     at = [param_value(v, a.param, "--at") for v in str(a.at).split(",") if v.strip()]
     check_writable(a.output)
     if a.plot:
+        from .plot import image_format
+        image_format(a.plot)
         check_writable(a.plot)
     if a.from_:
         path, label = split_from(a.from_)
@@ -240,6 +250,8 @@ def cmd_trace(a, argv):
         for s in diag.special:
             if s.kind != "AT":
                 print(f"  {s.label:>5}  {s.kind}  {diag.branches[s.branch].param} = {s.value:.12g}  phi0 = {s.phi0:.6g}")
+        if a.plot:
+            print(f"figure -> {a.plot}")
     return report_problems(diag.problems())
 
 
@@ -282,16 +294,46 @@ def cmd_info(a):
     return EXIT_OK
 
 
+def _shape_picks(text, files, diags):
+    """``--shapes`` -> [(archive index, label)]: ``LABEL`` is looked up in the archives in
+    order, ``FILE:LABEL`` in that archive only."""
+    picks = []
+    for item in (v.strip() for v in text.split(",")):
+        if not item:
+            continue
+        where = [k for k, f in enumerate(files) if item.startswith(f + ":")]
+        if where:
+            k = where[0]
+            label = item[len(files[k]) + 1:]
+            cands = [k]
+        else:
+            label, cands = item, range(len(files))
+        for k in cands:
+            try:
+                diags[k].point(label)
+            except KeyError:
+                continue
+            picks.append((k, label))
+            break
+        else:
+            raise UsageError(f"--shapes: no point {label!r} in {', '.join(files[k] for k in cands)}")
+    return picks
+
+
 def cmd_plot(a):
     import elastobif as eb
     from .archive import check_writable
-    from .plot import save_diagram_png
-    diag = eb.load(a.file)
+    from .plot import diagram_figure, image_format, save_figure
+    image_format(a.output)
+    diags = [eb.load(f) for f in a.files]
     check_writable(a.output)
-    if not diag.branches:
-        raise UsageError(f"{a.file} holds no branches")
-    save_diagram_png(diag, a.output)
-    return 0
+    for f, d in zip(a.files, diags):
+        if not d.branches:
+            raise UsageError(f"{f} holds no branches")
+    shapes = _shape_picks(a.shapes, a.files, diags)
+    names = [os.path.splitext(os.path.basename(f))[0] for f in a.files]
+    print(save_figure(diagram_figure(diags, names, y=a.y, shapes=shapes), a.output))
+    return EXIT_OK
 
 
 def cmd_scene(a):

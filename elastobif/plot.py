@@ -6,7 +6,22 @@ import math
 
 import numpy as np
 
-LABELS = {"T0": r"$T_0$", "S0": r"$S_0$", "theta_e": r"$\theta_e$", "dtheta": r"$\Delta\theta$"}
+LABELS = {"T0": r"$T_0$", "S0": r"$S_0$", "theta_e": r"$\theta_e$", "dtheta": r"$\Delta\theta$",
+          "H_over_Hc": r"$H/H_c$", "r": r"$r$"}
+
+#: parameters that are angles: shown in degrees in titles
+ANGLES = ("theta_e", "dtheta")
+
+#: what ``plot_diagram`` can draw against the parameter (``elastobif plot --y``)
+Y_CHOICES = {
+    "phi0": r"$\Phi(0)$",
+    "max_phi": r"$\max_S\,|\Phi|$",
+    "x_end": r"$x(L)/\ell_\chi$",
+    "n_unstable": "unstable eigenvalues",
+}
+
+#: styles of the markers of special points
+MARKERS = {"BP": ("o", "C0"), "LP": ("s", "C2"), "AT": ("^", "0.5")}
 
 
 def _runs(mask):
@@ -19,17 +34,90 @@ def _runs(mask):
     return out
 
 
-def plot_diagram(diag, ax=None, title=None):
-    """``Phi(0)`` against the continued parameter: stable solid, unstable dashed,
-    special points marked and labelled. Returns the axes."""
+def branch_y(b, y="phi0"):
+    """The quantity ``y`` (a key of :data:`Y_CHOICES`) at every point of branch ``b``.
+
+    ``phi0`` is ``Phi(0)``; ``max_phi`` the largest ``|Phi|`` of the profile (its
+    interpolant on a fine grid and the nodes); ``x_end`` the horizontal
+    displacement ``x(L) = int_0^L sin Phi dS`` (the basis' quadrature weights);
+    ``n_unstable`` the count of unstable eigenvalues (NaN where not computed).
+    """
+    if y not in Y_CHOICES:
+        raise ValueError(f"y must be one of {', '.join(Y_CHOICES)}, got {y!r}")
+    if y == "phi0":
+        return np.asarray(b.phi0, dtype=float)
+    if y == "n_unstable":
+        nu = np.asarray(b.n_unstable, dtype=float)
+        return np.where(nu < 0, np.nan, nu)
+    from .core.basis import cached_basis
+    P = np.asarray(b.profiles, dtype=float).reshape(len(b), b.N + 1)
+    basis = cached_basis(b.basis, b.N, b.L)
+    if y == "x_end":
+        return np.sin(P) @ basis.w
+    grid = np.linspace(0.0, b.L, 401)
+    fine = np.array([np.abs(basis.interpolate(row, grid)).max() for row in P])
+    return np.maximum(np.abs(P).max(axis=1, initial=0.0), fine) if len(P) else np.zeros(0)
+
+
+def fixed_title(b):
+    """The fixed parameters of branch ``b``, angles in degrees."""
+    parts = []
+    for k, v in b.fixed.items():
+        if k == b.param:
+            continue
+        parts.append(f"{LABELS.get(k, k)} = {math.degrees(v):.4g}°" if k in ANGLES else f"{LABELS.get(k, k)} = {v:.4g}")
+    return ", ".join(parts)
+
+
+def declutter(ax, texts):
+    """Move annotations whose text boxes overlap an earlier one up (stacked, in points)
+    until none overlaps; uses the figure's renderer, so call it after the layout is set."""
+    if not texts:
+        return
+    fig = ax.figure
+    # a full draw applies the pending autoscaling and the layout: the boxes are final
+    fig.canvas.draw()
+    renderer = fig.canvas.get_renderer()
+    placed = []
+    for t in texts:
+        for _ in range(200):
+            bb = t.get_window_extent(renderer)
+            if not any(bb.overlaps(o) for o in placed):
+                break
+            dx, dy = t.xyann
+            t.xyann = (dx, dy + bb.height * 72.0 / fig.dpi + 1.0)
+        placed.append(t.get_window_extent(renderer))
+
+
+def _label_groups(diag, y):
+    """Special points (not AT) grouped by where they are drawn: one label per place."""
+    places = {}
+    for s in diag.special:
+        if s.kind == "AT":
+            continue
+        b = diag.branches[s.branch]
+        yy = s.phi0 if y == "phi0" else float(branch_y(b, y)[s.index])
+        key = (s.kind, float(np.float32(s.value)), float(np.float32(yy)))
+        places.setdefault(key, []).append((s, yy))
+    return places
+
+
+def plot_diagram(diag, ax=None, title=None, y="phi0", color=None, name=None, legend=True):
+    """``y`` (default ``Phi(0)``, see :data:`Y_CHOICES`) against the continued parameter:
+    stable solid, unstable dashed, special points marked and labelled (labels that would
+    overlap are stacked), the last point of a branch that ended early marked ``x``,
+    flagged points (``Branch.flags``) hollow grey. ``color`` draws the whole diagram
+    in one colour (overlays); ``name`` is its legend entry. Returns the axes."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
     if ax is None:
         _, ax = plt.subplots(figsize=(6, 4.2), dpi=120)
     param = diag.branches[0].param if diag.branches else "T0"
+    c_stable, c_unstable = (color, color) if color is not None else ("k", "C3")
+    early, flag_kinds = False, set()
     for b in diag.branches:
-        v, ph, nu = np.asarray(b.values), np.asarray(b.phi0), np.asarray(b.n_unstable)
+        v, yv, nu = np.asarray(b.values), branch_y(b, y), np.asarray(b.n_unstable)
         if len(v) == 0:
             continue
         stable = nu == 0
@@ -39,36 +127,132 @@ def plot_diagram(diag, ax=None, title=None):
         for i, j, st in _runs(stable):
             # connect a run to the next point so that the curve has no gaps
             jj = min(j + 1, len(v) - 1)
-            ax.plot(v[i:jj + 1], ph[i:jj + 1], "-" if st else "--", color="k" if st else "C3", lw=1.4)
-    markers = {"BP": ("o", "C0"), "LP": ("s", "C2"), "AT": ("^", "0.5")}
-    for s in diag.special:
-        if s.kind == "AT":
-            continue
-        m, c = markers[s.kind]
-        ax.plot(s.value, s.phi0, m, color=c, ms=6, mfc="none" if s.kind == "LP" else c)
-        ax.annotate(s.label, (s.value, s.phi0), textcoords="offset points", xytext=(4, 4), fontsize=8)
+            ax.plot(v[i:jj + 1], yv[i:jj + 1], "-" if st else "--", color=c_stable if st else c_unstable, lw=1.4)
+        bad = b.flagged
+        if bad:
+            ax.plot(v[bad], yv[bad], "o", ls="none", color="0.5", mfc="none", ms=5, zorder=3)
+            flag_kinds.update(k for i in bad for k in b.flags[i].split(",") if k)
+        if b.ended_early:
+            ax.plot(v[-1:], yv[-1:], "x", ls="none", color=c_stable, ms=8, mew=1.6, zorder=4)
+            early = True
+    texts = []
+    for (kind, _, _), group in _label_groups(diag, y).items():
+        s, yy = group[0]
+        m, c = MARKERS[kind]
+        ax.plot(s.value, yy, m, color=c, ms=6, mfc="none" if kind == "LP" else c)
+        text = ", ".join(dict.fromkeys((f"{name}:" if name and color is not None else "") + g.label
+                                       for g, _ in group))
+        texts.append(ax.annotate(text, (s.value, yy), textcoords="offset points", xytext=(4, 4), fontsize=8))
+    ax._elastobif_labels = getattr(ax, "_elastobif_labels", []) + texts
     ax.set_xlabel(LABELS.get(param, param))
-    ax.set_ylabel(r"$\Phi(0)$")
+    ax.set_ylabel(Y_CHOICES[y])
     if title is None and diag.branches:
-        f = dict(diag.branches[0].fixed)
-        f.pop(param)
-        title = ", ".join(f"{LABELS.get(k, k)} = {v:.4g}" for k, v in f.items())
+        title = fixed_title(diag.branches[0])
     ax.set_title(title, fontsize=10)
-    ax.plot([], [], "-", color="k", label="stable")
-    ax.plot([], [], "--", color="C3", label="unstable")
-    ax.legend(fontsize=8, loc="best")
+    if color is None:
+        ax.plot([], [], "-", color="k", label="stable")
+        ax.plot([], [], "--", color="C3", label="unstable")
+    else:
+        ax.plot([], [], "-", color=color, label=f"{name or ''} stable".strip())
+        ax.plot([], [], "--", color=color, label=f"{name or ''} unstable".strip())
+    if early:
+        _legend_once(ax, "ended early", "x", color="k", ms=8, mew=1.6)
+    if flag_kinds:
+        _legend_once(ax, ", ".join(sorted(flag_kinds)), "o", color="0.5", mfc="none", ms=5)
+    if legend:
+        ax.legend(fontsize=8, loc="best")
+    declutter(ax, ax._elastobif_labels)
     return ax
 
 
-def save_diagram_png(diag, path):
+def _legend_once(ax, label, marker, **kw):
+    if label not in [ln.get_label() for ln in ax.get_lines()]:
+        ax.plot([], [], marker, ls="none", label=label, **kw)
+
+
+def plot_shapes(ax, diag, labels, name=None):
+    """Plate shapes ``x(z)`` (MODEL.md) of the stored points ``labels`` of ``diag``
+    (``diag.point`` labels: ``BP1``, ``b1:-1``...). Returns the lines drawn."""
+    from .core.basis import cached_basis
+    lines = []
+    for lab in labels:
+        pt = diag.point(lab)
+        basis = cached_basis(pt.basis, pt.N, pt.L)
+        x, z = shape(basis, pt.profile)
+        b = diag.branches[0]
+        pv = getattr(pt.plate, b.param)
+        who = f"{name}:{lab}" if name else lab
+        lines += ax.plot(x, z, "-", lw=1.3,
+                         label=f"{who}: {LABELS.get(b.param, b.param)} = {pv:.4g}, $\\Phi(0)$ = {pt.profile[0]:.3f}")
+    ax.set_xlabel(r"$x/\ell_\chi$")
+    ax.set_ylabel(r"$z/\ell_\chi$")
+    ax.set_aspect("equal", adjustable="datalim")
+    return lines
+
+
+def diagram_figure(diags, names=None, y="phi0", shapes=()):
+    """The figure of ``elastobif plot``: one or several diagrams overlaid (one colour
+    each when there are several), and, when ``shapes`` lists ``(diagram index, label)``
+    pairs, a second panel with those plate shapes."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(6, 4.2), dpi=120)
-    plot_diagram(diag, ax)
+    names = list(names) if names is not None else [f"{i}" for i in range(len(diags))]
+    params = {d.branches[0].param for d in diags if d.branches}
+    if len(params) > 1:
+        raise ValueError("the archives continue different parameters: " + ", ".join(
+            f"{n}: {d.branches[0].param}" for d, n in zip(diags, names) if d.branches))
+    ncols = 2 if shapes else 1
+    fig, axes = plt.subplots(1, ncols, figsize=(6 * ncols, 4.4), dpi=120, squeeze=False)
+    ax = axes[0][0]
+    many = len(diags) > 1
+    for k, (d, n) in enumerate(zip(diags, names)):
+        plot_diagram(d, ax, y=y, color=f"C{k}" if many else None, name=n if many else None, legend=False,
+                     title="" if many else None)
+    if many:
+        titles = {fixed_title(d.branches[0]) for d in diags if d.branches}
+        ax.set_title(titles.pop() if len(titles) == 1 else "", fontsize=10)
+    ax.legend(fontsize=7, loc="best")
+    if shapes:
+        sax = axes[0][1]
+        for k, lab in shapes:
+            plot_shapes(sax, diags[k], [lab], name=names[k] if many else None)
+        sax.set_title("plate shapes", fontsize=10)
+        sax.legend(fontsize=7, loc="best")
     fig.tight_layout()
-    fig.savefig(path)
+    declutter(ax, getattr(ax, "_elastobif_labels", []))
+    return fig
+
+
+def image_format(path):
+    """The image format of ``path`` from its extension; ``ValueError`` for a missing or
+    unknown one (matplotlib would otherwise append ``.png`` to the name)."""
+    import os
+    import matplotlib
+    matplotlib.use("Agg")
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    known = FigureCanvasAgg(Figure()).get_supported_filetypes()
+    ext = os.path.splitext(str(path))[1].lower().lstrip(".")
+    if ext not in known:
+        what = f"unknown image format {'.' + ext!r}" if ext else "no file extension"
+        raise ValueError(f"{path}: {what}; use one of {', '.join('.' + e for e in sorted(known))}")
+    return ext
+
+
+def save_figure(fig, path):
+    """Write ``fig`` to exactly ``path``, in the format of its extension. Returns the path."""
+    plt = _pyplot()
+    fmt = image_format(path)
+    fig.savefig(path, format=fmt)
     plt.close(fig)
+    return str(path)
+
+
+def save_diagram_png(diag, path, y="phi0"):
+    """Draw ``diag`` to ``path`` (the format from its extension, PNG or others). Returns the path."""
+    image_format(path)
+    return save_figure(diagram_figure([diag], y=y), path)
 
 
 # ---------------------------------------------------------------------------
