@@ -70,22 +70,41 @@ def fixed_title(b):
 
 
 def declutter(ax, texts):
-    """Move annotations whose text boxes overlap an earlier one up (stacked, in points)
-    until none overlaps; uses the figure's renderer, so call it after the layout is set."""
+    """Move annotations whose text boxes would overlap an earlier one: stacked above
+    their point, or below it where the stack would leave the axes (offsets in points).
+    Uses the figure's renderer, so call it once the layout is set."""
     if not texts:
         return
     fig = ax.figure
     # a full draw applies the pending autoscaling and the layout: the boxes are final
     fig.canvas.draw()
     renderer = fig.canvas.get_renderer()
+    frame = ax.get_window_extent(renderer)
+
+    def inside(bb):
+        return frame.x0 <= bb.x0 and bb.x1 <= frame.x1 and frame.y0 <= bb.y0 and bb.y1 <= frame.y1
+
     placed = []
     for t in texts:
-        for _ in range(200):
+        dx, dy0 = t.xyann
+        step = t.get_window_extent(renderer).height * 72.0 / fig.dpi + 1.0
+        # right of the point, above it first, then below, nearest first; then left of it
+        dys = sorted([dy0 + k * step for k in range(60)] + [-dy0 - (k + 1) * step for k in range(60)], key=abs)
+        tries = [("left", dx, dy) for dy in dys] + [("right", -dx, dy) for dy in dys]
+        fallback = None
+        for ha, x, dy in tries:
+            t.set_horizontalalignment(ha)
+            t.xyann = (x, dy)
             bb = t.get_window_extent(renderer)
-            if not any(bb.overlaps(o) for o in placed):
+            if any(bb.overlaps(o) for o in placed):
+                continue
+            if inside(bb):
                 break
-            dx, dy = t.xyann
-            t.xyann = (dx, dy + bb.height * 72.0 / fig.dpi + 1.0)
+            fallback = fallback or (ha, x, dy)
+        else:
+            ha, x, dy = fallback or ("left", dx, dy0)
+            t.set_horizontalalignment(ha)
+            t.xyann = (x, dy)
         placed.append(t.get_window_extent(renderer))
 
 

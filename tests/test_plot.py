@@ -61,6 +61,32 @@ def test_close_labels_do_not_overlap():
     plt.close(fig)
 
 
+@pytest.mark.parametrize("corner", ["top", "right"])
+def test_close_labels_stay_inside_the_axes(corner):
+    """Close points at the top (or the right edge) of the data: the stacked labels stay
+    inside the axes (not over the title or off the figure) and do not overlap."""
+    if corner == "top":
+        v = [0.0, 1.0, 1.0005, 1.001, 1.0015, 2.0]
+        ph = [0.0, 0.5, 0.5004, 0.5008, 0.5012, 0.0]
+    else:
+        v = [0.0, 1.0, 1.9990, 1.9995, 2.0]
+        ph = [0.0, 0.1, 0.2, 0.2004, 0.2008]
+    idx = range(len(v) - 4, len(v)) if corner == "right" else range(1, 5)
+    special = [SpecialPoint("LP", 0, i, v[i], ph[i], f"LP{n}") for n, i in enumerate(idx, start=1)]
+    fig, ax = _figure_axes()
+    plot_diagram(Diagram(branches=[_branch(v, ph)], special=special), ax)
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+    frame = ax.get_window_extent(r)
+    boxes = [t.get_window_extent(r) for t in ax.texts if t.get_text().strip()]
+    assert len(boxes) == 4
+    for i, bb in enumerate(boxes):
+        assert frame.x0 <= bb.x0 and bb.x1 <= frame.x1 and frame.y0 <= bb.y0 and bb.y1 <= frame.y1, (i, bb, frame)
+        for j in range(i):
+            assert not bb.overlaps(boxes[j])
+    plt.close(fig)
+
+
 def test_same_place_labels_drawn_once():
     """Two special points at the same place (a branch point met from two branches): one label."""
     b0 = _branch([0.0, 1.0, 2.0], [0.0, 0.0, 0.0])

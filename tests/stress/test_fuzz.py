@@ -199,7 +199,8 @@ def test_cli_exits_cleanly(argv, tmp_path_factory):
     p = run_cli(args, d, timeout=300)
     event(f"exit {p.returncode}")
     assert "Traceback" not in p.stderr, p.stderr
-    assert p.returncode in (0, 2), f"exit {p.returncode} for {args}: {p.stderr}"
+    # 3: finished, with problems (early ends, flagged points) named on stdout
+    assert p.returncode in (0, 2, 3), f"exit {p.returncode} for {args}: {p.stderr}"
     if p.returncode == 2:
         lines = stderr_lines(p.stderr)
         assert len(lines) == 1, f"{args}: {p.stderr!r}"
@@ -209,5 +210,8 @@ def test_cli_exits_cleanly(argv, tmp_path_factory):
     else:
         diag = eb.load(d / "out.h5")
         assert diag.complete is True
+        verdict = p.stdout.strip().splitlines()[-1]
+        assert (p.returncode == 3) == bool(diag.problems()), (p.returncode, diag.problems())
+        assert verdict.startswith("WARNING: " if p.returncode == 3 else "ok: "), verdict
         assert_finite(diag)
         assert_points_solve(diag, floor=True)
