@@ -1,7 +1,9 @@
 """Command line: ``elastobif trace | info | plot | scene | units``.
 
-Each subcommand turns its flags into one library call. Errors in the input are
-one line on stderr and exit code 2; only this module prints.
+Each subcommand turns its flags into one library call; only this module prints.
+Exit codes (README, "Exit codes"): 0 done, 1 failed, 2 bad input (one line
+``elastobif: error: ...`` on stderr), 3 finished with problems (``trace``,
+``scene``: the problem lines and the verdict, last on stdout), 130 interrupted.
 """
 
 from __future__ import annotations

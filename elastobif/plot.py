@@ -108,14 +108,26 @@ def declutter(ax, texts):
         placed.append(t.get_window_extent(renderer))
 
 
+#: the gid of the labels of special points (what :func:`declutter` moves)
+LABEL_GID = "elastobif-label"
+
+
+def _labels(ax):
+    return [t for t in ax.texts if t.get_gid() == LABEL_GID]
+
+
 def _label_groups(diag, y):
     """Special points (not AT) grouped by where they are drawn: one label per place."""
-    places = {}
+    places, ys = {}, {}
     for s in diag.special:
         if s.kind == "AT":
             continue
-        b = diag.branches[s.branch]
-        yy = s.phi0 if y == "phi0" else float(branch_y(b, y)[s.index])
+        if y == "phi0":
+            yy = s.phi0
+        else:
+            if s.branch not in ys:
+                ys[s.branch] = branch_y(diag.branches[s.branch], y)
+            yy = float(ys[s.branch][s.index])
         key = (s.kind, float(np.float32(s.value)), float(np.float32(yy)))
         places.setdefault(key, []).append((s, yy))
     return places
@@ -134,7 +146,6 @@ def plot_diagram(diag, ax=None, title=None, y="phi0", color=None, name=None, leg
         _, ax = plt.subplots(figsize=(6, 4.2), dpi=120)
     param = diag.branches[0].param if diag.branches else "T0"
     c_stable, c_unstable = (color, color) if color is not None else ("k", "C3")
-    early, flag_kinds = False, set()
     for b in diag.branches:
         v, yv, nu = np.asarray(b.values), branch_y(b, y), np.asarray(b.n_unstable)
         if len(v) == 0:
@@ -147,22 +158,14 @@ def plot_diagram(diag, ax=None, title=None, y="phi0", color=None, name=None, leg
             # connect a run to the next point so that the curve has no gaps
             jj = min(j + 1, len(v) - 1)
             ax.plot(v[i:jj + 1], yv[i:jj + 1], "-" if st else "--", color=c_stable if st else c_unstable, lw=1.4)
-        bad = b.flagged
-        if bad:
-            ax.plot(v[bad], yv[bad], "o", ls="none", color="0.5", mfc="none", ms=5, zorder=3)
-            flag_kinds.update(k for i in bad for k in b.flags[i].split(",") if k)
-        if b.ended_early:
-            ax.plot(v[-1:], yv[-1:], "x", ls="none", color=c_stable, ms=8, mew=1.6, zorder=4)
-            early = True
-    texts = []
+        _mark_problems(ax, b, v, yv, c_stable)
     for (kind, _, _), group in _label_groups(diag, y).items():
         s, yy = group[0]
         m, c = MARKERS[kind]
         ax.plot(s.value, yy, m, color=c, ms=6, mfc="none" if kind == "LP" else c)
         text = ", ".join(dict.fromkeys((f"{name}:" if name and color is not None else "") + g.label
                                        for g, _ in group))
-        texts.append(ax.annotate(text, (s.value, yy), textcoords="offset points", xytext=(4, 4), fontsize=8))
-    ax._elastobif_labels = getattr(ax, "_elastobif_labels", []) + texts
+        ax.annotate(text, (s.value, yy), textcoords="offset points", xytext=(4, 4), fontsize=8, gid=LABEL_GID)
     ax.set_xlabel(LABELS.get(param, param))
     ax.set_ylabel(Y_CHOICES[y])
     if title is None and diag.branches:
@@ -174,19 +177,37 @@ def plot_diagram(diag, ax=None, title=None, y="phi0", color=None, name=None, leg
     else:
         ax.plot([], [], "-", color=color, label=f"{name or ''} stable".strip())
         ax.plot([], [], "--", color=color, label=f"{name or ''} unstable".strip())
-    if early:
-        _legend_once(ax, "ended early", "x", color="k", ms=8, mew=1.6)
-    if flag_kinds:
-        _legend_once(ax, ", ".join(sorted(flag_kinds)), "o", color="0.5", mfc="none", ms=5)
+    _problem_legend(ax)
     if legend:
         ax.legend(fontsize=8, loc="best")
-    declutter(ax, ax._elastobif_labels)
+    declutter(ax, _labels(ax))
     return ax
 
 
-def _legend_once(ax, label, marker, **kw):
-    if label not in [ln.get_label() for ln in ax.get_lines()]:
-        ax.plot([], [], marker, ls="none", label=label, **kw)
+#: gids of the problem markers (read back by :func:`_problem_legend`)
+EARLY_GID, FLAGGED_GID = "elastobif-ended-early", "elastobif-flagged"
+
+
+def _mark_problems(ax, b, v, yv, color):
+    """The last point of a branch that ended early (``x``), flagged points (hollow grey)."""
+    bad = b.flagged
+    if bad:
+        kinds = ",".join(sorted({k for i in bad for k in b.flags[i].split(",") if k}))
+        ax.plot(v[bad], yv[bad], "o", ls="none", color="0.5", mfc="none", ms=5, zorder=3,
+                gid=f"{FLAGGED_GID}:{kinds}")
+    if b.ended_early and len(v):
+        ax.plot(v[-1:], yv[-1:], "x", ls="none", color=color, ms=8, mew=1.6, zorder=4, gid=EARLY_GID)
+
+
+def _problem_legend(ax):
+    """Legend entries for the problem markers drawn on ``ax``: "ended early" and the flags."""
+    gids = [ln.get_gid() or "" for ln in ax.get_lines()]
+    kinds = sorted({k for g in gids if g.startswith(FLAGGED_GID + ":") for k in g.split(":", 1)[1].split(",") if k})
+    labels = [ln.get_label() for ln in ax.get_lines()]
+    if EARLY_GID in gids and "ended early" not in labels:
+        ax.plot([], [], "x", ls="none", color="k", ms=8, mew=1.6, label="ended early")
+    if kinds and ", ".join(kinds) not in labels:
+        ax.plot([], [], "o", ls="none", color="0.5", mfc="none", ms=5, label=", ".join(kinds))
 
 
 def plot_shapes(ax, diag, labels, name=None):
@@ -239,7 +260,7 @@ def diagram_figure(diags, names=None, y="phi0", shapes=()):
         sax.set_title("plate shapes", fontsize=10)
         sax.legend(fontsize=7, loc="best")
     fig.tight_layout()
-    declutter(ax, getattr(ax, "_elastobif_labels", []))
+    declutter(ax, _labels(ax))
     return fig
 
 
@@ -313,6 +334,7 @@ def _diagram_panels(sc, diag, fig_axes=None):
         for i, j, st in _runs(stable):
             jj = min(j + 1, len(v) - 1)
             ax.plot(v[i:jj + 1], ph[i:jj + 1], "-" if st else "--", color=color if st else "C3", lw=lw)
+        _mark_problems(ax, b, v, ph, color)
     for s in diag.special:
         b = diag.branches[s.branch]
         spec = specs.get(b.group, {})
@@ -338,6 +360,7 @@ def _diagram_panels(sc, diag, fig_axes=None):
         ax.plot([], [], "o", color="C0", ms=5, label="branch point")
         if any(s.kind == "LP" for s in diag.special):
             ax.plot([], [], "s", color="C2", mfc="none", ms=5, label="fold")
+        _problem_legend(ax)
         ax.legend(fontsize=7, loc="best")
     return fig, axes
 

@@ -263,3 +263,22 @@ def test_plot_errors(two_runs, tmp_path, capsys):
     assert "--shapes: no point 'LP9'" in capsys.readouterr().err
     assert main(["plot", a, "-o", str(tmp_path / "x.png"), "--y", "nope"]) == 2
     assert "invalid choice" in capsys.readouterr().err
+
+
+def test_scene_panels_mark_early_ends(tmp_path):
+    """The diagram panels of a scene mark branches that ended early too."""
+    from elastobif.plot import scene_figure
+    from elastobif.scenes import load_scene, run_scene
+    path = tmp_path / "tiny.toml"
+    path.write_text('kind = "diagram"\n[[trace]]\nid = "a"\nplate = { T0 = 0.0, S0 = 10.0, theta_e = "45deg" }\n'
+                    'param = "T0"\nstop = 3.5\nswitch = false\nds_max = 0.5\nmax_steps = 2\n')
+    diag = run_scene(path)
+    b = diag.branches[0]
+    assert b.ended_early
+    fig = scene_figure(load_scene(path), diag)
+    ax = fig.axes[0]
+    xs = _markers_at(ax, "x")
+    assert len(xs) == 1
+    np.testing.assert_array_equal(xs[0].get_xdata(), [b.values[-1]])
+    assert "ended early" in _legend_texts(ax)
+    plt.close(fig)
