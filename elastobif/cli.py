@@ -65,7 +65,7 @@ def build_parser():
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
 
     t = sub.add_parser("trace", help="trace a bifurcation diagram into an HDF5 archive")
-    t.add_argument("--param", required=True, help="continued parameter: T0, S0, theta_e or dtheta")
+    t.add_argument("--param", required=True, help="continued parameter: T0, S0, theta_e, dtheta, H_over_Hc or r")
     t.add_argument("--stop", required=True,
                    help="end value of the parameter (an angle, e.g. 100deg, for theta_e and dtheta)")
     t.add_argument("--T0", type=number, default=None, help="bending strength (default 0)")
@@ -88,7 +88,7 @@ def build_parser():
     t.add_argument("--no-eigen", action="store_true", help="skip the stability computation")
     t.add_argument("--from", dest="from_", default=None, metavar="FILE:LABEL", help="restart from a stored point")
     t.add_argument("-o", "--output", required=True, help="archive to write (.h5)")
-    t.add_argument("--plot", default=None, help="also draw the diagram to this PNG")
+    t.add_argument("--plot", default=None, help="also draw the diagram to this image (.png, .pdf, .svg...)")
     t.add_argument("--quiet", action="store_true",
                    help="no progress line and no summary (warnings, problems and the verdict stay)")
 
