@@ -235,8 +235,8 @@ def test_info_clean_branch_not_marked(tmp_path):
     assert _last_line(p.stdout).startswith("ok:")
 
 
-def test_exit_code_failed_and_usage(tmp_path, monkeypatch, capsys):
-    """RuntimeError from the library -> 1 ("failed"); documented beside 2, 3 and 130."""
+def test_exit_code_failed(tmp_path, monkeypatch, capsys):
+    """RuntimeError from the library -> 1 ("failed")."""
     import elastobif
 
     def boom(*a, **k):
