@@ -398,3 +398,30 @@ def test_info_json_and_csv_exclusive(tmp_path, capsys):
     assert main(["info", str(tmp_path / "hand.h5"), "--json", "--csv"]) == 2
     lines = stderr_lines(capsys.readouterr().err)
     assert len(lines) == 1 and "not allowed with" in lines[0]
+
+
+def test_interrupted_exit_130(tmp_path):
+    """Ctrl-C (SIGINT) during a trace: exit 130, 'interrupted' on stderr, an archive marked incomplete."""
+    import signal
+    import subprocess
+    import sys
+    import time
+    out = tmp_path / "int.h5"
+    cmd = [sys.executable, "-m", "elastobif", "trace", "--param", "S0", "--stop", "9", "--T0", "0.25",
+           "--theta-e", "120deg", "--quiet", "-o", str(out)]
+    proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not out.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert proc.poll() is None, "the trace ended before it could be interrupted"
+        proc.send_signal(signal.SIGINT)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode == 130, (proc.returncode, stderr)
+    assert stderr_lines(stderr)[-1] == "elastobif: interrupted"
+    assert "Traceback" not in stderr
+    assert eb.load(out).complete is False
