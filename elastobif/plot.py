@@ -210,6 +210,12 @@ def _problem_legend(ax):
         ax.plot([], [], "o", ls="none", color="0.5", mfc="none", ms=5, label=", ".join(kinds))
 
 
+def _branch_of(diag, label):
+    """Index of the branch that holds the point ``label`` (a special label or ``b<j>:<i>``)."""
+    sp = next((s for s in diag.special if s.label == label), None)
+    return sp.branch if sp is not None else int(str(label).strip()[1:].split(":", 1)[0])
+
+
 def plot_shapes(ax, diag, labels, name=None):
     """Plate shapes ``x(z)`` (MODEL.md) of the stored points ``labels`` of ``diag``
     (``diag.point`` labels: ``BP1``, ``b1:-1``...). Returns the lines drawn."""
@@ -219,7 +225,7 @@ def plot_shapes(ax, diag, labels, name=None):
         pt = diag.point(lab)
         basis = cached_basis(pt.basis, pt.N, pt.L)
         x, z = shape(basis, pt.profile)
-        b = diag.branches[0]
+        b = diag.branches[_branch_of(diag, lab)]
         pv = getattr(pt.plate, b.param)
         who = f"{name}:{lab}" if name else lab
         lines += ax.plot(x, z, "-", lw=1.3,

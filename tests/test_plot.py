@@ -282,3 +282,15 @@ def test_scene_panels_mark_early_ends(tmp_path):
     np.testing.assert_array_equal(xs[0].get_xdata(), [b.values[-1]])
     assert "ended early" in _legend_texts(ax)
     plt.close(fig)
+
+
+def test_shape_label_names_the_parameter_of_its_branch():
+    """A shape's legend gives the continued parameter of the point's own branch."""
+    from elastobif.plot import plot_shapes
+    b0 = _branch([0.0, 1.0], [0.0, 0.0])
+    b1 = _branch([10.0, 11.0], [0.1, 0.2], param="S0",
+                 fixed={"T0": 3.0, "S0": 10.0, "theta_e": math.pi / 4, "dtheta": 0.0})
+    fig, ax = _figure_axes()
+    (line,) = plot_shapes(ax, Diagram(branches=[b0, b1]), ["b1:1"])
+    assert line.get_label().startswith(r"b1:1: $S_0$ = 11,")
+    plt.close(fig)
