@@ -215,27 +215,86 @@ class Diagram:
         return StartPoint(br.plate_at(i), np.asarray(br.profiles[i]), br.basis, br.N, br.L, label,
                           br.kinds[i] if i < len(br.kinds) else "")
 
+    def summary(self):
+        """The diagram without its profiles, as plain Python data (what ``elastobif info
+        --json`` writes): per branch its parameters, resolution, end reason and, per
+        point, value, ``phi0``, ``n_unstable``, kind, error estimate and flags; the
+        special points; :meth:`problems`. Non-finite numbers become ``None``."""
+        def num(v):
+            v = float(v)
+            return v if np.isfinite(v) else None
+
+        branches = []
+        for j, b in enumerate(self.branches):
+            branches.append({
+                "branch": j, "param": b.param, "coords": b.coords, "group": b.group, "parent": b.parent,
+                "basis": b.basis, "N": int(b.N), "L": num(b.L), "tol": num(b.tol),
+                "fixed": {k: num(v) for k, v in b.fixed.items()},
+                "end_reason": b.end_reason, "ended_early": bool(b.ended_early),
+                "n_flagged": len(b.flagged),
+                "error_truncation": num(b.error_truncation), "error_discretisation": num(b.error_discretisation),
+                "values": [num(v) for v in b.values], "phi0": [num(v) for v in b.phi0],
+                "n_unstable": [int(v) for v in b.n_unstable], "kinds": list(b.kinds),
+                "errors": [num(v) for v in b.errors], "flags": list(b.flags),
+            })
+        special = []
+        for s in self.special:
+            br = self.branches[s.branch]
+            special.append({"label": s.label, "kind": s.kind, "branch": int(s.branch), "index": int(s.index),
+                            "param": br.param, "value": num(s.value), "phi0": num(s.phi0),
+                            "n_unstable": int(br.n_unstable[s.index]),
+                            "error": num(br.errors[s.index]) if s.index < len(br.errors) else None,
+                            "flags": br.flags[s.index] if s.index < len(br.flags) else ""})
+        return {"complete": bool(self.complete), "meta": {k: str(v) for k, v in self.meta.items()},
+                "branches": branches, "special": special, "problems": self.problems()}
+
+    #: columns of :meth:`point_rows` (``elastobif info --csv``)
+    POINT_COLUMNS = ("branch", "index", "param", "value", "phi0", "n_unstable", "kind", "label", "error",
+                     "flags", "parent", "end_reason", "ended_early")
+
+    def point_rows(self):
+        """One row (a tuple in :attr:`POINT_COLUMNS` order) per stored point: its branch,
+        index, parameter value, ``phi0``, ``n_unstable``, kind and special label, error
+        estimate, flags, and its branch's parent, end reason and whether it ended early."""
+        labels = {(s.branch, s.index): s.label for s in self.special}
+        rows = []
+        for j, b in enumerate(self.branches):
+            for i in range(len(b)):
+                rows.append((j, i, b.param, float(b.values[i]), float(b.phi0[i]), int(b.n_unstable[i]),
+                             b.kinds[i], labels.get((j, i), ""), float(b.errors[i]), b.flags[i], b.parent,
+                             b.end_reason, bool(b.ended_early)))
+        return rows
+
     def table(self):
-        """Text table of branches and special points (what ``elastobif info`` prints)."""
+        """Text table of branches and special points (what ``elastobif info`` prints).
+
+        Per branch, ``early`` is ``EARLY`` when it ended before its intended end
+        (:attr:`Branch.ended_early`) and ``flagged`` counts its flagged points; per
+        special point, ``flags`` are the point's flags. The problems themselves,
+        in words, are :meth:`problems`."""
         lines = []
         state = "complete" if self.complete else "INCOMPLETE"
         lines.append(f"diagram: {len(self.branches)} branches, {len(self.special)} special points ({state})")
         lines.append(f"{'branch':>6} {'param':>8} {'points':>6} {'from':>10} {'to':>10} "
-                     f"{'phi0 range':>22} {'basis':>9} {'N':>4} {'L':>6} {'err est':>8}  parent  end")
+                     f"{'phi0 range':>22} {'basis':>9} {'N':>4} {'L':>6} {'err est':>8} {'early':>5} {'flagged':>7}"
+                     f"  parent  end")
         for j, b in enumerate(self.branches):
             v = np.asarray(b.values)
             ph = np.asarray(b.phi0)
             if len(v):
                 lines.append(f"{j:>6} {b.param:>8} {len(v):>6} {v[0]:>10.6g} {v[-1]:>10.6g} "
                              f"{ph.min():>10.4g} .. {ph.max():<9.4g} {b.basis:>9} {b.N:>4} {b.L:>6.3g} "
-                             f"{max(b.error_truncation, b.error_discretisation):>8.1e}  "
+                             f"{max(b.error_truncation, b.error_discretisation):>8.1e} "
+                             f"{'EARLY' if b.ended_early else '-':>5} {len(b.flagged) or '-':>7}  "
                              f"{b.parent or '-':>6}  {b.end_reason}")
         if self.special:
             lines.append("")
-            lines.append(f"{'label':>6} {'kind':>4} {'branch':>6} {'index':>5} {'value':>20} {'phi0':>12} {'n_unstable':>10}")
+            lines.append(f"{'label':>6} {'kind':>4} {'branch':>6} {'index':>5} {'value':>20} {'phi0':>12} {'n_unstable':>10}"
+                         f"  flags")
             for s in self.special:
-                nu = self.branches[s.branch].n_unstable[s.index]
-                param = self.branches[s.branch].param
+                br = self.branches[s.branch]
+                nu = br.n_unstable[s.index]
+                flags = br.flags[s.index] if s.index < len(br.flags) else ""
                 lines.append(f"{s.label:>6} {s.kind:>4} {s.branch:>6} {s.index:>5} "
-                             f"{param + '=' + format(s.value, '.12g'):>20} {s.phi0:>12.4g} {nu:>10}")
+                             f"{br.param + '=' + format(s.value, '.12g'):>20} {s.phi0:>12.4g} {nu:>10}  {flags or '-'}")
         return "\n".join(lines)
