@@ -230,7 +230,8 @@ def cmd_scene(a):
 
 def cmd_units(a):
     from .plate.units import lengths, quantity
-    ls = lengths(quantity(a.H), quantity(a.E), quantity(a.rho), quantity(a.gamma), quantity(a.g))
+    H = quantity(a.H, "H")
+    ls = lengths(H, quantity(a.E, "E"), quantity(a.rho, "rho"), quantity(a.gamma, "gamma"), quantity(a.g, "g"))
     print(f"T0      = {ls.T0:.6g}")
     print(f"S0      = {ls.S0:.6g}")
     print(f"l_chi   = {ls.l_chi * 1e3:.6g} mm")
@@ -239,7 +240,7 @@ def cmd_units(a):
     print(f"l_EG    = {ls.l_EG:.6g} m")
     print(f"Hc      = {ls.Hc * 1e3:.6g} mm")
     print(f"r       = {ls.r:.6g}")
-    print(f"H/Hc    = {quantity(a.H) / ls.Hc:.6g}")
+    print(f"H/Hc    = {H / ls.Hc:.6g}")
     return 0
 
 

@@ -55,3 +55,67 @@ def test_units_cli():
                           "--rho", "1020", "--gamma", "0.05"], capture_output=True, text=True)
     assert bad.returncode == 2
     assert "Traceback" not in bad.stderr and bad.stderr.count("\n") == 1
+
+
+PAPER = dict(H="0.8mm", E="66kPa", rho="1020", gamma="0.05", theta_e="45deg")
+
+
+@pytest.mark.parametrize("field,text,expected,got", [
+    ("gamma", "0.05deg", "a surface tension (N/m)", "an angle"),
+    ("H", "0.8kPa", "a length (m)", "a pressure"),
+    ("E", "66mm", "a pressure (Pa)", "a length"),
+    ("rho", "1020m/s2", "a density (kg/m3)", "an acceleration"),
+    ("g", "9.81N/m", "an acceleration (m/s2)", "a surface tension"),
+    ("theta_e", "0.5mm", "an angle (rad)", "a length"),
+    ("dtheta", "0.1kg/m3", "an angle (rad)", "a density"),
+])
+def test_wrong_dimension_is_refused(field, text, expected, got):
+    with pytest.raises(ValueError) as exc:
+        eb.Plate.from_physical(**{**PAPER, field: text})
+    assert str(exc.value) == f"{field}: expected {expected}, got {text!r} ({got})"
+
+
+@pytest.mark.parametrize("field,text", [("gamma", "0.05deg"), ("H", "0.8kPa"), ("E", "66mm"), ("rho", "2deg")])
+def test_wrong_dimension_cli(field, text):
+    args = {"H": "0.8mm", "E": "66kPa", "rho": "1020", "gamma": "0.05", field: text}
+    argv = [sys.executable, "-m", "elastobif", "units"] + [f"--{k}={v}" for k, v in args.items()]
+    out = subprocess.run(argv, capture_output=True, text=True)
+    assert out.returncode == 2
+    assert out.stdout == ""
+    assert out.stderr.startswith(f"elastobif: error: {field}: expected ")
+    assert "Traceback" not in out.stderr and out.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize("field,text,si", [
+    ("H", "0.8mm", 0.8e-3), ("H", "800um", 0.8e-3), ("H", "800µm", 0.8e-3), ("H", "0.08 cm", 0.8e-3),
+    ("E", "66kPa", 66e3), ("E", "0.066MPa", 66e3), ("E", "66kpa", 66e3),
+    ("rho", "1020", 1020.0), ("rho", "1020kg/m3", 1020.0), ("rho", "1.02g/cm3", 1020.0),
+    ("rho", "1020 kg/m^3", 1020.0), ("gamma", "0.05N/m", 0.05), ("gamma", "50mN/m", 0.05),
+    ("g", "9.81m/s2", 9.81), ("theta_e", "45deg", math.pi / 4), ("theta_e", "0.5rad", 0.5),
+    ("dtheta", "-2deg", -math.pi / 90),
+])
+def test_named_quantity(field, text, si):
+    assert quantity(text, field) == pytest.approx(si, rel=1e-14)
+
+
+@pytest.mark.parametrize("field,text", [("H", "-0.8mm"), ("H", "0mm"), ("E", "-66kPa"), ("rho", "0"),
+                                        ("gamma", "-50mN/m"), ("g", "0m/s2"), ("gamma", -0.05)])
+def test_non_positive_is_refused(field, text):
+    with pytest.raises(ValueError, match=f"^{field} must be positive, got "):
+        quantity(text, field)
+    with pytest.raises(ValueError, match=f"^{field} must be positive"):
+        eb.Plate.from_physical(**{**PAPER, field: text})
+
+
+@pytest.mark.parametrize("text,msg", [("mm", "not a quantity"), ("1.2 parsec-ish", "unknown unit"), ("0.03 inch", "unit .inch. in .0.03 inch. is not metric"),
+                                      ("1 mm mm mm", "expected a length"), (True, "expected a number")])
+def test_bad_named_quantity(text, msg):
+    with pytest.raises(ValueError, match=f"^H: {msg}"):
+        quantity(text, "H")
+
+
+def test_pint_is_not_imported_by_import_elastobif():
+    code = "import sys, elastobif; print('pint' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "False"

@@ -88,10 +88,12 @@ class Plate:
     def from_physical(cls, H, E, rho, gamma, theta_e, dtheta=0.0, g=9.81):
         """The plate of thickness ``H``, modulus ``E``, density ``rho`` in a liquid of
         surface tension ``gamma`` (SI numbers, or strings with units: ``"0.8mm"``,
-        ``"66kPa"``, ``"45deg"``)."""
+        ``"66kPa"``, ``"45deg"``), each checked against its dimension
+        (:func:`elastobif.plate.units.quantity`)."""
         from .units import lengths, quantity
-        ls = lengths(quantity(H), quantity(E), quantity(rho), quantity(gamma), quantity(g))
-        return cls(T0=ls.T0, S0=ls.S0, theta_e=quantity(theta_e), dtheta=quantity(dtheta))
+        ls = lengths(quantity(H, "H"), quantity(E, "E"), quantity(rho, "rho"), quantity(gamma, "gamma"),
+                     quantity(g, "g"))
+        return cls(T0=ls.T0, S0=ls.S0, theta_e=quantity(theta_e, "theta_e"), dtheta=quantity(dtheta, "dtheta"))
 
     @classmethod
     def from_ratio(cls, H_over_Hc, r, theta_e, dtheta=0.0):
