@@ -24,16 +24,25 @@ Layout (schema 1)::
 
 Writing is atomic: a file is written beside the target and renamed over it, so
 a reader (or a run killed at any moment) only ever sees a whole archive. The
-HDF5 user block (the first 512 bytes) holds a SHA-256 of the rest of the file,
-checked before HDF5 opens it: a damaged file is reported, never half-read. A run
-in progress is marked ``complete = False`` until it ends.
+HDF5 user block (the first 512 bytes) holds two SHA-256 digests: of the bytes
+after the user block (``sha256``), checked before HDF5 opens the file, and of
+elastobif's own data in it, every attribute and dataset above read back through
+h5py (``content``). A file whose bytes match is read. A file whose bytes do not
+match but whose data do was *modified* (an attribute added with h5py, a repack):
+it is read, with a warning and ``Diagram.meta["checksum"] = "modified"``. Any
+other file is reported as damaged, never half-read; ``load(path, verify=False)``
+reads it anyway. A run in progress is marked ``complete = False`` until it ends.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
 import hashlib
+import logging
 import os
+import struct
+import subprocess
+import sys
 import time
 
 import h5py
@@ -41,6 +50,8 @@ import numpy as np
 
 from .diagram import Branch, Diagram, SpecialPoint
 from .plate.model import COORDS
+
+log = logging.getLogger(__name__)
 
 FORMAT = "elastobif-diagram"
 SCHEMA_VERSION = 1
@@ -56,77 +67,240 @@ def _version():
 
 
 def _write(diag, f):
-    f.attrs["format"] = FORMAT
-    f.attrs["schema_version"] = SCHEMA_VERSION
-    f.attrs["package_version"] = diag.meta.get("package_version", _version())
-    f.attrs["command"] = diag.meta.get("command", "")
-    f.attrs["created"] = diag.meta.get("created", _dt.datetime.now(_dt.timezone.utc).isoformat())
-    f.attrs["complete"] = bool(diag.complete)
+    """Write ``diag`` into the open file ``f``; return the content digest of what was written."""
+    dig = _Digest()
+
+    def attr(h, where, key, val):
+        h.attrs[key] = val
+        dig.add(where, key, val)
+
+    def data(h, where, key, arr):
+        h.create_dataset(key, data=arr)
+        dig.add(where, key, arr)
+
+    attr(f, "", "format", FORMAT)
+    attr(f, "", "schema_version", SCHEMA_VERSION)
+    attr(f, "", "package_version", diag.meta.get("package_version", _version()))
+    attr(f, "", "command", diag.meta.get("command", ""))
+    attr(f, "", "created", diag.meta.get("created", _dt.datetime.now(_dt.timezone.utc).isoformat()))
+    attr(f, "", "complete", bool(diag.complete))
     g = f.create_group("branches")
     for j, b in enumerate(diag.branches):
         h = g.create_group(f"{j:03d}")
+        where = f"branches/{j:03d}"
         for key in ("param", "basis", "end_reason", "parent", "coords", "group"):
-            h.attrs[key] = getattr(b, key)
-        h.attrs["N"] = b.N
-        h.attrs["L"] = b.L
-        h.attrs["tol"] = b.tol
-        h.attrs["error_truncation"] = b.error_truncation
-        h.attrs["error_discretisation"] = b.error_discretisation
+            attr(h, where, key, getattr(b, key))
+        attr(h, where, "N", b.N)
+        attr(h, where, "L", b.L)
+        attr(h, where, "tol", b.tol)
+        attr(h, where, "error_truncation", b.error_truncation)
+        attr(h, where, "error_discretisation", b.error_discretisation)
         for key in COORDS[b.coords]:
-            h.attrs[key] = b.fixed[key]
-        h.create_dataset("S", data=b.S)
+            attr(h, where, key, b.fixed[key])
+        data(h, where, "S", np.asarray(b.S))
         for key, arr in b.freeze().items():
-            h.create_dataset(key, data=arr)
-        h.create_dataset("kinds", data=np.array(b.kinds, dtype="S2"))
-        h.create_dataset("flags", data=np.array(b.flags, dtype=h5py.string_dtype()))
+            data(h, where, key, arr)
+        data(h, where, "kinds", np.array(b.kinds, dtype="S2"))
+        data(h, where, "flags", np.array(b.flags, dtype=h5py.string_dtype()))
     c = f.create_group("curves")
     for j, cv in enumerate(diag.curves):
         h = c.create_group(f"{j:03d}")
+        where = f"curves/{j:03d}"
         for key in ("param", "along", "basis", "end_reason", "coords", "kind", "label"):
-            h.attrs[key] = getattr(cv, key)
-        h.attrs["N"], h.attrs["L"], h.attrs["tol"] = cv.N, cv.L, cv.tol
+            attr(h, where, key, getattr(cv, key))
+        attr(h, where, "N", cv.N)
+        attr(h, where, "L", cv.L)
+        attr(h, where, "tol", cv.tol)
         for key, val in cv.fixed.items():
-            h.attrs["fixed_" + key] = val
-        h.create_dataset("S", data=np.asarray(cv.S, dtype=float))
-        h.create_dataset("values", data=np.asarray(cv.values, dtype=float))
-        h.create_dataset("along_values", data=np.asarray(cv.along_values, dtype=float))
+            attr(h, where, "fixed_" + key, val)
+        data(h, where, "S", np.asarray(cv.S, dtype=float))
+        data(h, where, "values", np.asarray(cv.values, dtype=float))
+        data(h, where, "along_values", np.asarray(cv.along_values, dtype=float))
         n = len(cv.values)
-        h.create_dataset("modes", data=np.asarray(cv.modes, dtype=float).reshape(n, -1) if n and len(cv.modes)
-                         else np.zeros((0, 0)))
+        data(h, where, "modes", np.asarray(cv.modes, dtype=float).reshape(n, -1) if n and len(cv.modes)
+             else np.zeros((0, 0)))
     s = f.create_group("special")
     sp = diag.special
-    s.create_dataset("kind", data=np.array([p.kind for p in sp], dtype="S2"))
-    s.create_dataset("branch", data=np.array([p.branch for p in sp], dtype=np.int64))
-    s.create_dataset("index", data=np.array([p.index for p in sp], dtype=np.int64))
-    s.create_dataset("value", data=np.array([p.value for p in sp], dtype=float))
-    s.create_dataset("phi0", data=np.array([p.phi0 for p in sp], dtype=float))
-    s.create_dataset("label", data=np.array([p.label for p in sp], dtype="S32"))
+    data(s, "special", "kind", np.array([p.kind for p in sp], dtype="S2"))
+    data(s, "special", "branch", np.array([p.branch for p in sp], dtype=np.int64))
+    data(s, "special", "index", np.array([p.index for p in sp], dtype=np.int64))
+    data(s, "special", "value", np.array([p.value for p in sp], dtype=float))
+    data(s, "special", "phi0", np.array([p.phi0 for p in sp], dtype=float))
+    data(s, "special", "label", np.array([p.label for p in sp], dtype="S32"))
+    return dig.hexdigest()
 
 
 USERBLOCK = 512
 _MAGIC = b"elastobif archive\nsha256 "
+_CONTENT = b"content "
+
+ROOT_ATTRS = ("format", "schema_version", "package_version", "command", "created", "complete")
+BRANCH_ATTRS = ("param", "basis", "end_reason", "parent", "coords", "group", "N", "L", "tol",
+                "error_truncation", "error_discretisation")
+BRANCH_DATA = ("S", "values", "phi0", "profiles", "n_unstable", "eigenvalues", "errors", "kinds", "flags")
+CURVE_ATTRS = ("param", "along", "basis", "end_reason", "coords", "kind", "label", "N", "L", "tol")
+CURVE_DATA = ("S", "values", "along_values", "modes")
+SPECIAL_DATA = ("kind", "branch", "index", "value", "phi0", "label")
 
 
-def _seal(path):
-    """Write the SHA-256 of everything after the user block into the user block."""
+class _Digest:
+    """SHA-256 over a set of named values (attributes and datasets), in any order.
+
+    Each value is hashed as h5py stores it: numbers with their dtype and
+    shape, strings as UTF-8 whether h5py hands them back as ``str`` or
+    ``bytes``. The writer feeds what it writes; the reader feeds what it reads
+    back; both see the same set."""
+
+    def __init__(self):
+        self.items = []
+
+    def add(self, where, key, v):
+        a = np.asarray(v)
+        h = hashlib.sha256(f"{where}/{key}\0{a.shape}\0".encode())
+        if a.dtype.kind in "OUS":
+            for x in a.ravel():
+                b = x.encode() if isinstance(x, str) else bytes(x)
+                h.update(len(b).to_bytes(8, "little") + b)
+        else:
+            h.update(a.dtype.str.encode() + b"\0" + np.ascontiguousarray(a).tobytes())
+        self.items.append(h.digest())
+
+    def hexdigest(self):
+        return hashlib.sha256(b"".join(sorted(self.items))).hexdigest()
+
+
+def _content_digest(f):
+    """The content digest of an open archive: the attributes and datasets of the
+    layout above, by name, and nothing else (an attribute a user adds is not
+    ours, and does not change it)."""
+    dig = _Digest()
+    for k in ROOT_ATTRS:
+        if k in f.attrs:
+            dig.add("", k, f.attrs[k])
+    for group, attrs, data in (("branches", BRANCH_ATTRS, BRANCH_DATA), ("curves", CURVE_ATTRS, CURVE_DATA)):
+        if group not in f:
+            continue
+        for name in sorted(f[group]):
+            g = f[group][name]
+            where = f"{group}/{name}"
+            if group == "branches":
+                extra = COORDS.get(_s(g.attrs.get("coords", "plate")), ())
+            else:
+                extra = sorted(k for k in g.attrs if k.startswith("fixed_"))
+            for k in attrs + tuple(extra):
+                if k in g.attrs:
+                    dig.add(where, k, g.attrs[k])
+            for k in data:
+                if k in g:
+                    dig.add(where, k, g[k][()])
+    if "special" in f:
+        for k in SPECIAL_DATA:
+            if k in f["special"]:
+                dig.add("special", k, f["special"][k][()])
+    return dig.hexdigest()
+
+
+def _seal(path, content):
+    """Write the SHA-256 of everything after the user block, and the content
+    digest, into the user block."""
     with open(path, "r+b") as fh:
         fh.seek(USERBLOCK)
         digest = hashlib.sha256(fh.read()).hexdigest().encode()
-        head = _MAGIC + digest + b"\n"
+        head = _MAGIC + digest + b"\n" + _CONTENT + content.encode() + b"\n"
         fh.seek(0)
         fh.write(head + b"\0" * (USERBLOCK - len(head)))
 
 
-def _verify(path):
-    """Raise ArchiveError unless the file's checksum matches (before HDF5 reads a byte:
-    a damaged HDF5 file can crash the HDF5 library instead of raising)."""
+def _read_header(path):
+    """``(bytes_match, content_digest or None)`` from the user block; ArchiveError
+    when there is no elastobif header."""
     with open(path, "rb") as fh:
         head = fh.read(USERBLOCK)
         if not head.startswith(_MAGIC):
             raise ArchiveError(f"{path!r} is not an elastobif archive (no elastobif header)")
         digest = head[len(_MAGIC):len(_MAGIC) + 64].decode("ascii", "replace")
-        if hashlib.sha256(fh.read()).hexdigest() != digest:
-            raise ArchiveError(f"archive {path!r} is damaged (checksum mismatch: truncated or corrupt)")
+        rest = head[len(_MAGIC) + 65:]
+        content = rest[len(_CONTENT):len(_CONTENT) + 64].decode("ascii", "replace") \
+            if rest.startswith(_CONTENT) else None
+        return hashlib.sha256(fh.read()).hexdigest() == digest, content
+
+
+def _check_superblock(path):
+    """Raise ArchiveError unless the HDF5 superblock after the user block is
+    whole and its end-of-file address is the file's size (a truncated or
+    extended file fails here, before HDF5 reads anything)."""
+    size = os.path.getsize(path)
+    with open(path, "rb") as fh:
+        fh.seek(USERBLOCK)
+        sb = fh.read(96)
+    if len(sb) < 48 or sb[:8] != b"\x89HDF\r\n\x1a\n":
+        raise ArchiveError(f"archive {path!r} is damaged (no HDF5 superblock after the elastobif header)")
+    version = sb[8]
+    if version in (0, 1):
+        n_off = sb[13]
+        at = 24 + (4 if version == 1 else 0)
+    elif version in (2, 3):
+        n_off = sb[9]
+        at = 12
+    else:
+        raise ArchiveError(f"archive {path!r} is damaged (HDF5 superblock version {version})")
+    if n_off not in (4, 8) or len(sb) < at + 4 * n_off:
+        raise ArchiveError(f"archive {path!r} is damaged (HDF5 superblock: size of offsets {n_off})")
+    fmt = "<Q" if n_off == 8 else "<I"
+    # v0/v1: base, free-space, EOF, driver; v2/v3: base, extension, EOF, root
+    base = struct.unpack_from(fmt, sb, at)[0]
+    eof = struct.unpack_from(fmt, sb, at + 2 * n_off)[0]
+    if base != USERBLOCK or eof not in (size, size - base):
+        raise ArchiveError(f"archive {path!r} is damaged (truncated or extended: {size} bytes, "
+                           f"its HDF5 superblock says {eof} from {base})")
+
+
+#: read every attribute and dataset of the file in a separate process
+_PROBE = """import sys, h5py
+def visit(name, obj):
+    dict(obj.attrs)
+    if isinstance(obj, h5py.Dataset):
+        obj[()]
+with h5py.File(sys.argv[1], "r") as f:
+    dict(f.attrs)
+    f.visititems(visit)
+"""
+
+
+def _probe(path):
+    """Raise ArchiveError unless HDF5 reads the whole file in a child process."""
+    try:
+        r = subprocess.run([sys.executable, "-c", _PROBE, path], capture_output=True, timeout=120)
+    except (OSError, subprocess.TimeoutExpired) as exc:
+        raise ArchiveError(f"archive {path!r} could not be checked ({type(exc).__name__})") from None
+    if r.returncode != 0:
+        raise ArchiveError(f"archive {path!r} is damaged (checksum mismatch, and HDF5 cannot read it)")
+
+
+def _verify(path):
+    """Check ``path`` before HDF5 opens it in this process; return the content
+    digest to compare after reading, or None when the bytes match.
+
+    Why this way: the checksum of the bytes cannot tell a file that h5py
+    modified (one attribute added) from a damaged one, and a damaged HDF5 file
+    can crash the HDF5 library instead of raising. So when the bytes do not
+    match, the file is opened here only after (1) its superblock is whole and
+    its end-of-file address equals the file's size (truncation, the common
+    damage, is caught without HDF5), and (2) a child process has read every
+    object of it with h5py: a crash kills the child, not the caller. That
+    costs one interpreter start (a few tenths of a second), paid only on a
+    mismatch. Then (3) the data elastobif wrote are compared with their
+    content digest after reading: data changed in place is refused too.
+    """
+    match, content = _read_header(path)
+    if match:
+        return None
+    if content is None:
+        raise ArchiveError(f"archive {path!r} is damaged or modified (checksum mismatch, and it was written "
+                           "without a content checksum; load(path, verify=False) reads it anyway)")
+    _check_superblock(path)
+    _probe(path)
+    return content
 
 
 def save(diag, path):
@@ -135,8 +309,8 @@ def save(diag, path):
     tmp = f"{path}.part{os.getpid()}"
     try:
         with h5py.File(tmp, "w", userblock_size=USERBLOCK) as f:
-            _write(diag, f)
-        _seal(tmp)
+            content = _write(diag, f)
+        _seal(tmp, content)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
@@ -159,15 +333,39 @@ def _s(v):
     return v.decode() if isinstance(v, bytes) else str(v)
 
 
-def load(path):
-    """Read a diagram; raise :class:`ArchiveError` with a one-line reason if it cannot be."""
+def load(path, verify=True):
+    """Read a diagram; raise :class:`ArchiveError` with a one-line reason if it cannot be.
+
+    Parameters
+    ----------
+    path : str or path-like
+    verify : bool
+        Check the file before HDF5 opens it (see :func:`_verify`): a file whose
+        checksum matches is read; one that was modified after it was written
+        but whose data are intact is read with a warning and
+        ``meta["checksum"] = "modified"``; any other is refused. With
+        ``verify=False`` the file is opened without those checks (HDF5 may
+        fail, or crash on a damaged file) and ``meta["checksum"]`` says what
+        was found: absent (intact), ``"modified"``, ``"data changed"`` or
+        ``"unverified"`` (no elastobif checksum).
+    """
     path = os.fspath(path)
     if not os.path.exists(path):
         raise ArchiveError(f"archive {path!r} does not exist")
     if os.path.isdir(path):
         raise ArchiveError(f"archive {path!r} is a directory")
     try:
-        _verify(path)
+        if verify:
+            expected = _verify(path)
+        else:
+            try:
+                match, expected = _read_header(path)
+                if match:
+                    expected = None
+                elif expected is None:
+                    expected = "unverified"
+            except ArchiveError:
+                expected = "unverified"
     except OSError as exc:
         raise ArchiveError(f"cannot read archive {path!r}: {exc.strerror}") from None
     try:
@@ -226,11 +424,31 @@ def load(path):
             cols = [s[k][()] for k in ("kind", "branch", "index", "value", "phi0", "label")]
             for kind, br, idx, val, ph, lab in zip(*cols):
                 diag.special.append(SpecialPoint(_s(kind), int(br), int(idx), float(val), float(ph), _s(lab)))
+            if expected is not None:
+                _mark_modified(diag, path, f, expected, verify)
             return diag
     except ArchiveError:
         raise
     except (KeyError, OSError, ValueError, TypeError) as exc:
         raise ArchiveError(f"archive {path!r} is damaged ({type(exc).__name__}: {exc})") from None
+
+
+def _mark_modified(diag, path, f, expected, verify):
+    """A file whose bytes changed after it was written: keep it if its data did not."""
+    if expected == "unverified":
+        diag.meta["checksum"] = "unverified"
+        log.warning("archive %r: no elastobif checksum to verify, read as it is", path)
+        return
+    if _content_digest(f) == expected:
+        diag.meta["checksum"] = "modified"
+        log.warning("archive %r was modified after it was written (checksum mismatch); "
+                    "its data are intact and were read", path)
+        return
+    if verify:
+        raise ArchiveError(f"archive {path!r} is damaged or its data were edited (their checksum does not "
+                           "match; load(path, verify=False) reads it anyway)")
+    diag.meta["checksum"] = "data changed"
+    log.warning("archive %r: its data changed after it was written (read without verification)", path)
 
 
 class LiveArchive:

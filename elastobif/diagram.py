@@ -216,6 +216,8 @@ class Diagram:
         """Text table of branches and special points (what ``elastobif info`` prints)."""
         lines = []
         state = "complete" if self.complete else "INCOMPLETE"
+        if self.meta.get("checksum"):
+            state += f"; checksum: {self.meta['checksum']}"
         lines.append(f"diagram: {len(self.branches)} branches, {len(self.special)} special points ({state})")
         lines.append(f"{'branch':>6} {'param':>8} {'points':>6} {'from':>10} {'to':>10} "
                      f"{'phi0 range':>22} {'basis':>9} {'N':>4} {'L':>6} {'err est':>8}  parent  end")
@@ -226,7 +228,7 @@ class Diagram:
                 lines.append(f"{j:>6} {b.param:>8} {len(v):>6} {v[0]:>10.6g} {v[-1]:>10.6g} "
                              f"{ph.min():>10.4g} .. {ph.max():<9.4g} {b.basis:>9} {b.N:>4} {b.L:>6.3g} "
                              f"{max(b.error_truncation, b.error_discretisation):>8.1e}  "
-                             f"{b.parent or '-':>6}  {b.end_reason}")
+                             f"{b.parent or '-':>6}  {b.end_reason or ('' if self.complete else 'interrupted')}")
         if self.special:
             lines.append("")
             lines.append(f"{'label':>6} {'kind':>4} {'branch':>6} {'index':>5} {'value':>20} {'phi0':>12} {'n_unstable':>10}")

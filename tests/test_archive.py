@@ -136,3 +136,188 @@ def test_overwritten_bytes_give_archive_error(tmp_path, default_scene_for_corrup
         q.write_bytes(bytes(bad))
         with pytest.raises(eb.ArchiveError):
             eb.load(q)
+
+
+# --- modified against damaged (issue 9, case 12) ------------------------------
+
+def _header_content(path):
+    from elastobif.archive import USERBLOCK
+    head = open(path, "rb").read(USERBLOCK).split(b"\n")
+    line = next(x for x in head if x.startswith(b"content "))
+    return line[len(b"content "):].decode()
+
+
+def _small_diagram():
+    import math
+    return eb.trace(eb.Plate(T0=0.0, S0=10.0, theta_e=math.pi / 4), "T0", 4.0, switch=False, eigen=False)
+
+
+def test_attribute_added_with_h5py_is_read_as_modified(default_diagram, tmp_path, caplog):
+    import h5py
+    path = tmp_path / "noted.h5"
+    default_diagram.save(path)
+    with h5py.File(path, "a") as f:
+        f.attrs["note"] = "x"
+        f["branches/000"].attrs["note"] = "y"
+    with caplog.at_level("WARNING", logger="elastobif.archive"):
+        back = eb.load(path)
+    assert_same_diagram(default_diagram, back)
+    assert back.meta["checksum"] == "modified"
+    assert any("modified" in r.getMessage() for r in caplog.records)
+    first = back.table().splitlines()[0]
+    assert first.endswith("(complete; checksum: modified)")
+
+
+def test_attribute_added_with_h5py_cli_info(tmp_path):
+    import h5py
+    from _cli import run_cli
+    path = tmp_path / "noted.h5"
+    _small_diagram().save(path)
+    with h5py.File(path, "a") as f:
+        f.attrs["note"] = "x"
+    r = run_cli(["info", path], cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[0].endswith("(complete; checksum: modified)")
+    assert "modified" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_intact_archive_has_no_checksum_flag(tmp_path):
+    path = tmp_path / "ok.h5"
+    d = _small_diagram()
+    d.save(path)
+    for verify in (True, False):
+        back = eb.load(path, verify=verify)
+        assert "checksum" not in back.meta
+        assert "checksum" not in back.table().splitlines()[0]
+
+
+def test_edited_data_is_refused_unless_verify_false(tmp_path):
+    import h5py
+    path = tmp_path / "edited.h5"
+    d = _small_diagram()
+    d.save(path)
+    with h5py.File(path, "a") as f:
+        f["branches/000/phi0"][0] = 0.5
+    with pytest.raises(eb.ArchiveError, match="data were edited"):
+        eb.load(path)
+    back = eb.load(path, verify=False)
+    assert back.branches[0].phi0[0] == 0.5
+    assert back.meta["checksum"] == "data changed"
+
+
+@pytest.mark.parametrize("what", ["end_reason", "new branch"])
+def test_changed_or_added_objects_of_ours_are_refused(tmp_path, what):
+    import h5py
+    path = tmp_path / "changed.h5"
+    _small_diagram().save(path)
+    with h5py.File(path, "a") as f:
+        if what == "end_reason":
+            f["branches/000"].attrs["end_reason"] = "edited by hand"
+        else:
+            f.copy("branches/000", "branches/001")
+    with pytest.raises(eb.ArchiveError, match="data were edited"):
+        eb.load(path)
+
+
+def test_content_digest_is_that_of_the_file_read_back(default_diagram, tmp_path):
+    """The digest the writer computes from what it writes equals the one the
+    reader computes from the file (curves and thickness coordinates included)."""
+    import h5py
+    from elastobif.archive import _content_digest
+    from elastobif.onset import OnsetCurve
+    thick = eb.trace(eb.Plate.from_ratio(1.71, 250, 0.1), "theta_e", 0.3, switch=False, eigen=False)
+    curve = OnsetCurve("T0", "S0", "chebyshev", 4, 5.0, 1e-10, {"T0": 1.0, "S0": 2.0, "theta_e": 0.5,
+                       "dtheta": 0.0}, np.linspace(0, 5, 5), values=[1.0, 2.0], along_values=[0.0, 1.0],
+                       modes=[np.ones(5), np.zeros(5)], end_reason="stop", label="θ = π/4")
+    with_curve = eb.Diagram(curves=[curve], complete=False, meta={"command": "ünïcode"})
+    for j, d in enumerate((default_diagram, thick, with_curve, eb.Diagram())):
+        path = tmp_path / f"d{j}.h5"
+        d.save(path)
+        with h5py.File(path, "r") as f:
+            assert _content_digest(f) == _header_content(path)
+
+
+def test_random_overwrites_never_give_wrong_data(tmp_path):
+    """Bytes overwritten anywhere after the header: the archive is refused, or (the
+    bytes were in space HDF5 does not use) read whole and flagged as modified;
+    never read with other data."""
+    d = _small_diagram()
+    p = tmp_path / "ok.h5"
+    d.save(p)
+    data = p.read_bytes()
+    rng = np.random.default_rng(11)
+    outcomes = set()
+    for trial in range(30):
+        bad = bytearray(data)
+        n = int(rng.integers(1, 40))
+        start = int(rng.integers(512, len(bad) - n))
+        bad[start:start + n] = rng.integers(0, 256, n, dtype=np.uint8).tobytes()
+        if bytes(bad) == data:
+            continue
+        q = tmp_path / f"bad{trial}.h5"
+        q.write_bytes(bytes(bad))
+        try:
+            back = eb.load(q)
+        except eb.ArchiveError as exc:
+            assert "damaged" in str(exc)
+            outcomes.add("refused")
+            continue
+        assert back.meta["checksum"] == "modified"
+        assert_same_diagram(d, back)
+        outcomes.add("modified")
+    assert "refused" in outcomes
+
+
+def test_truncated_file_is_refused_before_hdf5_opens_it(tmp_path):
+    from elastobif.archive import _check_superblock
+    good = tmp_path / "good.h5"
+    _small_diagram().save(good)
+    _check_superblock(str(good))
+    data = good.read_bytes()
+    for cut in (len(data) - 1, len(data) // 2, 600):
+        bad = tmp_path / f"cut{cut}.h5"
+        bad.write_bytes(data[:cut])
+        with pytest.raises(eb.ArchiveError, match="truncated"):
+            eb.load(bad)
+    longer = tmp_path / "longer.h5"
+    longer.write_bytes(data + b"\0" * 100)
+    with pytest.raises(eb.ArchiveError, match="extended"):
+        eb.load(longer)
+
+
+def test_incomplete_diagram_shows_the_interrupted_branch(default_diagram, tmp_path):
+    b0, b1 = (dataclasses.replace(b, end_reason=b.end_reason) for b in default_diagram.branches[:2])
+    b1.end_reason = ""
+    d = eb.Diagram(branches=[b0, b1], complete=False)
+    for diag in (d, None):
+        if diag is None:
+            d.save(tmp_path / "part.h5")
+            diag = eb.load(tmp_path / "part.h5")
+        lines = diag.table().splitlines()
+        assert lines[2].endswith(b0.end_reason) and "interrupted" not in lines[2]
+        assert lines[3].endswith("  interrupted")
+    done = eb.Diagram(branches=[b0, b1], complete=True)
+    assert "interrupted" not in done.table()
+
+
+def test_archive_without_content_checksum(tmp_path):
+    """An archive sealed the way elastobif did before content digests (SHA-256 of the
+    bytes only) is read while intact; once modified it is refused, with the way out."""
+    import hashlib
+    import h5py
+    from elastobif.archive import USERBLOCK, _MAGIC
+    path = tmp_path / "old.h5"
+    d = _small_diagram()
+    d.save(path)
+    raw = bytearray(path.read_bytes())
+    head = _MAGIC + hashlib.sha256(raw[USERBLOCK:]).hexdigest().encode() + b"\n"
+    raw[:USERBLOCK] = head + b"\0" * (USERBLOCK - len(head))
+    path.write_bytes(bytes(raw))
+    assert "checksum" not in eb.load(path).meta
+    with h5py.File(path, "a") as f:
+        f.attrs["note"] = "x"
+    with pytest.raises(eb.ArchiveError, match=r"without a content checksum; load\(path, verify=False\)"):
+        eb.load(path)
+    back = eb.load(path, verify=False)
+    assert back.meta["checksum"] == "unverified"
+    assert_same_diagram(d, back)
