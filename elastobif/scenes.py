@@ -25,7 +25,16 @@ Four kinds:
     Plate shapes ``x(z)`` (MODEL.md) of the neutral modes at the branch points of
     a trace and of points along its bent branches.
 
-Angles may be numbers (radians) or strings such as ``"pi/4"``, ``"2pi/3"``, ``"45deg"``.
+Angles may be numbers (radians) or strings such as ``"pi/4"``, ``"-2pi/3"``, ``"45deg"``.
+
+Every scene may set ``name`` (default: the file's own name), ``title``,
+``figure`` and a ``[plot]`` table. The outputs ``NAME.h5`` and ``NAME.png`` are
+written beside the scene file, so ``name`` is a plain file name: no path
+separator, no ``..``, not absolute. :func:`load_scene` checks every key and the
+type and shape of its value (``xlim = [lo, hi]``...) before anything is
+computed, and each problem is one :class:`SceneError` line naming the file and
+the field (``branches/h4.toml: plot.xlim: expected a list of two numbers...``);
+a file that is not UTF-8 or not TOML is reported with its line.
 """
 
 from __future__ import annotations
@@ -36,12 +45,13 @@ import os
 import re
 import time
 import tomllib
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .diagram import Diagram
-from .plate.model import ALL_PARAMS, Plate
+from .plate.model import ALL_PARAMS, PARAMS, Plate
 
 log = logging.getLogger(__name__)
 
@@ -62,16 +72,18 @@ def value(v, where):
         x = float(v)
     elif isinstance(v, str):
         t = v.strip().lower().replace(" ", "")
-        m = re.fullmatch(r"([0-9.]*)\*?pi(?:/([0-9.]+))?", t)
+        m = re.fullmatch(r"([-+]?)([0-9.]*)\*?pi(?:/([0-9.]+))?", t)
         d = re.fullmatch(r"([-+0-9.eE]+)deg", t)
         try:
             if m:
-                x = (float(m.group(1)) if m.group(1) else 1.0) * math.pi / (float(m.group(2)) if m.group(2) else 1.0)
+                sign = -1.0 if m.group(1) == "-" else 1.0
+                x = sign * (float(m.group(2)) if m.group(2) else 1.0) * math.pi / (
+                    float(m.group(3)) if m.group(3) else 1.0)
             elif d:
                 x = float(d.group(1)) * math.pi / 180
             else:
                 x = float(t)
-        except ValueError:
+        except (ValueError, ZeroDivisionError):
             raise SceneError(f"{where}: not a number or angle: {v!r}") from None
     else:
         raise SceneError(f"{where}: expected a number, got {v!r}")
@@ -82,20 +94,275 @@ def value(v, where):
 
 def _plate(spec, where):
     if not isinstance(spec, dict):
-        raise SceneError(f"{where}: plate must be a table")
+        raise SceneError(f"{where}: expected a table such as {{ T0 = 0, S0 = 10, theta_e = \"pi/4\" }}, "
+                         f"got {spec!r}")
     q = {k: value(v, f"{where}.{k}") for k, v in spec.items()}
+    if "H_over_Hc" in q or "r" in q:
+        allowed, required = {"H_over_Hc", "r", "theta_e", "dtheta"}, ("H_over_Hc", "r", "theta_e")
+    else:
+        allowed, required = set(PARAMS), ()
+    unknown = set(q) - allowed
+    if unknown:
+        raise SceneError(f"{where}: unknown keys {sorted(unknown)} (known: {', '.join(sorted(allowed))})")
+    missing = [k for k in required if k not in q]
+    if missing:
+        raise SceneError(f"{where}: missing {', '.join(missing)} (a plate by thickness needs H_over_Hc, r, theta_e)")
     try:
-        if "H_over_Hc" in q or "r" in q:
-            unknown = set(q) - {"H_over_Hc", "r", "theta_e", "dtheta"}
-            if unknown:
-                raise SceneError(f"{where}: unknown keys {sorted(unknown)} beside H_over_Hc, r")
+        if required:
             return Plate.from_ratio(q["H_over_Hc"], q["r"], q["theta_e"], q.get("dtheta", 0.0))
-        unknown = set(q) - {"T0", "S0", "theta_e", "dtheta"}
+        return Plate(**q)
+    except ValueError as exc:
+        raise SceneError(f"{where}: {exc}") from None
+
+
+# ---------------------------------------------------------------------------
+# checking a scene file: every field's type and shape, before anything is computed
+
+def _where(path, *keys):
+    return f"{path}: " + ".".join(str(k) for k in keys)
+
+
+def _str(v, where, choices=None):
+    if not isinstance(v, str):
+        raise SceneError(f"{where}: expected a string, got {v!r}")
+    if choices is not None and v not in choices:
+        raise SceneError(f"{where}: must be one of {', '.join(choices)}, got {v!r}")
+    return v
+
+
+def _bool(v, where):
+    if not isinstance(v, bool):
+        raise SceneError(f"{where}: expected true or false, got {v!r}")
+    return v
+
+
+def _int(v, where, minimum):
+    if isinstance(v, bool) or not isinstance(v, int):
+        raise SceneError(f"{where}: expected an integer, got {v!r}")
+    if v < minimum:
+        raise SceneError(f"{where}: must be at least {minimum}, got {v!r}")
+    return v
+
+
+def _positive(v, where):
+    x = value(v, where)
+    if not x > 0:
+        raise SceneError(f"{where}: must be positive, got {v!r}")
+    return x
+
+
+def _pair(v, where, increasing=True):
+    """A list of two numbers (``[lo, hi]``)."""
+    if not isinstance(v, list) or len(v) != 2:
+        raise SceneError(f"{where}: expected a list of two numbers such as [0, 1], got {v!r}")
+    lo, hi = (value(x, f"{where}[{i}]") for i, x in enumerate(v))
+    if increasing and not lo < hi:
+        raise SceneError(f"{where}: expected [lo, hi] with lo < hi, got {v!r}")
+    return lo, hi
+
+
+def _numbers(v, where):
+    if not isinstance(v, list):
+        raise SceneError(f"{where}: expected a list of numbers, got {v!r}")
+    return [value(x, f"{where}[{i}]") for i, x in enumerate(v)]
+
+
+def _strings(v, where):
+    if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+        raise SceneError(f"{where}: expected a list of strings, got {v!r}")
+    return v
+
+
+def _table(v, where):
+    if not isinstance(v, dict):
+        raise SceneError(f"{where}: expected a table, got {v!r}")
+    return v
+
+
+def _tables(v, where, what):
+    if not isinstance(v, list) or not v or not all(isinstance(t, dict) for t in v):
+        raise SceneError(f"{where}: expected one or more [[{what}]] tables, got {v!r}")
+    return v
+
+
+def _check(tbl, where, checks, required=()):
+    """Check every key of ``tbl`` with ``checks[key](value, where.key)``."""
+    unknown = set(tbl) - set(checks)
+    if unknown:
+        raise SceneError(f"{where}: unknown keys {sorted(unknown)} (known: {', '.join(sorted(checks))})")
+    missing = [k for k in required if k not in tbl]
+    if missing:
+        raise SceneError(f"{where}: missing {', '.join(missing)}")
+    for k, v in tbl.items():
+        checks[k](v, f"{where}.{k}")
+
+
+def _scene_name(v, where):
+    """A name for the outputs ``NAME.h5``, ``NAME.png``, written beside the scene
+    file: a plain file name, never a path (a scene writes into its own folder only)."""
+    _str(v, where)
+    seps = {"/", "\\", os.sep} | ({os.altsep} if os.altsep else set())
+    if (not v.strip() or v in (".", "..") or ".." in v or any(c in v for c in seps) or os.path.isabs(v)
+            or "\0" in v or v != v.strip()):
+        raise SceneError(f"{where}: must be a plain file name (no path separators, '..' or absolute "
+                         f"path: outputs go beside the scene file), got {v!r}")
+    return v
+
+
+#: options of a trace, with their checks (passed on to :func:`elastobif.trace`)
+_TRACE_OPTIONS = {
+    "switch": _bool, "eigen": _bool,
+    "depth": lambda v, w: _int(v, w, 0), "N": lambda v, w: _int(v, w, 8),
+    "max_steps": lambda v, w: _int(v, w, 1),
+    "tol": _positive, "L": _positive, "ds_max": _positive, "phi0_max": _positive,
+    "basis": lambda v, w: _str(v, w, ("chebyshev", "legendre")),
+    "at": _numbers,
+}
+_FLOAT_OPTIONS = ("tol", "L", "ds_max", "phi0_max")
+
+_PLOT = {
+    "xlim": _pair, "ylim": _pair,
+    "xlabel": _str, "panel_titles": _strings,
+    "asymptote": _bool, "buckling_point": _bool,
+    "mode_amplitude": _positive, "z_max": _positive,
+    "bent_points": lambda v, w: v if v == "auto" else _strings(v, w),
+}
+_PLOT_KEYS = {"diagram": ("xlim", "ylim", "xlabel", "panel_titles"),
+              "onset": ("xlim", "ylim", "asymptote", "buckling_point"),
+              "threshold": ("xlim", "ylim"),
+              "shapes": ("mode_amplitude", "z_max", "bent_points")}
+
+
+def _trace_id(v, where):
+    _str(v, where)
+    if not v or ":" in v or "/" in v:
+        raise SceneError(f"{where}: must be a non-empty name without ':' or '/', got {v!r}")
+    return v
+
+
+def _check_traces(path, raw):
+    traces = raw.get("trace")
+    if traces is None:
+        raise SceneError(f"{path}: a {raw['kind']} scene needs [[trace]] tables")
+    _tables(traces, _where(path, "trace"), "trace")
+    ids = []
+    for i, t in enumerate(traces):
+        where = f"{path}: trace {i}"
+        unknown = set(t) - TRACE_KEYS
         if unknown:
             raise SceneError(f"{where}: unknown keys {sorted(unknown)}")
-        return Plate(**q)
-    except (KeyError, TypeError) as exc:
-        raise SceneError(f"{where}: incomplete plate ({exc})") from None
+        if t.get("param") not in ALL_PARAMS:
+            raise SceneError(f"{where}: param must be one of {ALL_PARAMS}, got {t.get('param')!r}")
+        if ("plate" in t) == ("from" in t):
+            raise SceneError(f"{where}: give exactly one of plate or from")
+        if "stop" not in t:
+            raise SceneError(f"{where}: missing stop")
+        tid = _trace_id(t["id"], f"{where}.id") if "id" in t else f"t{i}"
+        if tid in ids:
+            raise SceneError(f"{where}.id: {tid!r} is already the id of an earlier trace")
+        if "plate" in t:
+            _plate(t["plate"], f"{where}.plate")
+        else:
+            src, colon, label = _str(t["from"], f"{where}.from").partition(":")
+            if not colon or not label:
+                raise SceneError(f"{where}.from: expected \"ID:LABEL\" (a point of an earlier trace), "
+                                 f"got {t['from']!r}")
+            if src not in ids:
+                raise SceneError(f"{where}.from: no earlier trace {src!r} (earlier: {', '.join(ids) or 'none'})")
+        ids.append(tid)
+        value(t["stop"], f"{where}.stop")
+        for k in set(t) & set(_TRACE_OPTIONS):
+            _TRACE_OPTIONS[k](t[k], f"{where}.{k}")
+        if "panel" in t and (isinstance(t["panel"], bool) or not isinstance(t["panel"], (str, int))):
+            raise SceneError(f"{where}.panel: expected a string or an integer, got {t['panel']!r}")
+        if "style" in t:
+            _str(t["style"], f"{where}.style", ("thin", "thick"))
+        if "plot" in t:
+            _bool(t["plot"], f"{where}.plot")
+    if "defaults" in raw:
+        _check(_table(raw["defaults"], _where(path, "defaults")), _where(path, "defaults"), _TRACE_OPTIONS)
+    titles = raw.get("plot", {}).get("panel_titles")
+    if titles is not None:
+        panels = {str(t.get("panel", "")) for t in traces if t.get("plot", True)}
+        if len(titles) != len(panels):
+            raise SceneError(f"{path}: plot.panel_titles: {len(titles)} titles for {len(panels)} panels")
+
+
+def _check_curves(path, raw):
+    if "curve" not in raw:
+        raise SceneError(f"{path}: an onset scene needs [[curve]] tables")
+    for i, cv in enumerate(_tables(raw["curve"], _where(path, "curve"), "curve")):
+        where = f"{path}: curve {i}"
+        checks = {
+            "label": _str, "plate": _plate, "range": _pair, "T0_max": _positive, "numeric": _bool,
+            "samples": lambda v, w: _int(v, w, 2), "tol": _positive,
+            "modes": _modes,
+            "param": lambda v, w: _str(v, w, ALL_PARAMS), "along": lambda v, w: _str(v, w, ALL_PARAMS),
+            "search_param": lambda v, w: _str(v, w, ALL_PARAMS), "search_stop": value,
+            "stop": lambda v, w: _pair(v, w, increasing=False) if isinstance(v, list) else value(v, w),
+        }
+        _check(cv, where, checks, required=("plate", "range"))
+        if cv.get("numeric", False):
+            missing = [k for k in ("stop", "search_stop") if k not in cv]
+            if missing:
+                raise SceneError(f"{where}: missing {', '.join(missing)} (needed with numeric = true)")
+
+
+def _check_threshold(path, raw):
+    if "r" not in raw:
+        raise SceneError(f"{path}: a threshold scene needs r")
+    _positive(raw["r"], _where(path, "r"))
+    if "theta_range" not in raw:
+        raise SceneError(f"{path}: a threshold scene needs theta_range = [lo, hi]")
+    lo, hi = _pair(raw["theta_range"], _where(path, "theta_range"))
+    if not 0 < lo < hi < math.pi:
+        raise SceneError(f"{path}: theta_range: must lie inside (0, pi), got {raw['theta_range']!r}")
+    if "samples" in raw:
+        _int(raw["samples"], _where(path, "samples"), 2)
+    if "modes" in raw:
+        _int(raw["modes"], _where(path, "modes"), 1)
+    if "numeric" in raw:
+        for j, spec in enumerate(_tables(raw["numeric"], _where(path, "numeric"), "numeric")):
+            checks = {"theta_e": value, "H_over_Hc": _positive, "search_stop": _positive,
+                      "stop": lambda v, w: _pair(v, w, increasing=False), "mode": lambda v, w: _int(v, w, 1),
+                      "tol": _positive}
+            _check(spec, f"{path}: numeric {j}", checks, required=("theta_e", "H_over_Hc", "search_stop", "stop"))
+
+
+def _modes(v, where):
+    if not isinstance(v, list) or not v:
+        raise SceneError(f"{where}: expected a list of mode numbers such as [1, 2], got {v!r}")
+    return [_int(m, f"{where}[{j}]", 1) for j, m in enumerate(v)]
+
+
+#: top-level keys of each kind of scene
+_TOP = {"diagram": ("trace", "defaults"), "shapes": ("trace", "defaults"), "onset": ("curve",),
+        "threshold": ("r", "theta_range", "samples", "modes", "numeric")}
+
+
+def _read_toml(path):
+    """The parsed file; SceneError with the line for bytes that are not UTF-8 or
+    text that is not TOML."""
+    try:
+        with open(path, "rb") as fh:
+            data = fh.read()
+    except OSError as exc:
+        raise SceneError(f"{path}: cannot read ({exc.strerror})") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1
+        raise SceneError(f"{path}: line {line}: not UTF-8 text (byte 0x{data[exc.start]:02x}); "
+                         "save the scene file as UTF-8") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        # tomllib (3.11) puts the place in the message only: "(at line 4, column 9)"
+        # or "(at end of document)"
+        msg = str(exc)
+        m = re.search(r"at line (\d+)", msg)
+        line = int(m.group(1)) if m else max(text.count("\n") + (not text.endswith("\n")), 1)
+        raise SceneError(f"{path}: line {line}: not valid TOML: {msg}") from None
 
 
 @dataclass
@@ -120,39 +387,56 @@ class Scene:
 
 
 def load_scene(path):
-    """Read and check a scene file."""
+    """Read and check a scene file: every key and the type and shape of its value.
+
+    Raises
+    ------
+    SceneError
+        One line naming the file and the field.
+    """
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise SceneError(f"scene file {path!r} does not exist")
-    try:
-        with open(path, "rb") as fh:
-            raw = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise SceneError(f"{path}: not valid TOML ({exc})") from None
-    name = raw.get("name") or os.path.splitext(os.path.basename(path))[0]
+    raw = _read_toml(path)
     kind = raw.get("kind")
     if kind not in KINDS:
         raise SceneError(f"{path}: kind must be one of {KINDS}, got {kind!r}")
-    sc = Scene(path, name, kind, raw.get("title", name), raw.get("figure", ""), raw, raw.get("plot", {}))
+    unknown = set(raw) - {"name", "kind", "title", "figure", "plot"} - set(_TOP[kind])
+    if unknown:
+        raise SceneError(f"{path}: unknown keys {sorted(unknown)} for a {kind} scene")
+    if "name" in raw:
+        name = _scene_name(raw["name"], _where(path, "name"))
+    else:
+        name = os.path.splitext(os.path.basename(path))[0]
+    for key in ("title", "figure"):
+        if key in raw:
+            _str(raw[key], _where(path, key))
+    plot = raw.get("plot", {})
+    _table(plot, _where(path, "plot"))
+    _check(plot, _where(path, "plot"), {k: _PLOT[k] for k in _PLOT_KEYS[kind]})
     if kind in ("diagram", "shapes"):
-        traces = raw.get("trace")
-        if not traces:
-            raise SceneError(f"{path}: a {kind} scene needs [[trace]] tables")
-        for i, t in enumerate(traces):
-            unknown = set(t) - TRACE_KEYS
-            if unknown:
-                raise SceneError(f"{path}: trace {i}: unknown keys {sorted(unknown)}")
-            if t.get("param") not in ALL_PARAMS:
-                raise SceneError(f"{path}: trace {i}: param must be one of {ALL_PARAMS}, got {t.get('param')!r}")
-            if ("plate" in t) == ("from" in t):
-                raise SceneError(f"{path}: trace {i}: give exactly one of plate or from")
-    if kind == "onset" and not raw.get("curve"):
-        raise SceneError(f"{path}: an onset scene needs [[curve]] tables")
-    return sc
+        _check_traces(path, raw)
+    elif kind == "onset":
+        _check_curves(path, raw)
+    else:
+        _check_threshold(path, raw)
+    return Scene(path, name, kind, raw.get("title", name), raw.get("figure", ""), raw, plot)
 
 
 # ---------------------------------------------------------------------------
 # running
+
+@contextmanager
+def _named(where):
+    """A ValueError raised by the library for a scene's values, as a SceneError
+    that names the file and the table it came from."""
+    try:
+        yield
+    except SceneError:
+        raise
+    except ValueError as exc:
+        raise SceneError(f"{where}: {exc}") from None
+
 
 def _run_traces(sc, progress=None, archive=None):
     from .trace import trace
@@ -173,11 +457,12 @@ def _run_traces(sc, progress=None, archive=None):
                 start = by_id[src].point(label)
             except KeyError as exc:
                 raise SceneError(f"{where}: {exc.args[0]}") from None
-        kw = {k: opts[k] for k in ("switch", "depth", "tol", "basis", "N", "L", "eigen", "ds_max",
-                                   "max_steps", "phi0_max") if k in opts}
+        kw = {k: value(opts[k], f"{where}.{k}") if k in _FLOAT_OPTIONS else opts[k]
+              for k in _TRACE_OPTIONS if k in opts and k != "at"}
         at = [value(v, where + ".at") for v in opts.get("at", [])]
         t0 = time.perf_counter()
-        d = trace(start, t["param"], value(t["stop"], where + ".stop"), at=at, progress=progress, **kw)
+        with _named(where):
+            d = trace(start, t["param"], value(t["stop"], where + ".stop"), at=at, progress=progress, **kw)
         log.info("%s: trace %s in %.2f s", sc.name, tid, time.perf_counter() - t0)
         by_id[tid] = d
         if t.get("plot", True):
@@ -218,11 +503,14 @@ def _onset_scene(sc):
         if cv.get("numeric", False):
             modes = cv.get("modes", [1])
             for m in modes:
-                curve = trace_onset(plate, cv.get("param", "T0"), cv.get("along", "S0"),
-                                    [value(v, where + ".stop") for v in cv["stop"]] if isinstance(cv["stop"], list)
-                                    else value(cv["stop"], where + ".stop"),
-                                    search_param=cv.get("search_param"), search_stop=value(cv["search_stop"], where),
-                                    mode=int(m), param_range=(0.0, T_max), tol=cv.get("tol", 1e-10))
+                with _named(where):
+                    curve = trace_onset(plate, cv.get("param", "T0"), cv.get("along", "S0"),
+                                        [value(v, where + ".stop") for v in cv["stop"]]
+                                        if isinstance(cv["stop"], list) else value(cv["stop"], where + ".stop"),
+                                        search_param=cv.get("search_param"),
+                                        search_stop=value(cv["search_stop"], where + ".search_stop"),
+                                        mode=int(m), param_range=(0.0, T_max),
+                                        tol=value(cv.get("tol", 1e-10), where + ".tol"))
                 curve.label = f"{label} mode {m}" if len(modes) > 1 else label
                 diag.curves.append(curve)
     return diag
@@ -283,10 +571,14 @@ def _threshold_scene(sc):
     for j, spec in enumerate(raw.get("numeric", [])):
         where = f"{sc.path}: numeric {j}"
         theta0 = value(spec["theta_e"], where + ".theta_e")
-        plate = Plate.from_ratio(value(spec["H_over_Hc"], where + ".H_over_Hc"), r, theta0)
+        with _named(where):
+            plate = Plate.from_ratio(value(spec["H_over_Hc"], where + ".H_over_Hc"), r, theta0)
         stop = [value(v, where + ".stop") for v in spec["stop"]]
-        curve = trace_onset(plate, "H_over_Hc", "theta_e", stop, search_stop=value(spec["search_stop"], where),
-                            mode=int(spec.get("mode", 1)), param_range=(0.05, 10.0), tol=spec.get("tol", 1e-10))
+        with _named(where):
+            curve = trace_onset(plate, "H_over_Hc", "theta_e", stop,
+                                search_stop=value(spec["search_stop"], where + ".search_stop"),
+                                mode=int(spec.get("mode", 1)), param_range=(0.05, 10.0),
+                                tol=value(spec.get("tol", 1e-10), where + ".tol"))
         curve.label = f"numeric, mode {spec.get('mode', 1)}"
         diag.curves.append(curve)
     return diag
@@ -294,8 +586,12 @@ def _threshold_scene(sc):
 
 def run_scene(path, progress=None):
     """Compute a scene into ``<name>.h5`` beside it and draw ``<name>.png``. Returns the Diagram."""
+    from .archive import check_writable
     from .plot import scene_figure
     sc = load_scene(path)
+    # before computing: a scene that cannot write its outputs fails now, not after minutes
+    check_writable(sc.archive)
+    check_writable(sc.png)
     t0 = time.perf_counter()
     if sc.kind in ("diagram", "shapes"):
         diag, _ = _run_traces(sc, progress)
