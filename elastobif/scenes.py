@@ -302,6 +302,9 @@ def _check_curves(path, raw):
             "stop": lambda v, w: _pair(v, w, increasing=False) if isinstance(v, list) else value(v, w),
         }
         _check(cv, where, checks, required=("plate", "range"))
+        if "theta_e" not in cv["plate"]:
+            # the curve is the onset at one contact angle, and the figure labels it by it
+            raise SceneError(f"{where}.plate: missing theta_e")
         if cv.get("numeric", False):
             missing = [k for k in ("stop", "search_stop") if k not in cv]
             if missing:

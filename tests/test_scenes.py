@@ -212,6 +212,7 @@ def test_scene_name_plain_is_written_beside_it(tmp_path):
     (ONSET + "numeric = true\n", "curve 0: missing stop, search_stop"),
     (ONSET + "modes = 2\n", "curve 0.modes: expected a list of mode numbers"),
     (ONSET.replace("range = [0.0, 2.0]\n", ""), "curve 0: missing range"),
+    (ONSET.replace(', theta_e = "pi/4"', ""), "curve 0.plate: missing theta_e"),
     ('kind = "onset"\ncurve = [1, 2]\n', "curve: expected one or more [[curve]] tables"),
     (THRESHOLD.replace("theta_range = [0.1, 3.0]", "theta_range = [0]"), "theta_range: expected a list of two"),
     (THRESHOLD.replace("theta_range = [0.1, 3.0]", "theta_range = [0.1, 4.0]"), "theta_range: must lie inside"),
