@@ -18,7 +18,7 @@ Jobs (tol = 1e-10, the default, automatic N and L):
 5. the branch-point locus in (T0, S0) from S0 = 10 to 0.
 
 Accuracy, against oracles computed here independently of elastobif: branch
-points against the exact Airy onset condition of MODEL.md (scipy.special.airy);
+points against the exact Airy onset condition of docs/model.md (scipy.special.airy);
 the locus against the same condition at every one of its points; the bent
 branch against shooting (benchmarks/baselines.py, DOP853 at rtol 1e-13) at
 T0 = 3.5, 4, 5, 6.

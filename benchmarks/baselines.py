@@ -1,6 +1,6 @@
 """Baselines for the work-precision benchmark: what a SciPy user writes first.
 
-The plate of /work/shared/MODEL.md, written here from MODEL.md alone (nothing
+The plate of docs/model.md, written here from that statement of the model alone (nothing
 is imported from elastobif, so that the baselines are an independent check of
 its model code):
 
@@ -78,7 +78,7 @@ def meniscus_rise(a):
 
 
 def G(p, thL, thR):
-    """Meniscus torque of MODEL.md (errata 1 applied), scalar."""
+    """Meniscus torque of docs/model.md (errata 1 applied), scalar."""
     k = math.cos(p)
     ZL = meniscus_rise(thL - p)
     ZR = meniscus_rise(thR + p)

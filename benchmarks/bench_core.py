@@ -40,7 +40,7 @@ ROOT = Path(__file__).resolve().parents[1]
 RESULTS = ROOT / "benchmarks" / "results"
 OUT = RESULTS / "core.json"
 
-T0C_EXACT = 2.891616200409   # /work/shared/MODEL.md, S0 = 10, theta_e = pi/4 (given to 1e-12)
+T0C_EXACT = 2.891616200409   # docs/model.md, S0 = 10, theta_e = pi/4 (given to 1e-12)
 SCENE = dict(T0=0.0, S0=10.0, theta_e=math.pi / 4)
 PARAM, STOP, TOL = "T0", 6.0, 1e-10
 REPEATS = 15          # warm repeats per configuration (brief: >= 7)

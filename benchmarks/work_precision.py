@@ -7,11 +7,11 @@ Three pieces of work, all in one run on this machine:
 (a) the bent branch of the default scene (S0 = 10, theta_e = pi/4, dtheta = 0):
     Phi(0) at the 31 values T0 = 3, 3.1, ..., 6.
     error = max over the grid of |Phi(0) - reference|.
-(b) the branch point of the default scene, against T0c = 2.891616200409 (MODEL.md, exact).
-(c) the five branch points in S0 in [0, 8] at T0 = 0.25, theta_e = 2 pi/3 (MODEL.md, exact);
+(b) the branch point of the default scene, against T0c = 2.891616200409 (docs/model.md, exact).
+(c) the five branch points in S0 in [0, 8] at T0 = 0.25, theta_e = 2 pi/3 (docs/model.md, exact);
     error = max of the five; a run that does not find exactly five is a failure.
     For (b) and (c) the exact values are recomputed here to full double precision from the onset
-    equation of MODEL.md (scipy.special.airy, brentq); they agree with MODEL.md's 12 decimals
+    equation of docs/model.md (scipy.special.airy, brentq); they agree with docs/model.md's 12 decimals
     to < 5e-13 (asserted), so errors down to ~1e-15 are meaningful.
 
 Methods
@@ -88,7 +88,7 @@ logging.getLogger("elastobif").addHandler(EB_LOG)
 logging.getLogger("elastobif").propagate = False
 
 T0_GRID = [round(3.0 + 0.1 * i, 10) for i in range(31)]
-#: MODEL.md's values (12 decimals); the errors are measured against the full-precision roots of
+#: docs/model.md's values (12 decimals); the errors are measured against the full-precision roots of
 #: the onset equation computed below (scipy Airy + brentq, nothing of elastobif), which agree
 #: with these to < 5e-13.
 T0C_MODEL = 2.891616200409

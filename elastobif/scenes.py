@@ -19,10 +19,10 @@ Four kinds:
     exact lines; the large-``S0`` asymptote where ``asymptote = true``.
 ``threshold``
     The threshold thickness ``H/Hc`` against ``theta_e`` at fixed ``r``: every
-    root of the onset equation, the three threshold laws of MODEL.md, and
+    root of the onset equation, the three threshold laws of docs/model.md, and
     numeric branch points continued in ``theta_e``.
 ``shapes``
-    Plate shapes ``x(z)`` (MODEL.md) of the neutral modes at the branch points of
+    Plate shapes ``x(z)`` (docs/model.md) of the neutral modes at the branch points of
     a trace and of points along its bent branches.
 
 Angles may be numbers (radians) or strings such as ``"pi/4"``, ``"-2pi/3"``, ``"45deg"``.
@@ -539,7 +539,7 @@ def threshold_roots(theta, r, x_lo=0.1, x_hi=4.0, n=4000, n_max=None):
 
 
 def threshold_laws(theta, r, n=1):
-    """The three limiting threshold laws of MODEL.md: small angle, near pi, buckling mode n."""
+    """The three limiting threshold laws of docs/model.md: small angle, near pi, buckling mode n."""
     from .plate.linear import AIRY_PRIME_ZEROS
     a1 = abs(AIRY_PRIME_ZEROS[0])
     an = abs(AIRY_PRIME_ZEROS[n - 1])

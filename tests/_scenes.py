@@ -1,4 +1,4 @@
-"""Scenes and helpers shared by the test modules (MODEL.md, "The paper's figures")."""
+"""Scenes and helpers shared by the test modules (docs/model.md, "The paper's figures")."""
 
 import math
 

@@ -1,7 +1,7 @@
 """The pieces of the fast continuation step, each against an independent oracle.
 
 * the residual split ``A x + g(x, p)`` against the collocated equations of
-  MODEL.md written out with the basis matrices;
+  docs/model.md written out with the basis matrices;
 * the in-place bordered assembly against the plain evaluation;
 * the determinant sign and log from an LU against numpy's ``slogdet``;
 * the null vector by inverse iteration against the SVD's;

@@ -1,6 +1,6 @@
-"""Branch points of the straight plate against the exact Airy onset (MODEL.md, "Linear theory").
+"""Branch points of the straight plate against the exact Airy onset (docs/model.md, "Linear theory").
 
-The headline values are the literal numbers of MODEL.md; the grid checks use
+The headline values are the literal numbers of docs/model.md; the grid checks use
 the closed form ``onset_T0`` / ``onset_S0`` of :mod:`elastobif.plate.linear`,
 which is scipy's Airy functions and nothing of the solver.
 """
@@ -17,7 +17,7 @@ from elastobif.plate.linear import onset_S0, onset_T0
 
 from _scenes import BUCKLING_PLATE, bp_of_branch
 
-# --- literal values of MODEL.md -------------------------------------------
+# --- literal values of docs/model.md -------------------------------------------
 T0C_S0_10_PI_4 = 2.891616200409
 BUCKLING_BPS = (0.515612146471, 3.119174977939, 4.733590332390, 6.095710550514, 7.315671019524)
 T0C_PI_2 = 0.364505566474

@@ -1,5 +1,5 @@
 """Onset curves: the branch point continued in a second parameter lies on the exact
-Airy onset; the exact formula's limits (MODEL.md) hold."""
+Airy onset; the exact formula's limits (docs/model.md) hold."""
 
 import math
 
@@ -31,7 +31,7 @@ def test_buckling_onset_modes_on_exact(mode):
     T = np.array(curve.values)
     assert len(curve) >= 10
     np.testing.assert_allclose(T, onset_T0(S, th), rtol=0, atol=1e-8)
-    # the curve ends on pure buckling, T0 = 0 at 2 S0 cos(theta) = a'_n (MODEL.md)
+    # the curve ends on pure buckling, T0 = 0 at 2 S0 cos(theta) = a'_n (docs/model.md)
     end = np.argmin(T)
     assert T[end] == 0.0
     assert abs(S[end] - AIRY_PRIME_ZEROS[mode - 1] / (2 * math.cos(th))) < 1e-8

@@ -1,4 +1,4 @@
-"""Stability along the branches (MODEL.md, "Stability").
+"""Stability along the branches (docs/model.md, "Stability").
 
 Supercritical bending (fig:bifurcationbending): the straight plate loses
 stability at the branch point and the bent branches are stable. Subcritical

@@ -1,4 +1,4 @@
-"""Mirror symmetry (MODEL.md, "Symmetry").
+"""Mirror symmetry (docs/model.md, "Symmetry").
 
 For ``dtheta = 0``, ``Phi -> -Phi`` maps solutions to solutions: the two halves
 of a pitchfork are mirror images. For ``dtheta != 0``, ``(Phi, dtheta) ->

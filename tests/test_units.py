@@ -1,4 +1,4 @@
-"""Physical units: MODEL.md's numbers for the paper's plate."""
+"""Physical units: docs/model.md's numbers for the paper's plate."""
 
 import math
 import subprocess

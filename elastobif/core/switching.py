@@ -7,7 +7,7 @@ plane; we start along the part of ``(v, 0)`` orthogonal to ``t`` and let the
 Keller corrector find the branch on the hyperplane a short step away.
 
 This uses no second derivatives, on purpose: the plate's bending pitchfork is
-a corner (``T0 - T0c ~ |Phi(0)|``, MODEL.md), where the algebraic bifurcation
+a corner (``T0 - T0c ~ |Phi(0)|``, docs/model.md), where the algebraic bifurcation
 equation of smooth pitchforks does not apply. The two directions ``+d`` and
 ``-d`` give the two halves of the pitchfork.
 """

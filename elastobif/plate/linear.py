@@ -1,4 +1,4 @@
-"""Linear theory of the straight plate (shared/MODEL.md): the exact onset.
+"""Linear theory of the straight plate (docs/model.md): the exact onset.
 
 The straight plate ``Phi = 0`` loses stability where
 

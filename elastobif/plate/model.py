@@ -1,4 +1,4 @@
-"""The plate of shared/MODEL.md: parameters, the meniscus torque G, and its BVP.
+"""The plate of docs/model.md: parameters, the meniscus torque G, and its BVP.
 
 Unknowns are the nodal values ``Phi(S_j)`` of a Gauss-Lobatto basis on ``[0, L]``.
 Rows of the residual, in order:
@@ -23,7 +23,7 @@ from scipy import special
 PARAMS = ("T0", "S0", "theta_e", "dtheta")
 
 #: Two coordinate systems for the parameters. ``"plate"``: the dimensionless
-#: numbers themselves. ``"thickness"``: the experimental ones of MODEL.md, the
+#: numbers themselves. ``"thickness"``: the experimental ones of docs/model.md, the
 #: thickness ``H/Hc`` and ``r = l_EG/l_gamma``, with
 #: ``T0 = (H/Hc)**(-7/3)`` and ``S0 = (H/Hc)**(-5/3) r**(1/7)``.
 COORDS = {"plate": PARAMS, "thickness": ("H_over_Hc", "r", "theta_e", "dtheta")}
@@ -54,7 +54,7 @@ C_MIN = 200.0
 
 @dataclass(frozen=True)
 class Plate:
-    """Dimensionless parameters of the plate (MODEL.md).
+    """Dimensionless parameters of the plate (docs/model.md).
 
     Parameters
     ----------
@@ -97,7 +97,7 @@ class Plate:
 
     @classmethod
     def from_ratio(cls, H_over_Hc, r, theta_e, dtheta=0.0):
-        """The plate at thickness ``H/Hc`` for ``r = l_EG/l_gamma`` (MODEL.md)."""
+        """The plate at thickness ``H/Hc`` for ``r = l_EG/l_gamma`` (docs/model.md)."""
         from .units import from_ratio
         T0, S0 = from_ratio(H_over_Hc, r)
         return cls(T0=T0, S0=S0, theta_e=theta_e, dtheta=dtheta)
@@ -170,7 +170,7 @@ def meniscus_rise(a):
 
 
 def torque_G(p, theta_L, theta_R):
-    """The meniscus torque ``G(Phi(0))`` of MODEL.md (errata 1 applied).
+    """The meniscus torque ``G(Phi(0))`` of docs/model.md (errata 1 applied).
 
     Both formulas are evaluated and the one for the sign of ``dZ`` is chosen;
     ``G`` is continuous through ``dZ = 0`` (both vanish there) but ``G'`` jumps.
@@ -297,7 +297,7 @@ def _log_peak(c):
 def choose_resolution(c_min, c_max, tol, basis="chebyshev", N_max=400):
     """``(N, L)`` for which the straight plate's neutral modes are resolved below ``tol``.
 
-    The modes that matter near onset are ``Ai(S + c)`` (MODEL.md). ``L`` is the
+    The modes that matter near onset are ``Ai(S + c)`` (docs/model.md). ``L`` is the
     smallest length (on a grid of 0.25) at which ``Ai(L + c)`` has decayed by
     ``sqrt(tol) * 1e-3`` from its largest value over ``[c, inf)``, and with
     ``L + c >= X_TAIL_MIN``, for every ``c`` in ``[c_min, c_max]``. ``N`` is the

@@ -4,7 +4,7 @@ The straight plate has 35 branch points in that window (the higher buckling
 modes); near S0 = 30 they are ~0.6 apart, less than one default step
 (ds_max = 30/25 on the straight branch, where arclength is |dS0|), and with
 ds_max = 3 up to five fall in one step. Each must be found exactly once, at the
-exact Airy root (MODEL.md, "Linear theory"), and the count of unstable
+exact Airy root (docs/model.md, "Linear theory"), and the count of unstable
 eigenvalues must step by one at each of them. ds_max = 30 asks for the whole
 window in one step (the step must be cut until each crossing is alone).
 """
@@ -22,7 +22,7 @@ from _stress import assert_finite, assert_points_solve, crossing_count
 
 T0, THETA_E, S0_MAX = 0.25, 2 * math.pi / 3, 30.0
 ATOL_BP = 1e-8
-# MODEL.md's literal first five
+# docs/model.md's literal first five
 MODEL_BPS = (0.515612146471, 3.119174977939, 4.733590332390, 6.095710550514, 7.315671019524)
 
 

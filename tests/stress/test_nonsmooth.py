@@ -1,4 +1,4 @@
-"""Hysteresis dtheta = 0.2: G' jumps where Z_L = Z_R, at Phi(0) = -dtheta/2 (MODEL.md).
+"""Hysteresis dtheta = 0.2: G' jumps where Z_L = Z_R, at Phi(0) = -dtheta/2 (docs/model.md).
 
 Z(a) = 2 sin(pi/4 - a/2) is one-to-one on (-pi/2, 3pi/2), so
 Z(theta_L - p) = Z(theta_R + p) exactly at p = (theta_L - theta_R)/2 = -dtheta/2.

@@ -1,5 +1,5 @@
 """Branches that drive |Phi(0)| towards pi/2, where the coefficient
-c = S0 (cos theta_L + cos theta_R) / cos Phi(0) blows up (MODEL.md).
+c = S0 (cos theta_L + cos theta_R) / cos Phi(0) blows up (docs/model.md).
 
 They must end cleanly at |Phi(0)| = phi0_max, exactly, with reason
 "phi0_max": no NaN or inf anywhere, no ERROR in the log, every point a solution.
