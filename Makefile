@@ -3,7 +3,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: demo test bench figures setup clean
+.PHONY: demo test bench bench-publish figures setup clean
 
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
@@ -31,12 +31,23 @@ figures: $(STAMP)
 		cp branches/$$s.png docs/$$s.png; \
 	done
 
+# Benchmarks write to $(BENCH_DIR) (untracked): a run never rewrites the
+# tracked results. bench-publish copies the last run into benchmarks/results/,
+# the numbers and charts the README quotes; commit them on purpose.
+BENCH_DIR ?= build/bench
+
 bench: $(STAMP)
-	$(BIN)/python benchmarks/bench_core.py
-	$(BIN)/python benchmarks/profile_step.py
-	$(BIN)/python benchmarks/anchor_auto.py
-	$(BIN)/python benchmarks/scaling.py
-	$(BIN)/python benchmarks/work_precision.py
+	ELASTOBIF_BENCH_DIR=$(BENCH_DIR) $(BIN)/python benchmarks/bench_core.py
+	ELASTOBIF_BENCH_DIR=$(BENCH_DIR) $(BIN)/python benchmarks/profile_step.py
+	ELASTOBIF_BENCH_DIR=$(BENCH_DIR) $(BIN)/python benchmarks/anchor_auto.py
+	ELASTOBIF_BENCH_DIR=$(BENCH_DIR) $(BIN)/python benchmarks/scaling.py
+	ELASTOBIF_BENCH_DIR=$(BENCH_DIR) $(BIN)/python benchmarks/work_precision.py
+
+bench-publish:
+	@ls $(BENCH_DIR)/*.json >/dev/null 2>&1 || { echo "no results in $(BENCH_DIR): run make bench first" >&2; exit 1; }
+	mkdir -p benchmarks/results
+	cp $(wildcard $(BENCH_DIR)/*.json $(BENCH_DIR)/*.png) benchmarks/results/
+	@echo "copied into benchmarks/results/: review with git diff, then commit"
 
 clean:
 	rm -rf $(VENV) build *.egg-info

@@ -12,6 +12,20 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
+#: the tracked copy of the results, quoted by the README; written only by
+#: ``make bench-publish``, never by a benchmark run
+PUBLISHED = ROOT / "benchmarks" / "results"
+
+
+def results_dir():
+    """Where a benchmark writes its results: ``build/bench/`` (untracked), or
+    ``$ELASTOBIF_BENCH_DIR``. A run must not rewrite tracked files; publishing
+    a run into benchmarks/results/ is a separate, deliberate step
+    (``make bench-publish``)."""
+    d = Path(os.environ.get("ELASTOBIF_BENCH_DIR") or ROOT / "build" / "bench")
+    d.mkdir(parents=True, exist_ok=True)
+    return d
+
 
 def machine_info():
     import casadi

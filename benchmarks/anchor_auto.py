@@ -24,7 +24,7 @@ branch against shooting (benchmarks/baselines.py, DOP853 at rtol 1e-13) at
 T0 = 3.5, 4, 5, 6.
 
 Run:  .venv/bin/python benchmarks/anchor_auto.py    (part of ``make bench``)
-Writes benchmarks/results/anchor_auto.json.
+Writes build/bench/anchor_auto.json (make bench-publish copies it to benchmarks/results/).
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import baselines as B  # noqa: E402
-from _machine import machine_info  # noqa: E402
+from _machine import machine_info, results_dir  # noqa: E402
 import elastobif as eb  # noqa: E402
 from elastobif.onset import trace_onset  # noqa: E402
 
@@ -142,8 +142,7 @@ def main():
     out = {"machine": machine_info(),
            "auto_quoted": {k: {"points": v[0], "time_s": v[1], "accuracy": v[2]} for k, v in AUTO.items()},
            "elastobif": rows, "repeats": REPEATS, "wall_s": time.perf_counter() - t_all}
-    (HERE / "results").mkdir(exist_ok=True)
-    (HERE / "results" / "anchor_auto.json").write_text(json.dumps(out, indent=1) + "\n")
+    (results_dir() / "anchor_auto.json").write_text(json.dumps(out, indent=1) + "\n")
 
     print("AUTO-07p anchors (quoted from issue 4, not measured here) against elastobif (measured, "
           f"median of {REPEATS} warm runs, tol 1e-10)")

@@ -18,7 +18,8 @@ Measured (time.perf_counter throughout):
     .venv is installed). ``make demo`` rewrites branches/demo.h5 and demo.png;
     the files present before are restored afterwards.
 
-Prints a report and writes benchmarks/results/core.json. Takes ~20-30 s.
+Prints a report and writes build/bench/core.json (make bench-publish copies it to
+benchmarks/results/). Takes ~20-30 s.
 """
 
 from __future__ import annotations
@@ -37,7 +38,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "benchmarks" / "results"
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _machine import results_dir  # noqa: E402
+
+RESULTS = results_dir()
 OUT = RESULTS / "core.json"
 
 T0C_EXACT = 2.891616200409   # docs/model.md, S0 = 10, theta_e = pi/4 (given to 1e-12)

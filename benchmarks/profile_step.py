@@ -5,7 +5,8 @@ evaluation (CasADi), linear algebra (LU factorisation and solves), eigenvalues,
 archive writing, and the rest (Python overhead: predictor, step control,
 events, bookkeeping). Instruments the functions by wrapping them with timers,
 runs the whole default diagram (straight branch and both bent branches, T0 0
-to 6) warm, with an archive, and writes benchmarks/results/profile_step.json.
+to 6) warm, with an archive, and writes build/bench/profile_step.json (make
+bench-publish copies it to benchmarks/results/).
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ from elastobif.core import newton as _newton
 from elastobif.core import stability as _stab
 
 HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+from _machine import results_dir  # noqa: E402
 BUCKETS = ("residual+Jacobian", "LU factor+solve", "eigenvalues", "archive writing")
 
 
@@ -100,8 +103,7 @@ def main():
         print(f"{k:24s} {a:12.3f} {b:12.3f}")
     a, b = (p["total_ms_median"] for p in out["profiles"])
     print(f"{'whole diagram (ms)':24s} {a:12.1f} {b:12.1f}   ({out['profiles'][0]['points']} points)")
-    os.makedirs(os.path.join(HERE, "results"), exist_ok=True)
-    with open(os.path.join(HERE, "results", "profile_step.json"), "w") as fh:
+    with open(results_dir() / "profile_step.json", "w") as fh:
         json.dump(out, fh, indent=1)
 
 

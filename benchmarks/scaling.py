@@ -14,7 +14,8 @@ eigenvalues the cost turns to N**3 early, without them only at large N; the
 residual and Jacobian grow like N**2 (copying the dense collocation block).
 
 Run:  .venv/bin/python benchmarks/scaling.py   (part of ``make bench``)
-Writes benchmarks/results/scaling.json and scaling.png.
+Writes build/bench/scaling.json and scaling.png (make bench-publish copies them to
+benchmarks/results/).
 """
 
 from __future__ import annotations
@@ -36,7 +37,7 @@ from elastobif.core.stability import eigenvalues
 from elastobif.plate.problem import discretisation
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _machine import machine_info  # noqa: E402
+from _machine import machine_info, results_dir  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
 N_LIST = [16, 24, 32, 48, 64, 96, 128, 192, 256, 384]
@@ -94,8 +95,7 @@ def main():
               f"eig {1e6 * k['eigenvalues']:9.1f} us", flush=True)
     out = {"machine": machine_info(),
            "L": L, "rows": rows}
-    (HERE / "results").mkdir(exist_ok=True)
-    (HERE / "results" / "scaling.json").write_text(json.dumps(out, indent=1) + "\n")
+    (results_dir() / "scaling.json").write_text(json.dumps(out, indent=1) + "\n")
     plot(out)
 
 
@@ -126,7 +126,7 @@ def plot(out):
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    fig.savefig(HERE / "results" / "scaling.png", dpi=110)
+    fig.savefig(results_dir() / "scaling.png", dpi=110)
 
 
 if __name__ == "__main__":

@@ -43,7 +43,8 @@ under 1 s, else one run. "time per point": total / 31 for (a) (per requested sol
 elastobif's per-continuation-point time is stored too), total / 1 for (b) and total / 5 for (c)
 (per branch point found).
 
-Writes benchmarks/results/work_precision.json and work_precision.png; prints a table.
+Writes build/bench/work_precision.json and work_precision.png (make bench-publish
+copies them to benchmarks/results/); prints a table.
 ``--plot-only`` redraws the PNG and the table from the stored JSON.
 """
 
@@ -61,11 +62,10 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "benchmarks" / "results"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import baselines as B  # noqa: E402
-from _machine import machine_info  # noqa: E402
+from _machine import machine_info, results_dir  # noqa: E402
 import elastobif as eb  # noqa: E402
 
 
@@ -411,12 +411,11 @@ def main():
                         "time_per_point": "a: total/31 requested points; b: total/1; c: total/5 branch points",
                         "elastobif_timing": "median of warm runs after one cold run (cold_s stored)"},
            "points": points, "ratios": ratios}
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    with open(RESULTS / "work_precision.json", "w") as f:
+    with open(results_dir() / "work_precision.json", "w") as f:
         json.dump(out, f, indent=1, default=float)
     plot(out)
     print_table(out)
-    print(f"\ntotal run time {total_run:.0f} s; wrote {RESULTS / 'work_precision.json'} and work_precision.png")
+    print(f"\ntotal run time {total_run:.0f} s; wrote {results_dir() / 'work_precision.json'} and work_precision.png")
 
 
 def print_table(out):
@@ -510,13 +509,13 @@ def plot(out):
                  f"load {mi['loadavg_at_start'][0]:.1f}\n(x: failed setting; elastobif: warm median of {out['settings']['repeats']}"
                  f" after a cold run, eigen=False; baselines: median of 3 if < 1 s)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(RESULTS / "work_precision.png", dpi=130)
+    fig.savefig(results_dir() / "work_precision.png", dpi=130)
     plt.close(fig)
 
 
 if __name__ == "__main__":
     if "--plot-only" in sys.argv:        # redraw the PNG and the table from the stored JSON
-        with open(RESULTS / "work_precision.json") as f:
+        with open(results_dir() / "work_precision.json") as f:
             stored = json.load(f)
         plot(stored)
         print_table(stored)
