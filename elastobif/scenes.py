@@ -186,15 +186,15 @@ def _tables(v, where, what):
 
 
 def _check(tbl, where, checks, required=()):
-    """Check every key of ``tbl`` with ``checks[key](value, where.key)``."""
+    """Check every key of ``tbl`` with ``checks[key](value, where.key)``; return
+    the checked values (numbers as floats: ``"pi"`` becomes 3.14159...)."""
     unknown = set(tbl) - set(checks)
     if unknown:
         raise SceneError(f"{where}: unknown keys {sorted(unknown)} (known: {', '.join(sorted(checks))})")
     missing = [k for k in required if k not in tbl]
     if missing:
         raise SceneError(f"{where}: missing {', '.join(missing)}")
-    for k, v in tbl.items():
-        checks[k](v, f"{where}.{k}")
+    return {k: checks[k](v, f"{where}.{k}") for k, v in tbl.items()}
 
 
 def _scene_name(v, where):
@@ -398,6 +398,8 @@ def load_scene(path):
         One line naming the file and the field.
     """
     path = os.fspath(path)
+    if os.path.isdir(path):
+        raise SceneError(f"scene file {path!r} is a directory")
     if not os.path.isfile(path):
         raise SceneError(f"scene file {path!r} does not exist")
     raw = _read_toml(path)
@@ -414,9 +416,9 @@ def load_scene(path):
     for key in ("title", "figure"):
         if key in raw:
             _str(raw[key], _where(path, key))
-    plot = raw.get("plot", {})
-    _table(plot, _where(path, "plot"))
-    _check(plot, _where(path, "plot"), {k: _PLOT[k] for k in _PLOT_KEYS[kind]})
+    plot = _table(raw.get("plot", {}), _where(path, "plot"))
+    # the figure gets the checked values (xlim = [0, "pi"] as two floats), not the raw ones
+    plot = _check(plot, _where(path, "plot"), {k: _PLOT[k] for k in _PLOT_KEYS[kind]})
     if kind in ("diagram", "shapes"):
         _check_traces(path, raw)
     elif kind == "onset":

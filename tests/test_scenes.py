@@ -268,3 +268,21 @@ def test_scene_output_taken_fails_before_computing(tmp_path):
     with pytest.raises(eb.ArchiveError, match="is a directory"):
         run_scene(p)
     assert not (folder / "s.png").exists()
+
+
+def test_plot_limits_may_be_angles(tmp_path):
+    """Limits are checked like every other number of a scene (``"pi"`` is one), and
+    the figure gets the checked numbers."""
+    p = tmp_path / "lim.toml"
+    p.write_text(ONSET + '[plot]\nxlim = [0, "pi"]\nylim = ["0", 3]\n')
+    sc = load_scene(p)
+    assert sc.plot["xlim"] == (0.0, math.pi) and sc.plot["ylim"] == (0.0, 3.0)
+    diag = run_scene(p)
+    ax = scene_figure(sc, diag).axes[0]
+    assert ax.get_xlim() == (0.0, math.pi) and ax.get_ylim() == (0.0, 3.0)
+
+
+def test_scene_path_is_a_directory(tmp_path, capsys):
+    with pytest.raises(SceneError, match="is a directory"):
+        load_scene(tmp_path)
+    assert "is a directory" in _scene_cli_error(tmp_path, capsys)
