@@ -26,9 +26,11 @@ Writing is atomic: a file is written beside the target and renamed over it, so
 a reader (or a run killed at any moment) only ever sees a whole archive. The
 HDF5 user block (the first 512 bytes) holds two SHA-256 digests: of the bytes
 after the user block (``sha256``), checked before HDF5 opens the file, and of
-elastobif's own data in it, every attribute and dataset above read back through
-h5py (``content``). A file whose bytes match is read. A file whose bytes do not
-match but whose data do was *modified* (an attribute added with h5py, a repack):
+elastobif's own data in it, every attribute and dataset above as h5py reads
+them (``content``); then the file's size and a seal of these lines. A file whose
+bytes match is read. A file whose bytes do not match, whose data do, and which
+bears the marks of an HDF5 edit (attributes or objects elastobif did not write,
+or a new size) was *modified*, e.g. ``h5py.File(p, "a").attrs["note"] = "x"``:
 it is read, with a warning and ``Diagram.meta["checksum"] = "modified"``. Any
 other file is reported as damaged, never half-read; ``load(path, verify=False)``
 reads it anyway. A run in progress is marked ``complete = False`` until it ends.
@@ -133,6 +135,8 @@ def _write(diag, f):
 USERBLOCK = 512
 _MAGIC = b"elastobif archive\nsha256 "
 _CONTENT = b"content "
+_SIZE = b"size "
+_SEAL = b"seal "
 
 ROOT_ATTRS = ("format", "schema_version", "package_version", "command", "created", "complete")
 BRANCH_ATTRS = ("param", "basis", "end_reason", "parent", "coords", "group", "N", "L", "tol",
@@ -169,60 +173,95 @@ class _Digest:
         return hashlib.sha256(b"".join(sorted(self.items))).hexdigest()
 
 
-def _content_digest(f):
+def _content_digest(f, names=None):
     """The content digest of an open archive: the attributes and datasets of the
     layout above, by name, and nothing else (an attribute a user adds is not
-    ours, and does not change it)."""
+    ours, and does not change it). ``names``, a set, receives what was covered:
+    ``(object, attribute)`` and ``(group, dataset)`` pairs and group paths."""
     dig = _Digest()
+    names = set() if names is None else names
+
+    def add(where, key, v):
+        dig.add(where, key, v)
+        names.add((where, key))
+
     for k in ROOT_ATTRS:
         if k in f.attrs:
-            dig.add("", k, f.attrs[k])
+            add("", k, f.attrs[k])
     for group, attrs, data in (("branches", BRANCH_ATTRS, BRANCH_DATA), ("curves", CURVE_ATTRS, CURVE_DATA)):
         if group not in f:
             continue
+        names.add(group)
         for name in sorted(f[group]):
             g = f[group][name]
             where = f"{group}/{name}"
+            names.add(where)
             if group == "branches":
                 extra = COORDS.get(_s(g.attrs.get("coords", "plate")), ())
             else:
                 extra = sorted(k for k in g.attrs if k.startswith("fixed_"))
             for k in attrs + tuple(extra):
                 if k in g.attrs:
-                    dig.add(where, k, g.attrs[k])
+                    add(where, k, g.attrs[k])
             for k in data:
                 if k in g:
-                    dig.add(where, k, g[k][()])
+                    add(where, k, g[k][()])
     if "special" in f:
+        names.add("special")
         for k in SPECIAL_DATA:
             if k in f["special"]:
-                dig.add("special", k, f["special"][k][()])
+                add("special", k, f["special"][k][()])
     return dig.hexdigest()
 
 
+def _foreign(f, names):
+    """Attributes and objects of an open archive that elastobif did not write."""
+    out = [k for k in f.attrs if ("", k) not in names]
+
+    def visit(name, obj):
+        out.extend(f"{name}.{k}" for k in obj.attrs if (name, k) not in names)
+        parent, _, key = name.rpartition("/")
+        if isinstance(obj, h5py.Dataset):
+            if (parent, key) not in names:
+                out.append(name)
+        elif name not in names:
+            out.append(name)
+    f.visititems(visit)
+    return out
+
+
 def _seal(path, content):
-    """Write the SHA-256 of everything after the user block, and the content
-    digest, into the user block."""
+    """Write into the user block: the SHA-256 of everything after it, the content
+    digest, the file's size, and a seal of these lines (a damaged header is
+    told from a modified file)."""
+    size = os.path.getsize(path)
     with open(path, "r+b") as fh:
         fh.seek(USERBLOCK)
         digest = hashlib.sha256(fh.read()).hexdigest().encode()
-        head = _MAGIC + digest + b"\n" + _CONTENT + content.encode() + b"\n"
+        head = _MAGIC + digest + b"\n" + _CONTENT + content.encode() + b"\n" + _SIZE + str(size).encode() + b"\n"
+        head += _SEAL + hashlib.sha256(head).hexdigest()[:16].encode() + b"\n"
         fh.seek(0)
         fh.write(head + b"\0" * (USERBLOCK - len(head)))
 
 
 def _read_header(path):
-    """``(bytes_match, content_digest or None)`` from the user block; ArchiveError
-    when there is no elastobif header."""
+    """``(bytes_match, content, size)`` from the user block; ``content`` and
+    ``size`` are None for an archive sealed before they were recorded.
+    ArchiveError when there is no elastobif header, or a damaged one."""
     with open(path, "rb") as fh:
         head = fh.read(USERBLOCK)
         if not head.startswith(_MAGIC):
             raise ArchiveError(f"{path!r} is not an elastobif archive (no elastobif header)")
-        digest = head[len(_MAGIC):len(_MAGIC) + 64].decode("ascii", "replace")
-        rest = head[len(_MAGIC) + 65:]
-        content = rest[len(_CONTENT):len(_CONTENT) + 64].decode("ascii", "replace") \
-            if rest.startswith(_CONTENT) else None
-        return hashlib.sha256(fh.read()).hexdigest() == digest, content
+        lines = head.rstrip(b"\0").split(b"\n")
+        digest = lines[1][len(b"sha256 "):].decode("ascii", "replace") if len(lines) > 1 else ""
+        match = hashlib.sha256(fh.read()).hexdigest() == digest
+    if len(lines) < 3 or not lines[2].startswith(_CONTENT):
+        return match, None, None
+    body = b"\n".join(lines[:4]) + b"\n"
+    if (len(lines) < 5 or not lines[3].startswith(_SIZE) or not lines[3][len(_SIZE):].isdigit()
+            or lines[4] != _SEAL + hashlib.sha256(body).hexdigest()[:16].encode()):
+        raise ArchiveError(f"archive {path!r} is damaged (its elastobif header is corrupt)")
+    return match, lines[2][len(_CONTENT):].decode("ascii"), int(lines[3][len(_SIZE):])
 
 
 def _check_superblock(path):
@@ -278,8 +317,9 @@ def _probe(path):
 
 
 def _verify(path):
-    """Check ``path`` before HDF5 opens it in this process; return the content
-    digest to compare after reading, or None when the bytes match.
+    """Check ``path`` before HDF5 opens it in this process. Return None when its
+    bytes match their checksum, else ``(content, size)`` from the header, for
+    :func:`_judge` to decide after reading.
 
     Why this way: the checksum of the bytes cannot tell a file that h5py
     modified (one attribute added) from a damaged one, and a damaged HDF5 file
@@ -289,10 +329,10 @@ def _verify(path):
     damage, is caught without HDF5), and (2) a child process has read every
     object of it with h5py: a crash kills the child, not the caller. That
     costs one interpreter start (a few tenths of a second), paid only on a
-    mismatch. Then (3) the data elastobif wrote are compared with their
-    content digest after reading: data changed in place is refused too.
+    mismatch. After reading, :func:`_judge` compares elastobif's data with
+    their digest, and looks for the traces an HDF5 edit leaves.
     """
-    match, content = _read_header(path)
+    match, content, size = _read_header(path)
     if match:
         return None
     if content is None:
@@ -300,7 +340,7 @@ def _verify(path):
                            "without a content checksum; load(path, verify=False) reads it anyway)")
     _check_superblock(path)
     _probe(path)
-    return content
+    return content, size
 
 
 def save(diag, path):
@@ -346,7 +386,8 @@ def load(path, verify=True):
         ``meta["checksum"] = "modified"``; any other is refused. With
         ``verify=False`` the file is opened without those checks (HDF5 may
         fail, or crash on a damaged file) and ``meta["checksum"]`` says what
-        was found: absent (intact), ``"modified"``, ``"data changed"`` or
+        was found: absent (intact), ``"modified"``, ``"data changed"``,
+        ``"bytes changed"`` (not by HDF5; the data are intact) or
         ``"unverified"`` (no elastobif checksum).
     """
     path = os.fspath(path)
@@ -359,13 +400,10 @@ def load(path, verify=True):
             expected = _verify(path)
         else:
             try:
-                match, expected = _read_header(path)
-                if match:
-                    expected = None
-                elif expected is None:
-                    expected = "unverified"
+                match, content, size = _read_header(path)
+                expected = None if match else (content, size)
             except ArchiveError:
-                expected = "unverified"
+                expected = (None, None)
     except OSError as exc:
         raise ArchiveError(f"cannot read archive {path!r}: {exc.strerror}") from None
     try:
@@ -425,7 +463,7 @@ def load(path, verify=True):
             for kind, br, idx, val, ph, lab in zip(*cols):
                 diag.special.append(SpecialPoint(_s(kind), int(br), int(idx), float(val), float(ph), _s(lab)))
             if expected is not None:
-                _mark_modified(diag, path, f, expected, verify)
+                _judge(diag, path, f, *expected, verify)
             return diag
     except ArchiveError:
         raise
@@ -433,22 +471,41 @@ def load(path, verify=True):
         raise ArchiveError(f"archive {path!r} is damaged ({type(exc).__name__}: {exc})") from None
 
 
-def _mark_modified(diag, path, f, expected, verify):
-    """A file whose bytes changed after it was written: keep it if its data did not."""
-    if expected == "unverified":
+def _judge(diag, path, f, content, size, verify):
+    """A file whose bytes changed after it was written: read it as *modified* when
+    elastobif's data are intact and the change bears the marks of an HDF5 edit
+    (attributes or objects that elastobif did not write, or a new file size:
+    HDF5 allocates new space for what it adds or rewrites). Bytes that changed
+    with neither mark were not changed by HDF5 (a disk, a transfer, a stray
+    write into space HDF5 does not use): refused as damaged, though the data
+    read are intact. With ``verify=False`` nothing is refused; ``meta["checksum"]``
+    says what was found."""
+    if content is None:
         diag.meta["checksum"] = "unverified"
         log.warning("archive %r: no elastobif checksum to verify, read as it is", path)
         return
-    if _content_digest(f) == expected:
+    names = set()
+    if _content_digest(f, names) != content:
+        if verify:
+            raise ArchiveError(f"archive {path!r} is damaged or its data were edited (their checksum does not "
+                               "match; load(path, verify=False) reads it anyway)")
+        diag.meta["checksum"] = "data changed"
+        log.warning("archive %r: its data changed after it was written (read without verification)", path)
+        return
+    added = _foreign(f, names)
+    grown = os.path.getsize(path) != size
+    if added or grown:
         diag.meta["checksum"] = "modified"
-        log.warning("archive %r was modified after it was written (checksum mismatch); "
-                    "its data are intact and were read", path)
+        what = f"added: {', '.join(added[:5])}{', ...' if len(added) > 5 else ''}" if added else \
+            f"size {size} -> {os.path.getsize(path)} bytes"
+        log.warning("archive %r was modified after it was written (%s); elastobif's data in it are intact "
+                    "and were read", path, what)
         return
     if verify:
-        raise ArchiveError(f"archive {path!r} is damaged or its data were edited (their checksum does not "
-                           "match; load(path, verify=False) reads it anyway)")
-    diag.meta["checksum"] = "data changed"
-    log.warning("archive %r: its data changed after it was written (read without verification)", path)
+        raise ArchiveError(f"archive {path!r} is damaged (checksum mismatch in bytes HDF5 does not use; "
+                           "load(path, verify=False) reads it anyway)")
+    diag.meta["checksum"] = "bytes changed"
+    log.warning("archive %r: bytes changed, not by HDF5; its data are intact (read without verification)", path)
 
 
 class LiveArchive:

@@ -237,16 +237,17 @@ def test_content_digest_is_that_of_the_file_read_back(default_diagram, tmp_path)
             assert _content_digest(f) == _header_content(path)
 
 
-def test_random_overwrites_never_give_wrong_data(tmp_path):
-    """Bytes overwritten anywhere after the header: the archive is refused, or (the
-    bytes were in space HDF5 does not use) read whole and flagged as modified;
-    never read with other data."""
+def test_random_overwrites_are_refused(tmp_path):
+    """Bytes overwritten anywhere after the header of a file nobody edited with HDF5
+    are refused, including bytes in space HDF5 does not use (the file's data are
+    then intact, but nothing explains the change); verify=False reads only those,
+    with the data as written."""
     d = _small_diagram()
     p = tmp_path / "ok.h5"
     d.save(p)
     data = p.read_bytes()
     rng = np.random.default_rng(11)
-    outcomes = set()
+    reasons = set()
     for trial in range(30):
         bad = bytearray(data)
         n = int(rng.integers(1, 40))
@@ -256,16 +257,28 @@ def test_random_overwrites_never_give_wrong_data(tmp_path):
             continue
         q = tmp_path / f"bad{trial}.h5"
         q.write_bytes(bytes(bad))
-        try:
-            back = eb.load(q)
-        except eb.ArchiveError as exc:
-            assert "damaged" in str(exc)
-            outcomes.add("refused")
-            continue
-        assert back.meta["checksum"] == "modified"
-        assert_same_diagram(d, back)
-        outcomes.add("modified")
-    assert "refused" in outcomes
+        with pytest.raises(eb.ArchiveError, match="is damaged") as exc:
+            eb.load(q)
+        reasons.add(str(exc.value).split("(", 1)[1][:20])
+        if "bytes HDF5 does not use" in str(exc.value):
+            back = eb.load(q, verify=False)
+            assert back.meta["checksum"] == "bytes changed"
+            assert_same_diagram(d, back)
+    # the three ways of telling: data digest, HDF5 cannot read it, unused bytes
+    assert len(reasons) == 3, reasons
+
+
+def test_damaged_header_is_refused(tmp_path):
+    p = tmp_path / "ok.h5"
+    _small_diagram().save(p)
+    data = p.read_bytes()
+    for at in (40, 100, 170, 190):     # in the bytes digest, the content digest, the size, the seal
+        bad = bytearray(data)
+        bad[at] ^= 0x01
+        q = tmp_path / f"head{at}.h5"
+        q.write_bytes(bytes(bad))
+        with pytest.raises(eb.ArchiveError, match="damaged"):
+            eb.load(q)
 
 
 def test_truncated_file_is_refused_before_hdf5_opens_it(tmp_path):
