@@ -7,11 +7,11 @@ Three pieces of work, all in one run on this machine:
 (a) the bent branch of the default scene (S0 = 10, theta_e = pi/4, dtheta = 0):
     Phi(0) at the 31 values T0 = 3, 3.1, ..., 6.
     error = max over the grid of |Phi(0) - reference|.
-(b) the branch point of the default scene, against T0c = 2.891616200409 (MODEL.md, exact).
-(c) the five branch points in S0 in [0, 8] at T0 = 0.25, theta_e = 2 pi/3 (MODEL.md, exact);
+(b) the branch point of the default scene, against T0c = 2.891616200409 (docs/model.md, exact).
+(c) the five branch points in S0 in [0, 8] at T0 = 0.25, theta_e = 2 pi/3 (docs/model.md, exact);
     error = max of the five; a run that does not find exactly five is a failure.
     For (b) and (c) the exact values are recomputed here to full double precision from the onset
-    equation of MODEL.md (scipy.special.airy, brentq); they agree with MODEL.md's 12 decimals
+    equation of docs/model.md (scipy.special.airy, brentq); they agree with docs/model.md's 12 decimals
     to < 5e-13 (asserted), so errors down to ~1e-15 are meaningful.
 
 Methods
@@ -43,7 +43,8 @@ under 1 s, else one run. "time per point": total / 31 for (a) (per requested sol
 elastobif's per-continuation-point time is stored too), total / 1 for (b) and total / 5 for (c)
 (per branch point found).
 
-Writes benchmarks/results/work_precision.json and work_precision.png; prints a table.
+Writes build/bench/work_precision.json and work_precision.png (make bench-publish
+copies them to benchmarks/results/); prints a table.
 ``--plot-only`` redraws the PNG and the table from the stored JSON.
 """
 
@@ -61,11 +62,10 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-RESULTS = ROOT / "benchmarks" / "results"
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import baselines as B  # noqa: E402
-from _machine import machine_info  # noqa: E402
+from _machine import machine_info, results_dir  # noqa: E402
 import elastobif as eb  # noqa: E402
 
 
@@ -88,7 +88,7 @@ logging.getLogger("elastobif").addHandler(EB_LOG)
 logging.getLogger("elastobif").propagate = False
 
 T0_GRID = [round(3.0 + 0.1 * i, 10) for i in range(31)]
-#: MODEL.md's values (12 decimals); the errors are measured against the full-precision roots of
+#: docs/model.md's values (12 decimals); the errors are measured against the full-precision roots of
 #: the onset equation computed below (scipy Airy + brentq, nothing of elastobif), which agree
 #: with these to < 5e-13.
 T0C_MODEL = 2.891616200409
@@ -411,12 +411,11 @@ def main():
                         "time_per_point": "a: total/31 requested points; b: total/1; c: total/5 branch points",
                         "elastobif_timing": "median of warm runs after one cold run (cold_s stored)"},
            "points": points, "ratios": ratios}
-    RESULTS.mkdir(parents=True, exist_ok=True)
-    with open(RESULTS / "work_precision.json", "w") as f:
+    with open(results_dir() / "work_precision.json", "w") as f:
         json.dump(out, f, indent=1, default=float)
     plot(out)
     print_table(out)
-    print(f"\ntotal run time {total_run:.0f} s; wrote {RESULTS / 'work_precision.json'} and work_precision.png")
+    print(f"\ntotal run time {total_run:.0f} s; wrote {results_dir() / 'work_precision.json'} and work_precision.png")
 
 
 def print_table(out):
@@ -510,13 +509,13 @@ def plot(out):
                  f"load {mi['loadavg_at_start'][0]:.1f}\n(x: failed setting; elastobif: warm median of {out['settings']['repeats']}"
                  f" after a cold run, eigen=False; baselines: median of 3 if < 1 s)", fontsize=10)
     fig.tight_layout()
-    fig.savefig(RESULTS / "work_precision.png", dpi=130)
+    fig.savefig(results_dir() / "work_precision.png", dpi=130)
     plt.close(fig)
 
 
 if __name__ == "__main__":
     if "--plot-only" in sys.argv:        # redraw the PNG and the table from the stored JSON
-        with open(RESULTS / "work_precision.json") as f:
+        with open(results_dir() / "work_precision.json") as f:
             stored = json.load(f)
         plot(stored)
         print_table(stored)

@@ -1,4 +1,4 @@
-"""The plate of shared/MODEL.md: parameters, the meniscus torque G, and its BVP.
+"""The plate of docs/model.md: parameters, the meniscus torque G, and its BVP.
 
 Unknowns are the nodal values ``Phi(S_j)`` of a Gauss-Lobatto basis on ``[0, L]``.
 Rows of the residual, in order:
@@ -23,7 +23,7 @@ from scipy import optimize, special
 PARAMS = ("T0", "S0", "theta_e", "dtheta")
 
 #: Two coordinate systems for the parameters. ``"plate"``: the dimensionless
-#: numbers themselves. ``"thickness"``: the experimental ones of MODEL.md, the
+#: numbers themselves. ``"thickness"``: the experimental ones of docs/model.md, the
 #: thickness ``H/Hc`` and ``r = l_EG/l_gamma``, with
 #: ``T0 = (H/Hc)**(-7/3)`` and ``S0 = (H/Hc)**(-5/3) r**(1/7)``.
 COORDS = {"plate": PARAMS, "thickness": ("H_over_Hc", "r", "theta_e", "dtheta")}
@@ -54,7 +54,7 @@ C_MIN = 200.0
 
 @dataclass(frozen=True)
 class Plate:
-    """Dimensionless parameters of the plate (MODEL.md).
+    """Dimensionless parameters of the plate (docs/model.md).
 
     Parameters
     ----------
@@ -88,14 +88,16 @@ class Plate:
     def from_physical(cls, H, E, rho, gamma, theta_e, dtheta=0.0, g=9.81):
         """The plate of thickness ``H``, modulus ``E``, density ``rho`` in a liquid of
         surface tension ``gamma`` (SI numbers, or strings with units: ``"0.8mm"``,
-        ``"66kPa"``, ``"45deg"``)."""
+        ``"66kPa"``, ``"45deg"``), each checked against its dimension
+        (:func:`elastobif.plate.units.quantity`)."""
         from .units import lengths, quantity
-        ls = lengths(quantity(H), quantity(E), quantity(rho), quantity(gamma), quantity(g))
-        return cls(T0=ls.T0, S0=ls.S0, theta_e=quantity(theta_e), dtheta=quantity(dtheta))
+        ls = lengths(quantity(H, "H"), quantity(E, "E"), quantity(rho, "rho"), quantity(gamma, "gamma"),
+                     quantity(g, "g"))
+        return cls(T0=ls.T0, S0=ls.S0, theta_e=quantity(theta_e, "theta_e"), dtheta=quantity(dtheta, "dtheta"))
 
     @classmethod
     def from_ratio(cls, H_over_Hc, r, theta_e, dtheta=0.0):
-        """The plate at thickness ``H/Hc`` for ``r = l_EG/l_gamma`` (MODEL.md)."""
+        """The plate at thickness ``H/Hc`` for ``r = l_EG/l_gamma`` (docs/model.md)."""
         from .units import from_ratio
         T0, S0 = from_ratio(H_over_Hc, r)
         return cls(T0=T0, S0=S0, theta_e=theta_e, dtheta=dtheta)
@@ -168,7 +170,7 @@ def meniscus_rise(a):
 
 
 def torque_G(p, theta_L, theta_R):
-    """The meniscus torque ``G(Phi(0))`` of MODEL.md (errata 1 applied).
+    """The meniscus torque ``G(Phi(0))`` of docs/model.md (errata 1 applied).
 
     Both formulas are evaluated and the one for the sign of ``dZ`` is chosen;
     ``G`` is continuous through ``dZ = 0`` (both vanish there) but ``G'`` jumps.
