@@ -297,7 +297,19 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
                     label = next(s.label for s in diag.special if s.branch == bi and s.kind == "BP"
                                  and s.value == pt.lam and s.phi0 == float(pt.y[0]))
                     ds_max_ = opts.ds_max if opts.ds_max is not None else (hi - lo) / 25
-                    for start_pt in branch_starts(cn, pt):
+                    starts = branch_starts(cn, pt)
+                    if result.end_reason == "reached branch point" and idx == len(result.points) - 1:
+                        # arrived along one half of a pitchfork: go on along the trivial
+                        # branch towards the stop, and along the mirror half (the half
+                        # it came by is the branch itself)
+                        came = float(result.points[idx - 1].y[cn.system.monitor]) if idx > 0 else 0.0
+                        t_triv = pt.t.copy()
+                        if t_triv[-1] * (stop - pt.lam) < 0:
+                            t_triv = -t_triv
+                        triv = ContPoint(pt.y.copy(), t_triv, pt.det_sign, pt.logdet, pt.n_unstable,
+                                         pt.eigs, "BP", 0)
+                        starts = [triv] + [q for q in starts if q.t[cn.system.monitor] * came < 0]
+                    for start_pt in starts:
                         known = [(s.value, s.phi0) for s in diag.special if s.kind == "BP"]
                         new = run_branch(cn, start_pt, label, True, known, first_ds=ds_max_ / 10)
                         if level < depth:
@@ -448,7 +460,10 @@ def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why, coords
     ahead = math.copysign(min(abs(ph) + 0.15, opts.phi0_max + 0.03, 0.5 * (opts.phi0_max + math.pi / 2)),
                           ph if ph != 0 else 1.0)
     cs = [c_coefficient(S0, th, dth, v) for v in (0.0, ph, ahead)]
-    kappa = max(0.0, max(-float(torque_slope(T0, th, dth, v)) for v in (0.0, ph, ahead)))
+    # kappa at the branch's own Phi(0), not ahead: G' grows like 1/cos(Phi(0))**2 and
+    # a look ahead towards pi/2 would multiply N for nothing (points whose layer
+    # outgrows N are flagged "stability", see elastobif.plate.problem)
+    kappa = max(0.0, max(-float(torque_slope(T0, th, dth, v)) for v in (0.0, ph)))
     try:
         N_new, L_new = choose_resolution(min(cs), max(cs), tol, basis, kappa=_round_kappa(kappa))
     except ValueError as exc:

@@ -303,8 +303,8 @@ def test_trace_option_errors(tmp_path, capsys, extra, words):
 
 
 @pytest.mark.parametrize("args, words", [
-    (["units", "--H", "-0.8mm", "--E", "66kPa", "--rho", "1020", "--gamma", "0.05"], ["H must be a positive"]),
-    (["units", "--H", "0.8mm", "--E", "66kPa", "--rho", "1020", "--gamma", "-0.05"], ["gamma must be a positive"]),
+    (["units", "--H", "-0.8mm", "--E", "66kPa", "--rho", "1020", "--gamma", "0.05"], ["H must be positive"]),
+    (["units", "--H", "0.8mm", "--E", "66kPa", "--rho", "1020", "--gamma", "-0.05"], ["gamma must be positive"]),
     (["trace", "--param", "T0", "--stop", "3", "--ds-max", "-0.5", "-o", "{tmp}/x.h5"], ["ds_max"]),
     (["trace", "--param", "T0", "--stop", "3", "--S0", "--theta-e", "1", "-o", "{tmp}/x.h5"],
      ["--S0", "expected one argument"]),

@@ -160,6 +160,9 @@ class BVPSystem:
         Returns a message when the discretisation cannot certify the count of
         unstable eigenvalues at ``x`` (an eigenfunction it does not resolve);
         the point is then flagged ``"stability"``, not ended.
+    trivial : callable(p) -> bool
+        True where ``x = 0`` solves the problem at ``p`` (a symmetric problem's
+        trivial branch): a branch that runs into it ends there at a branch point.
     """
 
     compiled: CompiledBVP
@@ -170,6 +173,7 @@ class BVPSystem:
     monitor: Optional[int] = 0
     resolved: Optional[Callable] = None
     certify: Optional[Callable] = None
+    trivial: Optional[Callable] = None
 
     @property
     def n(self):

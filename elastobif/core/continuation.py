@@ -347,6 +347,65 @@ class Continuation:
                 out.append(pt)
         return out
 
+    def _trivial_det(self, lam, ref):
+        """Continuous sign-carrying ``det Jx`` on the trivial solution ``x = 0`` at ``lam``."""
+        from .newton import lu_factor
+        _, Jx, _ = self.system.compiled.eval(np.zeros(self.n), self._params(lam))
+        sgn, ld = lu_logdet(lu_factor(np.array(Jx, order="F")))
+        return sgn * math.exp(min(ld - ref, 700.0)) if sgn else 0.0
+
+    def _arrival(self, a, b):
+        """The branch point where a branch from ``a`` meets the trivial solution.
+
+        Where ``x = 0`` solves the problem (``system.trivial``), a branch whose
+        monitored component goes to zero arrives at a branch point of the trivial
+        branch. For a corner (the plate's bending pitchfork, ``Phi(0) ~ |T0 - T0c|``)
+        ``det Jx`` keeps its sign along the path through it, so the test functions
+        do not see it; the step either slides onto the trivial branch (``b`` has
+        the monitor at zero), crosses to the mirror half (its sign flips), or fails
+        at the corner (``b is None``). The branch point is then located on the
+        trivial branch, near the parameter extrapolated along ``a``'s tangent, by
+        Brent's method on the sign of ``det Jx(0, lam)``. Returns it (kind ``"BP"``,
+        tangent along the trivial branch) or ``None``.
+        """
+        sysm, mon = self.system, self.system.monitor
+        if sysm.trivial is None or mon is None or not sysm.trivial(self._params(a.lam)):
+            return None
+        ma = float(a.y[mon])
+        if ma == 0.0 or a.t[mon] == 0.0:
+            return None
+        if b is not None:
+            mb = float(b.y[mon])
+            if not (mb * ma < 0 or abs(mb) <= 1e3 * self.opts.tol * abs(ma) or not np.any(b.y[:-1])):
+                return None
+        guess = a.lam - ma * a.t[-1] / a.t[mon]
+        h = max(abs(guess - a.lam), abs(b.lam - a.lam) if b is not None else 0.0, 1e-9 * max(1.0, abs(guess)))
+        _, ref = lu_logdet(__import__("elastobif.core.newton", fromlist=["lu_factor"]).lu_factor(
+            np.array(sysm.compiled.eval(np.zeros(self.n), self._params(a.lam))[1], order="F")))
+        for _ in range(6):
+            lo_, hi_ = guess - h, guess + h
+            try:
+                f_lo, f_hi = self._trivial_det(lo_, ref), self._trivial_det(hi_, ref)
+            except (ValueError, np.linalg.LinAlgError):
+                return None
+            if f_lo * f_hi < 0:
+                break
+            h *= 2
+        else:
+            return None
+        lam = optimize.brentq(lambda v: self._trivial_det(v, ref), lo_, hi_, xtol=1e-14,
+                              rtol=4 * np.finfo(float).eps, maxiter=100)
+        y = np.zeros(self.n + 1)
+        y[-1] = lam
+        t = np.zeros(self.n + 1)
+        t[-1] = 1.0 if lam >= a.lam else -1.0
+        pt = ContPoint(y, t, 0.0, -math.inf, kind="BP")
+        if self.opts.eigen:
+            self.add_eigen(pt)
+        log.info("branch arrives at the trivial branch: branch point at %s = %.12g",
+                 sysm.param_names[self.k], lam)
+        return pt
+
     # -- the branch ---------------------------------------------------------
     def run(self, first, lo, hi, stop, at=(), known=(), skip_first=False, progress=None, on_point=None,
             ds=None):
@@ -421,11 +480,32 @@ class Continuation:
                 turn_ok = math.sqrt(self.dot(d, d)) <= o.max_corrector * ds
             if b is None or not turn_ok:
                 if ds <= o.ds_min:
+                    # a branch that runs into the trivial one at a corner (a pitchfork
+                    # with a non-smooth bifurcation equation) cannot be stepped past
+                    bp = self._arrival(a, None)
+                    if bp is not None:
+                        pts.append(bp)
+                        special.append(len(pts) - 1)
+                        if on_point is not None:
+                            on_point(bp)
+                        end = "reached branch point"
+                        break
                     why = res.message if b is None else "tangent turns too fast"
                     end = f"ds_min: no step of ds >= {o.ds_min:g} ({why})"
                     break
                 ds = max(0.5 * ds, o.ds_min)
                 continue
+            if not leaving:
+                bp = self._arrival(a, b)
+                if bp is not None:
+                    if o.eigen:
+                        self.add_eigen(bp)
+                    pts.append(bp)
+                    special.append(len(pts) - 1)
+                    if on_point is not None:
+                        on_point(bp)
+                    end = "reached branch point"
+                    break
             # where does the step leave the window or the monitor range?
             landing = []
             if b.lam > hi or b.lam < lo:

@@ -41,6 +41,11 @@ def _resolved(basis, tol, coords):
     return resolved
 
 
+def _straight(p):
+    """The straight plate solves the problem where there is no hysteresis."""
+    return float(p[3]) == 0.0
+
+
 def _certify(basis, coords):
     """The count of unstable eigenvalues holds only where the basis resolves the
     boundary layer ``exp(-kappa S)`` of the linearised meniscus condition
@@ -69,7 +74,8 @@ class PlateDiscretisation:
         mass = np.ones(N + 1)
         mass[[0, N]] = 0.0
         self.system = BVPSystem(self.compiled, self.basis.w, mass, COORDS[coords], check=_domain, monitor=0,
-                                resolved=_resolved(self.basis, tol, coords), certify=_certify(self.basis, coords))
+                                resolved=_resolved(self.basis, tol, coords), certify=_certify(self.basis, coords),
+                                trivial=_straight)
         self.far = far
 
     @property

@@ -84,15 +84,18 @@ def dense(path, fold):
     _, down = path
     sp = down.point(f"b{fold.branch}:{fold.index - 1}")
     diag = eb.trace(sp, param="T0", stop=fold.value - 0.01, switch=False, eigen=False,
-                    ds_max=2e-6, max_steps=4000)
+                    ds_max=2e-6, max_steps=20000)
     return diag
 
 
 def test_dense_resampling_turns_back(dense, path, fold):
+    """The branch turns at the fold, goes back past its start and on to the window's
+    far edge (as far behind the start as the stop is ahead of it)."""
     d = dense.branches[0]
     assert d.end_reason == "window", d.end_reason
     v = np.asarray(d.values)
-    assert v[-1] == v[0]
+    assert v[-1] == v[0] - (fold.value - 0.01 - v[0])
+    assert np.any(v > v[0])
     assert len(d) > 100
     assert_points_solve(dense)
 

@@ -1,0 +1,139 @@
+"""Restarts from every kind of stored point, in every parameter (issue 9, cases 5-7).
+
+Oracles: branch points of the straight plate from the exact Airy condition
+(docs/model.md); every stored point re-solved as a true solution; a start at a
+fold is a fold of the new parameter too (its tangent has no parameter part).
+"""
+
+import math
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+from scipy import optimize, special
+
+import elastobif as eb
+
+PARAMS = ["T0", "S0", "theta_e", "dtheta"]
+
+
+def onset_residual(T0, S0, th):
+    a = 2 * S0 * math.cos(th)
+    ai, aip, _, _ = special.airy(a)
+    return 2 * T0 * math.sin(th) * math.cos(math.pi / 4 - th / 2) + aip / ai
+
+
+@pytest.fixture(scope="module")
+def default():
+    return eb.trace(eb.Plate(S0=10.0, theta_e=math.pi / 4), "T0", 6.0, at=[3.5, 4.0])
+
+
+@pytest.fixture(scope="module")
+def hysteresis():
+    """dtheta = 0.1 at H/Hc = 1.71, r = 250: the unfolded pitchfork turns at a fold (fig:h4)."""
+    return eb.trace(eb.Plate.from_ratio(1.71, 250.0, 0.1, 0.1), "theta_e", 3.0, tol=1e-9, phi0_max=1.2)
+
+
+def stops_for(plate, param):
+    """One stop value each way from the plate's value of ``param``, inside its range."""
+    v = getattr(plate, param)
+    span = {"T0": 1.0, "S0": 2.0, "theta_e": 0.3, "dtheta": 0.05}[param]
+    out = []
+    for s in (v - span, v + span):
+        try:
+            plate.with_param(param, s)
+            out.append(s)
+        except ValueError:
+            pass
+    return out
+
+
+def assert_solutions(diag, tol=1e-8):
+    """Every stored point solves the plate BVP on its own discretisation."""
+    from elastobif.plate.problem import discretisation
+    for b in diag.branches:
+        d = discretisation(b.basis, b.N, b.L, "robin", b.tol, b.coords)
+        names = list(b.fixed)
+        for i in range(len(b)):
+            p = np.array([b.fixed[k] if k != b.param else b.values[i] for k in names])
+            r, _, _ = d.compiled.eval(np.asarray(b.profiles[i]), p)
+            assert np.abs(r).max() < tol * max(1.0, np.abs(d.compiled.eval(np.asarray(b.profiles[i]), p)[1]).max() * 1e-6)
+
+
+@pytest.mark.parametrize("param", PARAMS)
+def test_restart_from_a_fold_in_every_parameter(hysteresis, param):
+    (lp,) = [s for s in hysteresis.special if s.kind == "LP"][:1]
+    start = hysteresis.point(lp.label)
+    for stop in stops_for(start.plate, param):
+        d = eb.trace(start, param, stop, tol=1e-9, switch=False, phi0_max=1.2)
+        assert len(d.branches) == 2, "a fold start gives both halves of the branch"
+        for b in d.branches:
+            assert len(b) >= 3, (param, stop, b.end_reason)
+            assert not b.end_reason.startswith(("ds_min", "max_steps")), b.end_reason
+        # both halves leave the fold on the same side in the parameter (a fold)
+        side = [np.sign(b.values[2] - b.values[0]) for b in d.branches]
+        assert side[0] == side[1], (param, stop)
+        # at a fold the residual grows only quadratically along the null vector: the
+        # state there is determined to ~ sqrt(residual / curvature), not to tol
+        assert_allclose(d.branches[0].phi0[0], lp.phi0, atol=1e-5)
+
+
+def test_restart_from_a_fold_cli(hysteresis, tmp_path):
+    from _cli import run_cli
+    hysteresis.save(tmp_path / "hy.h5")
+    p = run_cli(["trace", "--from", "hy.h5:LP1", "--param", "T0", "--stop", "0", "-o", "out.h5", "--quiet"],
+                tmp_path)
+    assert p.returncode in (0, 3), p.stderr
+    assert len(eb.load(tmp_path / "out.h5").branches) >= 2
+
+
+@pytest.mark.parametrize("param,stop", [("T0", 6.0), ("T0", 0.0), ("S0", 0.0), ("S0", 12.0),
+                                        ("theta_e", 0.3), ("theta_e", 1.2)])
+def test_restart_from_a_branch_point_switches(default, param, stop):
+    start = default.point("BP1")
+    d = eb.trace(start, param, stop)
+    b0 = d.branches[0]
+    assert b0.kinds[0] == "BP" and d.special[0].label == "BP1" and d.special[0].index == 0
+    assert b0.end_reason == "stop" and b0.values[-1] == stop
+    assert np.all(np.asarray(b0.phi0) == 0.0), "the branch carrying the parameter is the straight plate"
+    bent = [b for b in d.branches if b.parent == "BP1"]
+    assert len(bent) == 2
+    assert_allclose(sorted(b.phi0[-1] for b in bent)[0], -sorted(b.phi0[-1] for b in bent)[1], rtol=1e-8)
+    for b in bent:
+        assert len(b) >= 5 and not b.ended_early, b.end_reason
+
+
+@pytest.mark.parametrize("plate", [eb.Plate(S0=10.0, theta_e=math.pi / 4), eb.Plate(S0=3.0, theta_e=math.pi / 3),
+                                   eb.Plate(S0=0.0, theta_e=math.pi / 6)])
+def test_restart_from_branch_point_over_several_plates(plate):
+    d0 = eb.trace(plate, "T0", 8.0, switch=False)
+    start = d0.point("BP1")
+    d = eb.trace(start, "T0", 8.0)
+    assert len([b for b in d.branches if b.parent == "BP1"]) == 2
+
+
+@pytest.mark.parametrize("label,param,stop", [("AT4", "theta_e", 0.1), ("AT3", "T0", 0.0), ("AT4", "S0", 30.0)])
+def test_bent_branch_arriving_at_the_straight_plate_reports_the_branch_point(default, label, param, stop):
+    """The bending pitchfork is a corner: a bent branch followed into it used to end
+    with ds_min there, or to slide onto the straight plate without a word."""
+    start = default.point(label)
+    d = eb.trace(start, param, stop)
+    b0 = d.branches[0]
+    assert b0.end_reason == "reached branch point", b0.end_reason
+    bp = d.special[0]
+    assert bp.kind == "BP" and bp.index == len(b0) - 1 and bp.phi0 == 0.0
+    pl = b0.plate_at(bp.index)
+    assert abs(onset_residual(pl.T0, pl.S0, pl.theta_e)) < 1e-8
+    # and the trace goes on along the straight plate to the stop
+    straight = [b for b in d.branches if b.parent == bp.label and np.all(np.asarray(b.phi0) == 0.0)]
+    assert straight and straight[0].values[-1] == stop
+
+
+def test_branch_turning_back_past_its_start_goes_on():
+    """Case 7: bent branches that head back past the start value are not cut there."""
+    plate = eb.Plate(T0=0.280185, S0=0.884816, theta_e=100 * math.pi / 180)
+    d = eb.trace(plate, "r", 5000.0, tol=1e-8)
+    bent = [b for b in d.branches if b.parent]
+    assert bent
+    for b in bent:
+        assert len(b) >= 10, (len(b), b.end_reason)
