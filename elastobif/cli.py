@@ -75,7 +75,7 @@ def build_parser():
     t.add_argument("--r", type=number, default=None, help="r = l_EG/l_gamma (with --H-over-Hc)")
     t.add_argument("--theta-e", type=angle, default=None, help="contact angle, radians or e.g. 45deg (default pi/4)")
     t.add_argument("--dtheta", type=angle, default=None, help="hysteresis, radians or deg (default 0)")
-    t.add_argument("--at", default="", help="comma-separated values to store exactly (angles for theta_e, dtheta)")
+    t.add_argument("--at", default=None, help="comma-separated values to store exactly (angles for theta_e, dtheta)")
     t.add_argument("--no-switch", action="store_true", help="do not follow branches from branch points")
     t.add_argument("--depth", type=integer, default=1, help="levels of branch switching (default 1)")
     t.add_argument("--basis", default="chebyshev", choices=["chebyshev", "legendre"])
@@ -209,7 +209,12 @@ def cmd_trace(a, argv):
     import elastobif as eb
     from .archive import check_writable
     stop = param_value(a.stop, a.param, "--stop")
-    at = [param_value(v, a.param, "--at") for v in str(a.at).split(",") if v.strip()]
+    at = []
+    if a.at is not None:
+        parts = str(a.at).split(",")
+        if any(not v.strip() for v in parts):
+            raise UsageError(f"--at: empty value in {a.at!r} (give comma-separated numbers, e.g. 3.5,4)")
+        at = [param_value(v, a.param, "--at") for v in parts]
     check_writable(a.output)
     if a.plot:
         from .plot import image_format

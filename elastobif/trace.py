@@ -94,7 +94,7 @@ def _transfer(sp, disc):
 
 def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="chebyshev",
           N=None, L=None, far="robin", eigen=True, ds=None, ds_min=1e-9, ds_max=None,
-          max_steps=2000, phi0_max=1.5, archive=None, progress=None, command=""):
+          max_steps=2000, phi0_max=1.5, dphi0_max=0.1, archive=None, progress=None, command=""):
     """Trace the branches of the plate through ``param`` from its start value to ``stop``.
 
     Parameters
@@ -119,7 +119,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         Far-end condition: the Airy tail ``Phi'(L) = (Ai'/Ai)(L + c) Phi(L)`` or ``Phi(L) = 0``.
     eigen : bool
         Stability at every stored point.
-    ds, ds_min, ds_max, max_steps, phi0_max
+    ds, ds_min, ds_max, max_steps, phi0_max, dphi0_max
         See :class:`ContinuationOptions`.
     archive : path, optional
         Keep an HDF5 archive of the diagram up to date while computing.
@@ -152,7 +152,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     if isinstance(depth, bool) or not isinstance(depth, int) or depth < 0:
         raise ValueError(f"depth must be a non-negative integer, got {depth!r}")
     opts = ContinuationOptions(tol=tol, ds=ds, ds_min=ds_min, ds_max=ds_max, max_steps=max_steps,
-                               phi0_max=phi0_max, eigen=eigen)
+                               phi0_max=phi0_max, dphi0_max=dphi0_max, eigen=eigen)
     lo, hi = min(v0, stop), max(v0, stop)
     ds_max_eff = opts.ds_max if opts.ds_max is not None else (hi - lo) / 25
     # steps are sized on the requested window; a branch that turns back may go on
@@ -161,6 +161,10 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         opts = dataclasses.replace(opts, ds_max=ds_max_eff)
     back = _back_edge(plate, param, v0, stop)
     run_lo, run_hi = min(back, stop), max(back, stop)
+    outside = [v for v in at if not run_lo <= v <= run_hi]
+    if outside:
+        raise ValueError(f"at value {outside[0]:g} lies outside the window [{run_lo:g}, {run_hi:g}] of {param} "
+                         f"(from {v0:g} to the stop {stop:g}, and as far back behind the start)")
     if opts.ds_min > ds_max_eff:
         raise ValueError(f"ds_min ({opts.ds_min:g}) exceeds ds_max ({ds_max_eff:g}"
                          f"{'' if opts.ds_max is not None else ', the default: the window width / 25'})")

@@ -61,6 +61,11 @@ class ContinuationOptions:
     phi0_max : float
         A branch ends where the monitored component (``Phi(0)``) reaches this in
         absolute value.
+    dphi0_max : float
+        Largest change of the monitored component in one step: a longer step is
+        rejected and ``ds`` halved. The arclength norm weighs the profile by its
+        L2 norm, which is small for a profile concentrated in a boundary layer
+        (large ``c``); without this bound a branch can be sampled by two points.
     max_newton : int
         Newton iterations per corrector.
     angle_max : float
@@ -81,6 +86,7 @@ class ContinuationOptions:
     ds_max: Optional[float] = None
     max_steps: int = 2000
     phi0_max: float = 1.5
+    dphi0_max: float = 0.1
     max_newton: int = 12
     angle_max: float = 0.3
     max_corrector: float = 0.5
@@ -103,6 +109,7 @@ class ContinuationOptions:
         pos("ds_min", self.ds_min)
         pos("ds_max", self.ds_max, True)
         pos("phi0_max", self.phi0_max)
+        pos("dphi0_max", self.dphi0_max)
         if not self.phi0_max < math.pi / 2:
             raise ValueError(f"phi0_max must be below pi/2, got {self.phi0_max!r}")
         if self.ds_max is not None and self.ds_min > self.ds_max:
@@ -478,6 +485,11 @@ class Continuation:
             if b is not None and turn_ok and not leaving:
                 d = b.y - pred
                 turn_ok = math.sqrt(self.dot(d, d)) <= o.max_corrector * ds
+            # sample the curve in the plane (param, monitor) as a plot draws it: no
+            # step longer than ds_max in the parameter or dphi0_max in the monitor
+            if b is not None and turn_ok and ds > o.ds_min:
+                turn_ok = abs(b.lam - a_lam) <= 1.0001 * ds_max and (
+                    mon is None or abs(b.y[mon] - a.y[mon]) <= o.dphi0_max)
             if b is None or not turn_ok:
                 if ds <= o.ds_min:
                     # a branch that runs into the trivial one at a corner (a pitchfork
@@ -561,12 +573,18 @@ class Continuation:
                 log.warning("%s near %s = %.8g", exc, self.system.param_names[self.k], a.lam)
                 inserted = []
             b_lam = b.lam
-            if end is not None and b_lam in at_set:
+            if b_lam in at_set:
                 b.kind = b.kind or "AT"
+            if end is None and (b_lam == hi or b_lam == lo):
+                # a step that lands exactly on an edge (onto a requested value there)
+                end = "stop" if b_lam == stop else "window"
             for v in _between(at_all, a_lam, b_lam):
                 frac = (v - a_lam) / (b_lam - a_lam)
                 c, _ = self.solve_at(a.y + frac * (b.y - a.y), a.t, self._e_lam, v)
                 if c is not None:
+                    # lam is fixed by a linear constraint, but near a singular point the
+                    # bordered LU leaves it off by cond * eps: make it v exactly
+                    c.y[-1] = v
                     c.kind = "AT"
                     inserted.append(c)
             inserted.sort(key=lambda q: self.dot(a.t, q.y - a.y))

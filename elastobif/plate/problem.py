@@ -23,7 +23,8 @@ def _resolved(basis, tol, coords):
 
     * ``L + c >= X_TAIL_MIN``: the Airy series of the far-end condition is valid;
     * ``|Phi(L)| <= tol**(1/3)``: the tail is linear to ``tol`` (sin Phi - Phi ~ Phi**3);
-    * the last Chebyshev/Legendre coefficients below ``tol`` of the largest.
+    * the last three Chebyshev/Legendre coefficients below ``tol`` (absolute: the
+      stored error estimate).
     """
     cut = tol ** (1.0 / 3.0)
 
@@ -34,8 +35,10 @@ def _resolved(basis, tol, coords):
             return f"L + c = {basis.L + c:.3g} < {X_TAIL_MIN:g} (domain too short for c = {c:.4g})"
         if abs(x[-1]) > cut:
             return f"|Phi(L)| = {abs(x[-1]):.2e} > tol**(1/3) (domain too short)"
-        t = basis.tail(x)
-        if t > tol and np.abs(x).max() > 1e-8:
+        # the same estimate as the stored one (elastobif.trace): a point accepted
+        # here is never stored with an estimate above tol
+        t = float(np.abs(basis.last_coefficients(x)).max())
+        if t > tol:
             return f"coefficient tail {t:.1e} > tol (N too small)"
         return None
     return resolved
