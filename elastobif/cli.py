@@ -85,6 +85,7 @@ def build_parser():
     t.add_argument("--ds-max", type=number, default=None)
     t.add_argument("--max-steps", type=integer, default=2000)
     t.add_argument("--phi0-max", type=number, default=1.5)
+    t.add_argument("--dphi0-max", type=number, default=0.1, help="largest change of Phi(0) in one step (default 0.1)")
     t.add_argument("--no-eigen", action="store_true", help="skip the stability computation")
     t.add_argument("--from", dest="from_", default=None, metavar="FILE:LABEL", help="restart from a stored point")
     t.add_argument("-o", "--output", required=True, help="archive to write (.h5)")
@@ -241,7 +242,8 @@ def cmd_trace(a, argv):
     try:
         diag = eb.trace(start, a.param, stop, at=at, switch=not a.no_switch, depth=a.depth, tol=a.tol,
                         basis=a.basis, N=a.N, L=a.L, eigen=not a.no_eigen, ds_max=a.ds_max,
-                        max_steps=a.max_steps, phi0_max=a.phi0_max, archive=a.output, progress=prog,
+                        max_steps=a.max_steps, phi0_max=a.phi0_max, dphi0_max=a.dphi0_max,
+                        archive=a.output, progress=prog,
                         command="elastobif " + " ".join(shlex.quote(v) for v in argv))
     finally:
         prog.done()

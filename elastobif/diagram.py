@@ -178,7 +178,10 @@ class Diagram:
         if not self.complete:
             out.append("the run did not finish (archive incomplete)")
         for j, b in enumerate(self.branches):
-            if b.ended_early:
+            if not b.end_reason and not self.complete:
+                out.append(f"branch {j} was being computed when the run stopped (interrupted)"
+                           + (f" at {b.param} = {b.values[-1]:.8g}" if len(b) else ""))
+            elif b.ended_early:
                 out.append(f"branch {j} ended early at {b.param} = {b.values[-1]:.8g}: {b.end_reason}"
                            if len(b) else f"branch {j} ended early: {b.end_reason}")
             bad = b.flagged

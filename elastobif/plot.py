@@ -217,7 +217,7 @@ def _branch_of(diag, label):
 
 
 def plot_shapes(ax, diag, labels, name=None):
-    """Plate shapes ``x(z)`` (MODEL.md) of the stored points ``labels`` of ``diag``
+    """Plate shapes ``x(z)`` (docs/model.md) of the stored points ``labels`` of ``diag``
     (``diag.point`` labels: ``BP1``, ``b1:-1``...). Returns the lines drawn."""
     from .core.basis import cached_basis
     lines = []

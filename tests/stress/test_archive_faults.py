@@ -51,6 +51,24 @@ def test_killed_archive_loads_incomplete(killed):
         assert diag.branches[s.branch].kinds[s.index] == s.kind
 
 
+def test_killed_archive_marks_the_interrupted_branch(killed):
+    """Only the branch being computed when the run was killed has no end reason; it
+    is shown as interrupted, and the problems say the run did not finish. (A branch
+    that had been re-discretised used to keep its "resolution: ..." reason while it
+    went on, so a killed run showed it as an ordinary end.)"""
+    diag = eb.load(killed)
+    reasons = [b.end_reason for b in diag.branches]
+    assert all(reasons[:-1]), reasons
+    for r in reasons:
+        assert not r.startswith("resolution") or "no affordable" in r, reasons
+    problems = diag.problems()
+    assert any("did not finish" in p for p in problems)
+    if not reasons[-1]:
+        assert any("interrupted" in p for p in problems)
+        row = [ln for ln in diag.table().splitlines() if ln.split()[:1] == [str(len(reasons) - 1)]]
+        assert row and row[0].rstrip().endswith("interrupted")
+
+
 def test_killed_archive_holds_solutions(killed, request):
     diag = eb.load(killed)
     assert_finite(diag)
