@@ -17,6 +17,7 @@ Layout (schema 1)::
         kinds              (n,)        "", "BP", "LP" or "AT"
         errors             (n,)        per-point error estimate (compare with tol)
         flags              (n,)        per point: "" or comma-separated "unresolved", "stability"
+        notes              (m,)        what the continuation could not settle, in words
     /curves/<NNN>/         onset curves: attrs param, along, kind ("numeric" or "exact"), label,
                                   basis, N, L, tol, coords, end_reason, fixed_<name>;
                                   values (n,), along_values (n,), modes (n, N+1) (numeric), S
@@ -104,6 +105,7 @@ def _write(diag, f):
             data(h, where, key, arr)
         data(h, where, "kinds", np.array(b.kinds, dtype="S2"))
         data(h, where, "flags", np.array(b.flags, dtype=h5py.string_dtype()))
+        data(h, where, "notes", np.array(list(b.notes), dtype=h5py.string_dtype()).reshape(len(b.notes)))
     c = f.create_group("curves")
     for j, cv in enumerate(diag.curves):
         h = c.create_group(f"{j:03d}")
@@ -141,7 +143,8 @@ _SEAL = b"seal "
 ROOT_ATTRS = ("format", "schema_version", "package_version", "command", "created", "complete")
 BRANCH_ATTRS = ("param", "basis", "end_reason", "parent", "coords", "group", "N", "L", "tol",
                 "error_truncation", "error_discretisation")
-BRANCH_DATA = ("S", "values", "phi0", "profiles", "n_unstable", "eigenvalues", "errors", "kinds", "flags")
+BRANCH_DATA = ("S", "values", "phi0", "profiles", "n_unstable", "eigenvalues", "errors", "kinds", "flags",
+               "notes")
 CURVE_ATTRS = ("param", "along", "basis", "end_reason", "coords", "kind", "label", "N", "L", "tol")
 CURVE_DATA = ("S", "values", "along_values", "modes")
 SPECIAL_DATA = ("kind", "branch", "index", "value", "phi0", "label")
@@ -440,6 +443,7 @@ def load(path, verify=True):
                 n = len(b.values)
                 b.errors = list(h["errors"][()]) if "errors" in h else [float("nan")] * n
                 b.flags = [_s(k) for k in h["flags"][()]] if "flags" in h else [""] * n
+                b.notes = [_s(k) for k in h["notes"][()]] if "notes" in h else []
                 if not (len(b.values) == len(b.phi0) == len(b.profiles) == len(b.n_unstable) == len(b.kinds)
                         == len(b.errors) == len(b.flags)):
                     raise ArchiveError(f"{path!r}: branch {name} has datasets of different lengths")

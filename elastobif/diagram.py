@@ -77,6 +77,9 @@ class Branch:
     kinds: list = field(default_factory=list)
     errors: list = field(default_factory=list)
     flags: list = field(default_factory=list)
+    #: what the continuation could not settle on this branch, in words (a special
+    #: point it could not locate, a change of n_unstable without a crossing)
+    notes: list = field(default_factory=list)
     end_reason: str = ""
     parent: str = ""
     #: parameter coordinates of ``fixed`` and ``param``: "plate" or "thickness"
@@ -184,6 +187,7 @@ class Diagram:
             elif b.ended_early:
                 out.append(f"branch {j} ended early at {b.param} = {b.values[-1]:.8g}: {b.end_reason}"
                            if len(b) else f"branch {j} ended early: {b.end_reason}")
+            out.extend(f"branch {j}: {n}" for n in b.notes)
             bad = b.flagged
             if bad:
                 kinds = sorted({k for i in bad for k in b.flags[i].split(",")})

@@ -251,6 +251,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
             points.extend(result.points[1:])
             special.extend(offset + i for i in result.special if i > 0)
             b.end_reason = result.end_reason
+            b.notes.extend(n for n in result.notes if n not in b.notes)
             if not result.end_reason.startswith("resolution") or refinements >= 8:
                 break
             refinements += 1

@@ -137,3 +137,25 @@ def test_branch_turning_back_past_its_start_goes_on():
     assert bent
     for b in bent:
         assert len(b) >= 10, (len(b), b.end_reason)
+
+
+def test_unstable_count_changing_without_a_crossing_is_on_the_result(default, tmp_path):
+    """From AT2 (a bent point at T0 = 4) down in theta_e, the mirror bent half passes
+    a complex pair across the imaginary axis near theta_e = 0.9166 and back near
+    0.9182: det Jx keeps its sign, so no BP or LP explains the change of n_unstable.
+    It used to be a log line only; it is now a note on the branch, in problems()
+    and in the archive."""
+    d = eb.trace(default.point("AT4"), "theta_e", 0.1)
+    noted = [(j, n) for j, b in enumerate(d.branches) for n in b.notes]
+    assert noted, "the change of n_unstable is reported"
+    j = noted[0][0]
+    b = d.branches[j]
+    nu = np.asarray(b.n_unstable)
+    i = int(np.flatnonzero(nu == 2)[0])
+    lead = np.asarray(b.eigenvalues[i][:2])
+    # the two unstable eigenvalues are a complex-conjugate pair: a Hopf-type crossing
+    assert np.all(lead.real > 0) and abs(lead[0].imag) > 1.0
+    assert_allclose(lead[0], np.conj(lead[1]), rtol=1e-8)
+    assert any(f"branch {j}:" in p and "n_unstable changes" in p for p in d.problems())
+    d.save(tmp_path / "n.h5")
+    assert eb.load(tmp_path / "n.h5").branches[j].notes == b.notes

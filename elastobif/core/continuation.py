@@ -153,6 +153,9 @@ class BranchResult:
     points: list
     end_reason: str
     special: list = field(default_factory=list)  # indices into points
+    #: what the result must say beyond its points (unlocated special points, counts
+    #: of unstable eigenvalues that changed without a matching crossing)
+    notes: list = field(default_factory=list)
 
 
 class Continuation:
@@ -183,6 +186,8 @@ class Continuation:
         self.monitor_bounds = None
         self.monitor_reason = "phi0_max"
         self._warned = False
+        #: what the current run() must report on its result (see _note)
+        self.notes = []
         self._e_lam = np.zeros(self.n + 1)
         self._e_lam[-1] = 1.0
         # work arrays of the bordered system (see _bordered)
@@ -287,6 +292,12 @@ class Continuation:
             raise RuntimeError(f"start point does not converge: {res.message}")
         return pt
 
+    def _note(self, text):
+        """Something the result must say (a missed or unlocated special point): kept
+        on the branch (``BranchResult.notes``) and logged."""
+        log.warning("%s", text)
+        self.notes.append(text)
+
     # -- events -------------------------------------------------------------
     def _locate(self, a, b, test, kind):
         """Find the zero of ``test(point)`` between points ``a`` and ``b`` (Brent on s)."""
@@ -312,7 +323,8 @@ class Continuation:
             s_star = optimize.brentq(lambda s: f(s) if 0 < s < s_b else (fa if s <= 0 else fb),
                                      0.0, s_b, xtol=1e-14, rtol=4 * np.finfo(float).eps, maxiter=100)
         except (_LocateError, ValueError, RuntimeError) as exc:
-            log.info("could not locate %s: %s", kind, exc)
+            self._note(f"could not locate the {kind} between {self.system.param_names[self.k]} = "
+                       f"{a.lam:.8g} and {b.lam:.8g}: {exc}")
             return None
         pt, res = self.keller(a, s_star)
         if pt is None:
@@ -334,8 +346,8 @@ class Continuation:
             if mid is not None:
                 return self.events_between(a, mid, depth + 1) + [mid] + self.events_between(mid, b, depth + 1)
         if dn > n_sign:
-            log.warning("n_unstable changes by %d near %s = %.6g without a matching real crossing "
-                        "(complex pair?)", dn, self.system.param_names[self.k], b.lam)
+            self._note(f"n_unstable changes by {dn} near {self.system.param_names[self.k]} = {b.lam:.6g} "
+                       "without a matching real crossing (a complex pair crossing, or a point not located)")
         if fold:
             pt = self._locate(a, b, lambda p: p.t[-1], "LP")
             if pt is not None:
@@ -438,6 +450,7 @@ class Continuation:
             First step, instead of the options' (a short one to leave a branch point).
         """
         o = self.opts
+        self.notes = []
         width = hi - lo
         ds_max = o.ds_max if o.ds_max is not None else width / 25
         if ds is None:
@@ -570,7 +583,7 @@ class Continuation:
                     ds *= 0.5
                     end = None
                     continue
-                log.warning("%s near %s = %.8g", exc, self.system.param_names[self.k], a.lam)
+                self._note(f"{exc} near {self.system.param_names[self.k]} = {a.lam:.8g}")
                 inserted = []
             b_lam = b.lam
             if b_lam in at_set:
@@ -612,7 +625,7 @@ class Continuation:
                 ds = min(ds * 1.6, ds_max)
             elif b.iterations >= 5:
                 ds = max(ds * 0.6, o.ds_min)
-        return BranchResult(pts, end, special)
+        return BranchResult(pts, end, special, list(self.notes))
 
 
 def _between(values, a, b):
