@@ -129,14 +129,21 @@ def test_bent_branch_arriving_at_the_straight_plate_reports_the_branch_point(def
     assert straight and straight[0].values[-1] == stop
 
 
-def test_branch_turning_back_past_its_start_goes_on():
-    """Case 7: bent branches that head back past the start value are not cut there."""
+@pytest.mark.parametrize("param,stop", [("r", 5000.0), ("H_over_Hc", 0.5)])
+def test_branch_turning_back_past_its_start_goes_on(param, stop):
+    """Case 7: bent branches that head back past the start value are not cut there
+    (the paper's plate, theta_e = 100deg: the pitchfork is subcritical in r and H/Hc)."""
     plate = eb.Plate(T0=0.280185, S0=0.884816, theta_e=100 * math.pi / 180)
-    d = eb.trace(plate, "r", 5000.0, tol=1e-8)
+    v0 = getattr(plate, param)
+    d = eb.trace(plate, param, stop, tol=1e-8)
     bent = [b for b in d.branches if b.parent]
-    assert bent
+    assert len(bent) == 2
     for b in bent:
         assert len(b) >= 10, (len(b), b.end_reason)
+        v = np.asarray(b.values)
+        assert np.any((v - v0) * (stop - v0) < 0), "the branch goes on behind the start"
+        assert b.end_reason in ("window", "phi0_max", "stop"), b.end_reason
+    assert not d.problems()
 
 
 def test_unstable_count_changing_without_a_crossing_is_on_the_result(default, tmp_path):
