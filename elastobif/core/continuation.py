@@ -39,7 +39,7 @@ from typing import Optional
 import numpy as np
 from scipy import optimize
 
-from .newton import newton, lu_logdet, lu_solve
+from .newton import newton, lu_factor, lu_logdet, lu_solve
 from .stability import eigenvalues
 
 log = logging.getLogger(__name__)
@@ -368,7 +368,6 @@ class Continuation:
 
     def _trivial_det(self, lam, ref):
         """Continuous sign-carrying ``det Jx`` on the trivial solution ``x = 0`` at ``lam``."""
-        from .newton import lu_factor
         _, Jx, _ = self.system.compiled.eval(np.zeros(self.n), self._params(lam))
         sgn, ld = lu_logdet(lu_factor(np.array(Jx, order="F")))
         return sgn * math.exp(min(ld - ref, 700.0)) if sgn else 0.0
@@ -399,8 +398,8 @@ class Continuation:
                 return None
         guess = a.lam - ma * a.t[-1] / a.t[mon]
         h = max(abs(guess - a.lam), abs(b.lam - a.lam) if b is not None else 0.0, 1e-9 * max(1.0, abs(guess)))
-        _, ref = lu_logdet(__import__("elastobif.core.newton", fromlist=["lu_factor"]).lu_factor(
-            np.array(sysm.compiled.eval(np.zeros(self.n), self._params(a.lam))[1], order="F")))
+        _, Jx0, _ = sysm.compiled.eval(np.zeros(self.n), self._params(a.lam))
+        _, ref = lu_logdet(lu_factor(np.array(Jx0, order="F")))
         for _ in range(6):
             lo_, hi_ = guess - h, guess + h
             try:
@@ -503,34 +502,27 @@ class Continuation:
             if b is not None and turn_ok and ds > o.ds_min:
                 turn_ok = abs(b.lam - a_lam) <= 1.0001 * ds_max and (
                     mon is None or abs(b.y[mon] - a.y[mon]) <= o.dphi0_max)
+            bp = None
             if b is None or not turn_ok:
-                if ds <= o.ds_min:
-                    # a branch that runs into the trivial one at a corner (a pitchfork
-                    # with a non-smooth bifurcation equation) cannot be stepped past
-                    bp = self._arrival(a, None)
-                    if bp is not None:
-                        pts.append(bp)
-                        special.append(len(pts) - 1)
-                        if on_point is not None:
-                            on_point(bp)
-                        end = "reached branch point"
-                        break
+                if ds > o.ds_min:
+                    ds = max(0.5 * ds, o.ds_min)
+                    continue
+                # a branch that runs into the trivial one at a corner (a pitchfork
+                # with a non-smooth bifurcation equation) cannot be stepped past
+                bp = self._arrival(a, None)
+                if bp is None:
                     why = res.message if b is None else "tangent turns too fast"
                     end = f"ds_min: no step of ds >= {o.ds_min:g} ({why})"
                     break
-                ds = max(0.5 * ds, o.ds_min)
-                continue
-            if not leaving:
+            elif not leaving:
                 bp = self._arrival(a, b)
-                if bp is not None:
-                    if o.eigen:
-                        self.add_eigen(bp)
-                    pts.append(bp)
-                    special.append(len(pts) - 1)
-                    if on_point is not None:
-                        on_point(bp)
-                    end = "reached branch point"
-                    break
+            if bp is not None:
+                pts.append(bp)
+                special.append(len(pts) - 1)
+                if on_point is not None:
+                    on_point(bp)
+                end = "reached branch point"
+                break
             # where does the step leave the window or the monitor range?
             landing = []
             if b.lam > hi or b.lam < lo:
