@@ -290,7 +290,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         # the two halves of the branch through it (the fold labelled once)
         segs = []
         for j, first in enumerate(firsts):
-            segs += run_branch(cont, first, "", bool(first.kind), [], label_first=j == 0)
+            segs += run_branch(cont, first, "", len(firsts) > 1 or bool(first.kind), [], label_first=j == 0)
         queue = [(segs, 1)] if switch and depth > 0 else []
         while queue:
             segs, level = queue.pop(0)
@@ -364,8 +364,10 @@ def _start_points(cont, x0, v0, stop, kind, tol):
     on this discretisation is taken as it is; otherwise it is polished on the
     hyperplane ``<v, x> = <v, x0>`` in ``(x, param)``, regular at a fold. Then:
 
-    * a fold in the new parameter (``J_param`` outside the range of ``Jx``): the
-      branch through it has tangent ``~ (v, 0)``; both halves are traced;
+    * ``J_param`` outside the range of ``Jx``: the branch through it has tangent
+      ``~ (v, 0)``; both halves are traced (a fold of the new parameter when it was
+      stored as a fold; a branch point met by a symmetry-breaking parameter, such
+      as ``dtheta`` at a pitchfork of the straight plate, is passed through);
     * a branch point (``J_param`` in the range): the branch that carries the
       parameter has tangent ``(w, 1)`` with ``Jx w = -J_param``, ``w`` orthogonal to
       ``v``; the first point is kind ``"BP"`` and switching leaves it along ``v``.
@@ -414,16 +416,21 @@ def _start_points(cont, x0, v0, stop, kind, tol):
             cont.add_eigen(pt)
         log.info("start at a branch point (%s = %.10g)", cont.system.param_names[cont.k], v0)
         return [pt]
-    # a fold: both halves leave along +-v (tangent (v, 0) up to the curvature)
+    # J_param outside the range of Jx: the branch through the point is tangent to
+    # (v, 0), and both halves leave along +-v. It is a fold of the new parameter when
+    # it was stored as one (generic); a branch point of the old parameter met by a
+    # parameter that breaks its symmetry (dtheta at a pitchfork of the straight
+    # plate) is passed through instead, its halves going opposite ways: no label.
     out = []
     for sgn in (1.0, -1.0):
         t = np.append(sgn * v, 0.0)
         t /= math.sqrt(cont.dot(t, t))
-        pt = ContPoint(y.copy(), t, 0.0, -math.inf, kind="LP")
+        pt = ContPoint(y.copy(), t, 0.0, -math.inf, kind="LP" if kind == "LP" else "")
         if cont.opts.eigen:
             cont.add_eigen(pt)
         out.append(pt)
-    log.info("start at a fold (%s = %.10g): tracing both halves", cont.system.param_names[cont.k], v0)
+    log.info("start at a singular point (%s = %.10g, stored as %s): tracing both halves",
+             cont.system.param_names[cont.k], v0, kind or "a regular point")
     return out
 
 

@@ -166,3 +166,16 @@ def test_unstable_count_changing_without_a_crossing_is_on_the_result(default, tm
     assert any(f"branch {j}:" in p and "n_unstable changes" in p for p in d.problems())
     d.save(tmp_path / "n.h5")
     assert eb.load(tmp_path / "n.h5").branches[j].notes == b.notes
+
+
+def test_branch_point_restarted_in_a_symmetry_breaking_parameter(default):
+    """From the straight plate's BP1 in dtheta (hysteresis breaks the symmetry): the
+    family through it is traced both ways, mirror images of each other
+    ((Phi, dtheta) -> (-Phi, -dtheta)), and the start is not called a fold."""
+    d = eb.trace(default.point("BP1"), "dtheta", 0.1)
+    assert len(d.branches) == 2
+    a, b = d.branches
+    assert not [s for s in d.special if s.kind in ("LP", "BP")]
+    assert a.values[-1] == 0.1 and b.values[-1] == -0.1
+    assert_allclose(a.phi0[-1], -b.phi0[-1], rtol=1e-9)
+    assert not d.problems()
