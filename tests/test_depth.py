@@ -272,6 +272,32 @@ def test_levels_and_parents(scene_a, scene_b, scene, k):
             assert br.kinds[0] == "" and not any(t.branch == c and t.index == 0 for t in d.special)
 
 
+def test_no_level_beyond_the_last_branch_point(scene_b, start_b):
+    """A depth beyond the deepest branch point changes nothing (and ends)."""
+    d = eb.trace(start_b, "S0", STOP_B, depth=50, **OPTS)
+    assert [b.parent for b in d.branches] == [b.parent for b in scene_b[3].branches]
+    for x, y in zip(d.branches, scene_b[3].branches):
+        assert_array_equal(x.values, y.values)
+
+
+@pytest.mark.parametrize("depth", [0, 1, 2])
+def test_restart_at_a_branch_point(scene_a, roots, depth):
+    """A start at a branch point: the primary branch (the straight plate, carrying S0)
+    holds the start as its first point, labelled; its children are level 1 like
+    those of every other branch point on it. Counts from the roots in [root 2, 8]."""
+    start = min(_bps(scene_a[0]), key=lambda s: abs(s.value - roots[1]))
+    d = eb.trace(scene_a[0].point(start.label), "S0", STOP_B, depth=depth, **OPTS)
+    p = d.branches[0]
+    assert _straight(p) and p.kinds[0] == "BP" and p.values[0] == start.value and p.values[-1] == STOP_B
+    expected = roots[(roots >= start.value - ATOL_ROOT) & (roots <= STOP_B)]
+    assert_allclose(sorted(s.value for s in _bps(d)), expected, rtol=0, atol=ATOL_ROOT)
+    assert len(d.branches) == (1 if depth == 0 else 1 + 2 * len(expected))
+    lev = _levels(d)
+    for s in _bps(d):
+        assert len(_children(d, s.label)) == (2 if depth > 0 else 0)
+    assert max(lev) == min(depth, 1)
+
+
 # -- symmetry --------------------------------------------------------------------
 
 def test_bent_children_of_the_straight_plate_are_mirror_pairs(scene_a, scene_b):
