@@ -292,6 +292,12 @@ class Continuation:
             raise RuntimeError(f"start point does not converge: {res.message}")
         return pt
 
+    def _is_known(self, q, known):
+        """Is ``q`` one of the branch points ``known``, ``(lam, monitor)`` pairs?"""
+        mon = self.system.monitor
+        return any(abs(kp[0] - q.lam) < 1e-7 * max(1.0, abs(q.lam))
+                   and (mon is None or abs(kp[1] - q.y[mon]) < 1e-6) for kp in known)
+
     def _note(self, text):
         """Something the result must say (a missed or unlocated special point): kept
         on the branch (``BranchResult.notes``) and logged."""
@@ -518,10 +524,13 @@ class Continuation:
                 bp = self._arrival(a, b)
             if bp is not None:
                 pts.append(bp)
-                special.append(len(pts) - 1)
+                end = "reached branch point"
+                if self._is_known(bp, known):
+                    bp.kind, end = "", "reached known branch point"     # traced already
+                else:
+                    special.append(len(pts) - 1)
                 if on_point is not None:
                     on_point(bp)
-                end = "reached branch point"
                 break
             # where does the step leave the window or the monitor range?
             landing = []
@@ -597,9 +606,7 @@ class Continuation:
             for q in inserted:
                 step_pts.append(q)
                 if q.kind == "BP" and end is None and len(pts) > 1:
-                    hit = next((kp for kp in known if abs(kp[0] - q.lam) < 1e-7 * max(1.0, abs(q.lam))
-                                and (mon is None or abs(kp[1] - q.y[mon]) < 1e-6)), None)
-                    if hit is not None:
+                    if self._is_known(q, known):
                         end = "reached known branch point"
                         q.kind = ""
                         break
