@@ -27,7 +27,8 @@ SCENES := bendingonset bifurcationbending bucklingonset bifurcationbuckling shap
 figures: $(STAMP)
 	@mkdir -p docs
 	@for s in $(SCENES); do \
-		$(BIN)/elastobif scene branches/$$s.toml || exit 1; \
+		$(BIN)/elastobif scene branches/$$s.toml; rc=$$?; \
+		if [ $$rc -ne 0 ] && [ $$rc -ne 3 ]; then exit $$rc; fi; \
 		cp branches/$$s.png docs/$$s.png; \
 	done
 

@@ -264,8 +264,10 @@ def test_random_overwrites_are_refused(tmp_path):
             back = eb.load(q, verify=False)
             assert back.meta["checksum"] == "bytes changed"
             assert_same_diagram(d, back)
-    # the three ways of telling: data digest, HDF5 cannot read it, unused bytes
-    assert len(reasons) == 3, reasons
+    # every overwrite is refused (above); the trials reach at least the three ways of
+    # telling: data digest, HDF5 cannot read it, unused bytes (a string dataset that
+    # no longer decodes is a fourth)
+    assert len(reasons) >= 3, reasons
 
 
 def test_damaged_header_is_refused(tmp_path):

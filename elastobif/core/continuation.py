@@ -567,7 +567,8 @@ class Continuation:
                 if why and not self.refine:
                     b.note = why
                     if not self._warned:
-                        log.warning("%s at %s = %.6g (N, L fixed by the user: going on)",
+                        log.warning("%s at %s = %.6g (resolution fixed by the user: going on, "
+                                    "the points flagged)",
                                     why, self.system.param_names[self.k], b.lam)
                         self._warned = True
                 elif why:

@@ -49,19 +49,38 @@ def _straight(p):
     return float(p[3]) == 0.0
 
 
+def _kappa_resolved(basis):
+    """The largest ``kappa`` whose layer ``exp(-kappa S)`` ``basis`` resolves to
+    ``KAPPA_TAIL`` (bisection on the coefficient tail, which grows with ``kappa``;
+    computed once per basis, so that the check per point is one comparison)."""
+    def tail(k):
+        return basis.tail(np.exp(-k * basis.S), k=2)
+    lo, hi = 0.0, 1.0
+    while tail(hi) <= KAPPA_TAIL and hi < 1e12:
+        lo, hi = hi, 2 * hi
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if tail(mid) <= KAPPA_TAIL else (lo, mid)
+    return lo
+
+
 def _certify(basis, coords):
     """The count of unstable eigenvalues holds only where the basis resolves the
     boundary layer ``exp(-kappa S)`` of the linearised meniscus condition
     (``kappa = -T0 G'(Phi(0))``, see :func:`elastobif.plate.model.kappa_range`): an
     unresolved layer loses its eigenvalue ``~ kappa**2``, which is positive."""
+    limit = []
+
     def certify(x, p):
         T0, _, th, dth = to_plate(p, coords)
         kappa = -float(torque_slope(float(T0), float(th), float(dth), float(x[0])))
-        if kappa > 0:
-            tk = basis.tail(np.exp(-kappa * basis.S), k=2)
-            if tk > KAPPA_TAIL:
-                return (f"boundary layer of the linearisation (width 1/kappa = {1 / kappa:.2g}) "
-                        f"unresolved at N = {basis.N} (tail {tk:.1e})")
+        if kappa <= 0:
+            return None
+        if not limit:
+            limit.append(_kappa_resolved(basis))
+        if kappa > limit[0]:
+            return (f"boundary layer of the linearisation (width 1/kappa = {1 / kappa:.2g}) "
+                    f"unresolved at N = {basis.N} (resolved up to kappa = {limit[0]:.3g})")
         return None
     return certify
 
