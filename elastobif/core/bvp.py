@@ -50,6 +50,10 @@ class CompiledBVP:
             if linear.shape != (n, n):
                 raise ValueError(f"linear part has shape {linear.shape}, expected ({n}, {n})")
         self.linear = linear
+        # the output buffer is dense: a residual with structural zeros (a row that
+        # lives wholly in the linear part) must be densified, or CasADi writes its
+        # nonzeros contiguously, into the wrong rows
+        r = ca.densify(r)
         Jx = ca.jacobian(r, x)
         sp = Jx.sparsity()
         # nonzeros of dr/dx in CasADi's (column-major) order, and where they go
