@@ -151,6 +151,8 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     at = tuple(_real("at", v) for v in at)
     if isinstance(depth, bool) or not isinstance(depth, int) or depth < 0:
         raise ValueError(f"depth must be a non-negative integer, got {depth!r}")
+    if not (isinstance(phi0_max, (int, float)) and not isinstance(phi0_max, bool) and phi0_max < math.pi / 2):
+        raise ValueError(f"phi0_max must be below pi/2 (the plate lies on the bath there), got {phi0_max!r}")
     opts = ContinuationOptions(tol=tol, ds=ds, ds_min=ds_min, ds_max=ds_max, max_steps=max_steps,
                                phi0_max=phi0_max, dphi0_max=dphi0_max, eigen=eigen)
     lo, hi = min(v0, stop), max(v0, stop)

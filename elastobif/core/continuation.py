@@ -59,8 +59,9 @@ class ContinuationOptions:
     max_steps : int
         Steps per branch.
     phi0_max : float
-        A branch ends where the monitored component (``Phi(0)``) reaches this in
-        absolute value.
+        A branch ends where the monitored component (``Phi(0)`` for the plate)
+        reaches this in absolute value. Any positive bound: the plate's own limit
+        (below pi/2) is checked by :func:`elastobif.trace`.
     dphi0_max : float
         Largest change of the monitored component in one step: a longer step is
         rejected and ``ds`` halved. The arclength norm weighs the profile by its
@@ -110,8 +111,6 @@ class ContinuationOptions:
         pos("ds_max", self.ds_max, True)
         pos("phi0_max", self.phi0_max)
         pos("dphi0_max", self.dphi0_max)
-        if not self.phi0_max < math.pi / 2:
-            raise ValueError(f"phi0_max must be below pi/2, got {self.phi0_max!r}")
         if self.ds_max is not None and self.ds_min > self.ds_max:
             raise ValueError(f"ds_min ({self.ds_min!r}) exceeds ds_max ({self.ds_max!r})")
         if self.ds is not None and self.ds_max is not None and self.ds > self.ds_max:

@@ -48,13 +48,18 @@ def null_vector(cont, bp):
 def branch_starts(cont, bp):
     """Two start points at ``bp`` whose tangents lead onto the emanating branch.
 
-    The first has a positive monitored component (``Phi(0) > 0`` for the plate).
+    The first has a positive monitored component (``Phi(0) > 0`` for the plate);
+    without a monitor, a positive largest state component.
     """
     v, _ = null_vector(cont, bp)
     d = np.concatenate((v, [0.0]))
     d = d - cont.dot(d, bp.t) * bp.t
     d /= math.sqrt(cont.dot(d, d))
-    if d[cont.system.monitor] < 0:
+    # orientation: the monitored component positive, or without a monitor the
+    # largest component of the state (a deterministic choice either way)
+    mon = cont.system.monitor
+    lead = mon if mon is not None else int(np.argmax(np.abs(d[:-1])))
+    if d[lead] < 0:
         d = -d
     out = []
     for sgn in (1.0, -1.0):
