@@ -289,10 +289,7 @@ def torque_slope(T0, theta_e, dtheta, phi0):
     ``G'`` jumps, the more negative one)."""
     h = 1e-6
     thL, thR = theta_e - dtheta / 2, theta_e + dtheta / 2
-    if np.ndim(phi0) == 0 and np.ndim(thL) == 0:
-        g = torque_G(float(phi0) + np.array([-h, 0.0, h]), thL, thR)     # one call for a point
-    else:
-        g = [torque_G(phi0 + d, thL, thR) for d in (-h, 0.0, h)]
+    g = [torque_G(phi0 + d, thL, thR) for d in (-h, 0.0, h)]
     return T0 * np.minimum((g[1] - g[0]) / h, (g[2] - g[1]) / h)
 
 
