@@ -160,7 +160,7 @@ class BVPSystem:
         Returns a message when an accepted solution is no longer resolved by
         the discretisation (the continuation then ends the branch with reason
         ``"resolution: ..."`` so that the caller can re-discretise).
-    certify : callable(x, p) -> str or None
+    certify : callable(x, p, Jx) -> str or None
         Returns a message when the discretisation cannot certify the count of
         unstable eigenvalues at ``x`` (an eigenfunction it does not resolve);
         the point is then flagged ``"stability"``, not ended.

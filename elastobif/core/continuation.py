@@ -249,7 +249,7 @@ class Continuation:
         _, Jx, _ = self.system.compiled.eval(pt.y[:-1], p)
         pt.n_unstable, pt.eigs = eigenvalues(Jx, self.system.mass, self.opts.n_eigs)
         if self.system.certify is not None:
-            pt.stability_note = self.system.certify(pt.y[:-1], p) or ""
+            pt.stability_note = self.system.certify(pt.y[:-1], p, Jx) or ""
 
     def solve_at(self, y_guess, t_ref, row, target, eigen=True, contract=False):
         res = self.correct(y_guess, row, target, contract=contract)

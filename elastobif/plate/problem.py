@@ -9,7 +9,7 @@ import numpy as np
 
 from ..core.basis import Basis
 from ..core.bvp import BVPSystem, CompiledBVP
-from .model import COORDS, KAPPA_TAIL, X_TAIL_MIN, c_coefficient, plate_residual, to_plate, torque_slope
+from .model import COORDS, KAPPA_TAIL, X_TAIL_MIN, c_coefficient, plate_residual, to_plate
 
 
 def _domain(x):
@@ -70,10 +70,12 @@ def _certify(basis, coords):
     (``kappa = -T0 G'(Phi(0))``, see :func:`elastobif.plate.model.kappa_range`): an
     unresolved layer loses its eigenvalue ``~ kappa**2``, which is positive."""
     limit = []
+    d00 = float(basis.D[0, 0])
 
-    def certify(x, p):
-        T0, _, th, dth = to_plate(p, coords)
-        kappa = -float(torque_slope(float(T0), float(th), float(dth), float(x[0])))
+    def certify(x, p, Jx):
+        # row 0 of the residual is D[0] x - T0 G(x_0): its diagonal entry in the exact
+        # Jacobian is D[0, 0] - T0 G'(Phi(0)) = D[0, 0] + kappa
+        kappa = float(Jx[0, 0]) - d00
         if kappa <= 0:
             return None
         if not limit:
