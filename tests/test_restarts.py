@@ -179,3 +179,18 @@ def test_branch_point_restarted_in_a_symmetry_breaking_parameter(default):
     assert a.values[-1] == 0.1 and b.values[-1] == -0.1
     assert_allclose(a.phi0[-1], -b.phi0[-1], rtol=1e-9)
     assert not d.problems()
+
+
+@pytest.mark.parametrize("label", ["AT4", "b1:5", "b0:-1", "BP1"])
+@pytest.mark.parametrize("param", PARAMS)
+def test_restart_from_every_kind_of_label_in_every_parameter(default, label, param):
+    """Every label kind, every parameter, both ways: a trace that starts and goes on,
+    whose every stored point solves the plate equations."""
+    start = default.point(label)
+    for stop in stops_for(start.plate, param):
+        d = eb.trace(start, param, stop, tol=1e-9, max_steps=400)
+        b0 = d.branches[0]
+        assert len(b0) >= 2, (label, param, stop, b0.end_reason)
+        for b in d.branches:
+            assert not b.end_reason.startswith(("ds_min", "max_steps")), (label, param, stop, b.end_reason)
+        assert_solutions(d, tol=1e-7)
