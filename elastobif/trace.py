@@ -257,11 +257,12 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
             if not result.end_reason.startswith("resolution") or refinements >= 8:
                 break
             refinements += 1
-            nxt = _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, result.end_reason, coords)
-            if nxt is None:
-                b.end_reason += " (no affordable finer discretisation: N would exceed 400)"
+            cn2, moved, why_not = _refine(cn, points, plate, param, tol, basis, far, opts, result.end_reason,
+                                          coords)
+            if cn2 is None:
+                b.end_reason += f" (no finer discretisation: {why_not})"
                 break
-            cn, points = nxt
+            cn, points = cn2, moved
             _rewrite(bi, b, cn, points)
             b.end_reason = ""
             first_pt, skip_first, first_ds = points[-1], False, None
@@ -303,7 +304,6 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
                         continue
                     label = next(s.label for s in diag.special if s.branch == bi and s.kind == "BP"
                                  and s.value == pt.lam and s.phi0 == float(pt.y[0]))
-                    ds_max_ = opts.ds_max if opts.ds_max is not None else (hi - lo) / 25
                     starts = branch_starts(cn, pt)
                     if result.end_reason == "reached branch point" and idx == len(result.points) - 1:
                         # arrived along one half of a pitchfork: go on along the trivial
@@ -318,7 +318,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
                         starts = [triv] + [q for q in starts if q.t[cn.system.monitor] * came < 0]
                     for start_pt in starts:
                         known = [(s.value, s.phi0) for s in diag.special if s.kind == "BP"]
-                        new = run_branch(cn, start_pt, label, True, known, first_ds=ds_max_ / 10)
+                        new = run_branch(cn, start_pt, label, True, known, first_ds=opts.ds_max / 10)
                         if level < depth:
                             queue.append((new, level + 1))
     except BaseException:
@@ -390,7 +390,7 @@ def _start_points(cont, x0, v0, stop, kind, tol):
         probe = ContPoint(np.append(x0, v0), np.zeros(cont.n + 1), 0.0, 0.0)
         v, _ = null_vector(cont, probe)
         row = cont.row(np.append(v, 0.0))
-        pt, res2 = cont.solve_at(np.append(x0, v0), None, row, float(row @ np.append(x0, v0)), eigen=False)
+        pt, _ = cont.solve_at(np.append(x0, v0), None, row, float(row @ np.append(x0, v0)), eigen=False)
         if pt is None or abs(pt.lam - v0) > 1e3 * tol * max(1.0, abs(v0)):
             raise RuntimeError(f"no solution at the start ({cont.system.param_names[cont.k]} = {v0:g}): "
                                f"{res.message}")
@@ -399,7 +399,7 @@ def _start_points(cont, x0, v0, stop, kind, tol):
     probe = ContPoint(y, np.zeros(cont.n + 1), 0.0, 0.0)
     v, _ = null_vector(cont, probe)
     _, Jx, Jp = cb.eval(x, p)
-    Jx, Jp = np.array(Jx), np.array(Jp)[:, cont.k] if np.ndim(Jp) == 2 else np.array(Jp)
+    Jx, Jp = np.array(Jx), Jp[:, cont.k].copy()
     # [Jx v; v' 0] is regular at a simple singular point: solve Jx w + mu v = -Jp, v.w = 0
     n = cont.n
     A = np.zeros((n + 1, n + 1))
@@ -459,8 +459,9 @@ def _flags(err, tol, note="", stability_note=""):
     return ",".join(out)
 
 
-def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why, coords="plate"):
-    """A finer discretisation for the end of a branch, and the branch's points solved on it.
+def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"):
+    """A finer discretisation for the end of a branch, and the branch's points solved on
+    it: ``(continuation, points, "")``, or ``(None, None, reason)`` when there is none.
 
     Each point is solved again on its own Keller hyperplane (its tangent through
     itself), which is regular at folds too; a point that is exactly the straight
@@ -481,14 +482,13 @@ def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why, coords
     try:
         N_new, L_new = choose_resolution(min(cs), max(cs), tol, basis, kappa=_round_kappa(kappa))
     except ValueError as exc:
-        log.info("no finer discretisation: %s", exc)
-        return None
+        return None, None, str(exc)
     if "N too small" in why:
         N_new = max(N_new, int(math.ceil(d.N * 1.5 / 2) * 2))
     N_new = max(N_new, d.N)
     L_new = max(L_new, d.L)
     if N_new > 400:
-        return None
+        return None, None, f"N would exceed 400 (N = {N_new})"
     disc = discretisation(basis, N_new, L_new, far, tol, coords)
     log.info("re-discretising at %s = %.6g: N %d -> %d, L %g -> %g", param, last.lam, d.N, disc.N, d.L, disc.L)
     cn2 = Continuation(disc.system, cn.p, cn.k, cn.opts)
@@ -507,9 +507,9 @@ def _refine(cn, points, plate, param, lo, hi, tol, basis, far, opts, why, coords
             # stability was decided on a mesh that resolved this point: keep it
             new, res = cn2.solve_at(y, t, cn2.row(t), cn2.row(t) @ y, eigen=False)
             if new is None:
-                log.warning("point at %s = %.6g does not converge on the finer mesh: %s", param, pt.lam, res.message)
-                return None
+                return None, None, (f"the point at {param} = {pt.lam:.6g} does not converge on N = {disc.N}, "
+                                    f"L = {disc.L:g}: {res.message}")
             new.kind, new.n_unstable, new.eigs = pt.kind, pt.n_unstable, pt.eigs
             new.stability_note = pt.stability_note
         moved.append(new)
-    return cn2, moved
+    return cn2, moved, ""

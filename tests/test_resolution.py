@@ -149,11 +149,18 @@ def test_user_resolution_too_coarse_is_flagged():
 
 
 def test_error_estimate_above_tol_is_flagged():
-    """A stored point whose own estimate exceeds tol carries the flag (N fixed, no refinement)."""
-    diag = eb.trace(eb.Plate(S0=10.0, theta_e=math.pi / 4, T0=3.0), "T0", 6.0, N=42, L=4.75, switch=False)
-    b = diag.branches[0]
-    for e, f in zip(b.errors, b.flags):
-        assert (e > b.tol) <= (f == "unresolved")
+    """N = 30 fixed on the bent branch (enough for the neutral modes, so no a priori
+    flag; not for every bent profile): a point is flagged exactly where its own
+    estimate exceeds tol, and both kinds occur."""
+    d = eb.trace(eb.Plate(S0=10.0, theta_e=math.pi / 4), "T0", 6.0, at=[4.0])
+    start = next(d.point(s.label) for s in d.special if s.kind == "AT" and s.phi0 > 0)
+    r = eb.trace(start, "T0", 6.0, N=30, L=4.75, switch=False)
+    b = r.branches[0]
+    assert b.N == 30
+    over = [e > b.tol for e in b.errors]
+    assert any(over) and not all(over)
+    assert b.flags == ["unresolved" if o else "" for o in over]
+    assert any("flagged (unresolved)" in p for p in r.problems())
 
 
 def test_refused_beyond_affordable():

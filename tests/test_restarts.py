@@ -49,15 +49,19 @@ def stops_for(plate, param):
 
 
 def assert_solutions(diag, tol=1e-8):
-    """Every stored point solves the plate BVP on its own discretisation."""
+    """Every stored point solves the plate BVP on its own discretisation: each residual
+    row below ``tol`` or its rounding level ``8 eps sum_j |J_ij| |x_j|`` (Newton's own
+    convergence test: a collocated second derivative has entries ~ N**4 / L**2)."""
     from elastobif.plate.problem import discretisation
+    eps8 = 8 * np.finfo(float).eps
     for b in diag.branches:
         d = discretisation(b.basis, b.N, b.L, "robin", b.tol, b.coords)
         names = list(b.fixed)
         for i in range(len(b)):
+            x = np.asarray(b.profiles[i])
             p = np.array([b.fixed[k] if k != b.param else b.values[i] for k in names])
-            r, _, _ = d.compiled.eval(np.asarray(b.profiles[i]), p)
-            assert np.abs(r).max() < tol * max(1.0, np.abs(d.compiled.eval(np.asarray(b.profiles[i]), p)[1]).max() * 1e-6)
+            r, Jx, _ = d.compiled.eval(x, p)
+            assert np.all(np.abs(r) <= tol + eps8 * (np.abs(Jx) @ np.abs(x))), (b.param, b.values[i])
 
 
 @pytest.mark.parametrize("param", PARAMS)

@@ -299,8 +299,8 @@ class Continuation:
 
     def _note(self, text):
         """Something the result must say (a missed or unlocated special point): kept
-        on the branch (``BranchResult.notes``) and logged."""
-        log.warning("%s", text)
+        on the branch (``BranchResult.notes``; dropped again if its step is rejected)."""
+        log.debug("note: %s", text)
         self.notes.append(text)
 
     # -- events -------------------------------------------------------------
@@ -576,11 +576,14 @@ class Continuation:
             if o.eigen:
                 self.add_eigen(b)
             # events and exact parameter values between a and b
+            n_notes = len(self.notes)
             try:
                 inserted = [] if (skip_first and len(pts) == 1) else self.events_between(a, b)
             except _StepRejected as exc:
                 if ds > 64 * o.ds_min:
                     log.debug("step rejected at %s = %.8g: %s", self.system.param_names[self.k], a.lam, exc)
+                    # what the rejected step noted is not the branch's (the retry decides)
+                    del self.notes[n_notes:]
                     ds *= 0.5
                     end = None
                     continue
@@ -624,6 +627,8 @@ class Continuation:
                 ds = min(ds * 1.6, ds_max)
             elif b.iterations >= 5:
                 ds = max(ds * 0.6, o.ds_min)
+        for text in self.notes:
+            log.warning("%s", text)
         return BranchResult(pts, end, special, list(self.notes))
 
 

@@ -60,7 +60,7 @@ def test_killed_archive_marks_the_interrupted_branch(killed):
     reasons = [b.end_reason for b in diag.branches]
     assert all(reasons[:-1]), reasons
     for r in reasons:
-        assert not r.startswith("resolution") or "no affordable" in r, reasons
+        assert not r.startswith("resolution") or "no finer discretisation" in r, reasons
     problems = diag.problems()
     assert any("did not finish" in p for p in problems)
     if not reasons[-1]:
