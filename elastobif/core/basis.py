@@ -126,7 +126,9 @@ class Basis:
         exact = np.isclose(diff, 0.0, atol=1e-15, rtol=0)
         diff[exact] = 1.0
         k = self._lam[None, :] / diff
-        out = (k @ values) / k.sum(axis=1)
+        values = np.asarray(values)
+        den = k.sum(axis=1)
+        out = (k @ values) / (den if values.ndim == 1 else den[:, None])
         rows, cols = np.nonzero(exact)
         out[rows] = np.asarray(values)[cols]
         return out

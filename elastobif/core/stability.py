@@ -8,11 +8,25 @@ rows. The boundary rows are constraints ``J_bb v_b + J_bi v_i = 0``; eliminating
 
 which has the same finite eigenvalues and none of the infinite ones that a
 QZ solve of the singular pencil would return.
+
+A user's problem collocated rectangularly (:mod:`elastobif.core.problem`) has a
+full mass matrix ``B``: its differential rows see the mass through the
+interpolation matrix, and its boundary and integral rows are zero. The same
+reduction applies with ``B`` for ``M``: the algebraic rows ``J_2 v = 0`` are solved
+for as many unknowns (columns chosen by pivoted QR), leaving a square pencil
+``(J_1 Z, B_1 Z)`` on the rest. Where ``B_1 Z`` is regular the finite
+eigenvalues are those of ``(B_1 Z)^{-1} J_1 Z``; where it is not (a first-order
+system whose mass is singular, such as ``y = (u, u')`` with ``M = [[0, 0], [1, 0]]``:
+a constraint hidden one level deeper) the reduction is repeated on that pencil,
+with an SVD to separate its algebraic rows, until the mass is regular. Every
+level removes only exact infinite eigenvalues, so nothing is classified by a
+threshold on ``|beta|``.
 """
 
 from __future__ import annotations
 
 import numpy as np
+import scipy.linalg
 from scipy.linalg import lapack
 
 
@@ -42,6 +56,67 @@ def schur_operator(J, mass):
     return Jii
 
 
+_ROW_SPLITS = {}
+
+
+def _row_split(B):
+    """Rows of the constant mass ``B`` that are zero (algebraic) and the others; cached."""
+    key = id(B)
+    out = _ROW_SPLITS.get(key)
+    if out is None or out[2] is not B:
+        zero = ~np.any(B != 0.0, axis=1)
+        a, d = np.flatnonzero(zero), np.flatnonzero(~zero)
+        if len(_ROW_SPLITS) > 64:
+            _ROW_SPLITS.clear()
+        out = _ROW_SPLITS[key] = (a, d, B)
+    return out[0], out[1]
+
+
+def _eliminate(J, B, a, d):
+    """The square pencil left when the algebraic rows ``a`` of ``(J, B)`` are solved for
+    as many unknowns: ``(J_1 Z, B_1 Z)`` with ``Z`` the null space of ``J[a]``."""
+    if a.size == 0:
+        return J[d], B[d]
+    J2 = J[a]
+    # the unknowns to eliminate: the best-conditioned columns of J2 (pivoted QR)
+    _, _, perm = scipy.linalg.qr(J2, mode="economic", pivoting=True)
+    c, f = np.sort(perm[:a.size]), np.sort(perm[a.size:])
+    X = np.linalg.solve(J2[:, c], J2[:, f])
+    J1, B1 = J[d], B[d]
+    return J1[:, f] - J1[:, c] @ X, B1[:, f] - B1[:, c] @ X
+
+
+def pencil_eigenvalues(J, B, depth=0):
+    """Finite eigenvalues of ``J v = lambda B v`` for a constant (possibly singular)
+    ``B`` whose nonzero rows are independent: see the module notes."""
+    if depth == 0:
+        a, d = _row_split(B)
+    else:
+        # a point-dependent mass: its algebraic rows from an SVD
+        U, sv, _ = np.linalg.svd(B)
+        r = int(np.count_nonzero(sv > 1e-12 * max(sv[0], np.finfo(float).tiny))) if sv.size else 0
+        J, B = U.T @ J, U.T @ B
+        B[r:] = 0.0
+        a, d = np.arange(r, J.shape[0]), np.arange(r)
+    if d.size == 0:
+        return np.zeros(0, dtype=complex)
+    Jr, Br = _eliminate(J, B, a, d)
+    if Jr.shape[0] != Jr.shape[1]:
+        raise np.linalg.LinAlgError("the mass matrix rows are not independent")
+    lu, piv, info = lapack.dgetrf(Br)
+    udiag = np.abs(np.diag(lu))
+    regular = info == 0 and udiag.min() > 1e-11 * udiag.max()
+    if regular:
+        Br_inv_J, info = lapack.dgetrs(lu, piv, Jr)
+        wr, wi, _, _, info = lapack.dgeev(Br_inv_J, compute_vl=0, compute_vr=0)
+        if info != 0:
+            raise RuntimeError(f"eigenvalues did not converge (dgeev info {info})")
+        return wr + 1j * wi
+    if depth >= 4:
+        raise np.linalg.LinAlgError("the mass matrix leaves a pencil of index above 5")
+    return pencil_eigenvalues(Jr, Br, depth + 1)
+
+
 def eigenvalues(J, mass, n_keep=6):
     """Finite eigenvalues of ``J v = lambda M v``, largest real part first.
 
@@ -52,12 +127,16 @@ def eigenvalues(J, mass, n_keep=6):
     leading : ndarray, shape (n_keep,), complex
         The ``n_keep`` eigenvalues of largest real part.
     """
-    # LAPACK's geev directly (eigenvalues only): the scipy wrapper's overhead
-    # is a fifth of the cost at N ~ 40
-    wr, wi, _, _, info = lapack.dgeev(schur_operator(J, mass), compute_vl=0, compute_vr=0)
-    if info != 0:
-        raise RuntimeError(f"eigenvalues did not converge (dgeev info {info})")
-    lam = wr + 1j * wi
+    mass = np.asarray(mass)
+    if mass.ndim == 2:
+        lam = pencil_eigenvalues(np.asarray(J, dtype=float), mass)
+    else:
+        # LAPACK's geev directly (eigenvalues only): the scipy wrapper's overhead
+        # is a fifth of the cost at N ~ 40
+        wr, wi, _, _, info = lapack.dgeev(schur_operator(J, mass), compute_vl=0, compute_vr=0)
+        if info != 0:
+            raise RuntimeError(f"eigenvalues did not converge (dgeev info {info})")
+        lam = wr + 1j * wi
     lam = lam[np.argsort(-lam.real)]
     n_unstable = int(np.count_nonzero(lam.real > 0))
     lead = np.full(n_keep, np.nan + 0j)
