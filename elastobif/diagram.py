@@ -91,11 +91,22 @@ class Branch:
     error_truncation: float = 0.0
     #: largest absolute size of the last three polynomial coefficients over the branch
     error_discretisation: float = 0.0
+    #: a user problem's name ("" for the plate); with it, ``fixed`` holds its
+    #: parameters by name, ``profiles`` the whole state (every component at the
+    #: nodes, the free parameters, the monitor) and ``phi0`` the monitor
+    problem: str = ""
+    components: tuple = ()
+    #: the interval ``(a, b)`` of a user problem (the plate's is ``(0, L)``)
+    domain: tuple = ()
+    free: tuple = ()
+    #: what ``phi0`` measures: ``"phi0"`` for the plate, e.g. ``"u(0.5)"`` for a user problem
+    monitor: str = "phi0"
 
     def append(self, value, profile, n_unstable, eigs, kind="", error=0.0, flags=""):
         self.values.append(float(value))
         self.profiles.append(np.asarray(profile, dtype=float).copy())
-        self.phi0.append(float(profile[0]))
+        # the plate's monitor is Phi(0); a user problem's is the last entry of its state
+        self.phi0.append(float(profile[-1] if self.problem else profile[0]))
         self.n_unstable.append(int(n_unstable))
         self.eigenvalues.append(np.asarray(eigs, dtype=complex).copy())
         self.kinds.append(kind)
@@ -118,7 +129,7 @@ class Branch:
         return dict(
             values=np.asarray(self.values, dtype=float),
             phi0=np.asarray(self.phi0, dtype=float),
-            profiles=np.asarray(self.profiles, dtype=float).reshape(len(self.values), self.N + 1),
+            profiles=np.asarray(self.profiles, dtype=float).reshape(len(self.values), self.state_size),
             n_unstable=np.asarray(self.n_unstable, dtype=np.int64),
             eigenvalues=np.asarray(self.eigenvalues, dtype=complex).reshape(len(self.values), k),
             errors=np.asarray(self.errors, dtype=float),
@@ -127,8 +138,41 @@ class Branch:
     def __len__(self):
         return len(self.values)
 
+    @property
+    def state_size(self):
+        """Length of a stored profile."""
+        if not self.problem:
+            return self.N + 1
+        return len(self.components) * (self.N + 1) + len(self.free) + 1
+
+    def params_at(self, i):
+        """Every parameter at point ``i``, by name (a user problem's free ones as solved for)."""
+        q = dict(self.fixed)
+        q[self.param] = float(self.values[i])
+        if self.problem:
+            nn = (self.N + 1) * len(self.components)
+            for j, name in enumerate(self.free):
+                q[name] = float(self.profiles[i][nn + j])
+        return q
+
+    def solution(self, i):
+        """The solution at point ``i``: ``sol(s)`` is ``y`` at ``s``, shape ``(n, len(s))``
+        (for the plate, ``n = 1``: ``Phi``), as ``scipy.integrate.solve_bvp``'s ``sol``."""
+        from .core.basis import cached_basis
+        from .core.problem import Solution
+        i = range(len(self))[i]
+        a = self.domain[0] if self.problem else 0.0
+        basis = cached_basis(self.basis, int(self.N), float(self.L))
+        x = np.asarray(self.profiles[i], dtype=float)
+        if not self.problem:
+            x = np.append(x, x[0])          # the plate's monitor, Phi(0), as the last entry
+            return Solution(basis, a, 1, (), x, self.params_at(i))
+        return Solution(basis, a, len(self.components), self.free, x, self.params_at(i))
+
     def plate_at(self, i):
         """The :class:`Plate` of point ``i``."""
+        if self.problem:
+            raise ValueError(f"branch of the problem {self.problem!r}, not of the plate")
         q = dict(self.fixed)
         q[self.param] = self.values[i]
         return Plate.from_coords(q, self.coords)
@@ -146,6 +190,11 @@ class StartPoint:
     label: str = ""
     #: the stored point's kind: "BP" and "LP" starts are singular (see trace)
     kind: str = ""
+    #: a user problem's point: every parameter by name, and the problem (a
+    #: :class:`elastobif.BVP`; ``None`` when the diagram was loaded from an archive)
+    params: dict = None
+    problem: object = None
+    problem_name: str = ""
 
 
 @dataclass
@@ -158,6 +207,8 @@ class Diagram:
     complete: bool = True
     #: onset curves (elastobif.onset.OnsetCurve), numeric and exact
     curves: list = field(default_factory=list)
+    #: the user problem (an :class:`elastobif.BVP`) whose branches these are; not archived
+    problem: object = None
 
     def extend(self, other, group=""):
         """Append ``other``'s branches, special points and curves (a scene's traces
@@ -219,8 +270,11 @@ class Diagram:
             known = ", ".join(s.label for s in self.special) or "none"
             raise KeyError(f"no point labelled {label!r} (special points: {known}; or use b<branch>:<index>)")
         br = self.branches[b]
-        return StartPoint(br.plate_at(i), np.asarray(br.profiles[i]), br.basis, br.N, br.L, label,
-                          br.kinds[i] if i < len(br.kinds) else "")
+        kind = br.kinds[i] if i < len(br.kinds) else ""
+        if br.problem:
+            return StartPoint(None, np.asarray(br.profiles[i]), br.basis, br.N, br.L, label, kind,
+                              params=br.params_at(i), problem=self.problem, problem_name=br.problem)
+        return StartPoint(br.plate_at(i), np.asarray(br.profiles[i]), br.basis, br.N, br.L, label, kind)
 
     def summary(self):
         """The diagram without its profiles, as plain Python data (what ``elastobif info

@@ -474,7 +474,8 @@ class Discretisation:
 
     def solution(self, x, p=None):
         """The :class:`Solution` of state ``x`` (parameters ``p``, a dict, optional)."""
-        return Solution(self, np.asarray(x, dtype=float).copy(), dict(p or {}))
+        return Solution(self.basis, self.problem.domain[0], self.layout.n, self.layout.free,
+                        np.asarray(x, dtype=float).copy(), dict(p or {}))
 
     def transfer(self, x, other):
         """State ``x`` of ``other`` (a Discretisation of the same problem) on this one."""
@@ -501,36 +502,58 @@ class Discretisation:
 
 class Solution:
     """A stored solution: ``sol(s)`` gives ``y`` at ``s``, shape ``(n, len(s))``, as
-    ``scipy.integrate.solve_bvp``'s ``sol``; ``sol.params`` the parameters (with the
-    free ones solved for)."""
+    ``scipy.integrate.solve_bvp``'s ``sol``.
 
-    def __init__(self, disc, x, params):
-        self.disc = disc
-        self.x = x
+    Attributes
+    ----------
+    s : ndarray, shape (N+1,)
+        The collocation nodes.
+    y : ndarray, shape (n, N+1)
+        The nodal values.
+    params : dict
+        Every parameter at this point, the free ones as solved for.
+    monitor : float
+    """
+
+    def __init__(self, basis, a, n, free, x, params):
+        self.basis = basis
+        self.a = float(a)
+        self.x = np.asarray(x, dtype=float)
+        nn = basis.N + 1
+        self.y = self.x[: n * nn].reshape(n, nn)
+        self.s = self.a + basis.S
         self.params = dict(params)
-        self.params.update(disc.layout.free_values(x))
-        self.s = disc.s
-        self.y = disc.layout.values(x)
+        for j, name in enumerate(free):
+            self.params[name] = float(self.x[n * nn + j])
+        self.monitor = float(self.x[-1])
 
-    def __call__(self, s):
+    @property
+    def domain(self):
+        return self.a, self.a + self.basis.L
+
+    def _local(self, s):
         s = np.asarray(s, dtype=float)
         flat = np.atleast_1d(s).ravel()
-        a, b = self.disc.problem.domain
-        tol_ = 1e-12 * max(1.0, abs(b - a))
-        if np.any(flat < a - tol_) or np.any(flat > b + tol_):
+        a, b = self.domain
+        slack = 1e-12 * max(1.0, b - a)
+        if np.any(flat < a - slack) or np.any(flat > b + slack):
             raise ValueError(f"s must lie in the domain [{a:g}, {b:g}]")
-        out = self.disc.basis.interpolate(self.y.T, np.clip(flat, a, b) - a).T
+        return s, np.clip(flat, a, b) - a
+
+    def __call__(self, s):
+        s, loc = self._local(s)
+        out = self.basis.interpolate(self.y.T, loc).T
         return out if s.ndim else out[:, 0]
 
     def derivative(self, s):
         """``y'`` at ``s``, shape ``(n, len(s))``."""
-        dy = (self.disc.basis.D @ self.y.T).T
-        flat = np.atleast_1d(np.asarray(s, dtype=float)).ravel()
-        return self.disc.basis.interpolate(dy.T, flat - self.disc.problem.domain[0]).T
+        s, loc = self._local(s)
+        out = self.basis.interpolate((self.basis.D @ self.y.T), loc).T
+        return out if s.ndim else out[:, 0]
 
     def l2(self):
         """``sqrt(integral of sum_i y_i**2 ds)``: AUTO-07p's L2 norm."""
-        return float(math.sqrt(float(np.sum(self.disc.basis.w * np.sum(self.y ** 2, axis=0)))))
+        return float(math.sqrt(float(np.sum(self.basis.w * np.sum(self.y ** 2, axis=0)))))
 
 
 _CACHE = {}
