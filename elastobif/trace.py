@@ -10,9 +10,8 @@ import numpy as np
 from scipy import special
 
 from .archive import LiveArchive
-from .core.continuation import BranchResult, ContPoint, ContinuationOptions, Continuation
-from .core.newton import newton
-from .core.switching import branch_starts
+from .core.continuation import ContPoint, ContinuationOptions, Continuation
+from .core.driver import start_points, trace_diagram
 from .diagram import Branch, Diagram, SpecialPoint, StartPoint
 from .plate.model import (ALL_PARAMS, COORDS, Plate, c_coefficient, c_range, choose_resolution, coords_of,
                           X_TAIL_MIN, domain_length, kappa_range, minimal_N, to_plate, torque_slope)
@@ -204,131 +203,81 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     meta = {"command": command, "created": _dt.datetime.now(_dt.timezone.utc).isoformat()}
     diag = Diagram(meta=meta, complete=False)
     live = LiveArchive(archive, diag) if archive is not None else None
+    rec = _PlateRecorder(diag, live, plate, param, coords, basis, tol, far, shortfall, opts.n_eigs)
 
-    # the first point
+    # the first point(s)
     x0 = _transfer(x_start, disc) if x_start is not None else np.zeros(disc.N + 1)
-    cb = disc.compiled
-    firsts = _start_points(cont, x0, v0, stop, x_start.kind if x_start is not None else "", tol)
+    firsts = start_points(cont, x0, v0, stop, x_start.kind if x_start is not None else "", tol)
 
-    counters = {"BP": 0, "LP": 0, "AT": 0}
-    diag_disc = []
-    nan_eigs = np.full(opts.n_eigs, np.nan + 0j)
+    def refine(cn, points, why):
+        return _refine(cn, points, plate, param, tol, basis, far, opts, why, coords)
 
-    def new_branch(parent, cn, lam0):
-        d = cn.disc
-        b = Branch(param=param, basis=basis, N=d.N, L=d.L, tol=tol, fixed=plate.coords(coords),
-                   S=d.basis.S.copy(), parent=parent, coords=coords)
-        b.fixed[param] = lam0
-        diag.branches.append(b)
-        diag_disc.append(d)
-        return len(diag.branches) - 1, b
-
-    def store(bi, b, pt, label_it=True):
-        kind = pt.kind if label_it else ""
-        err = _note_errors(b, diag_disc[bi].basis, pt.y[:-1], far)
-        b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else nan_eigs, kind,
-                 err, _flags(err, tol, pt.note or shortfall, pt.stability_note))
-        if kind:
-            counters[kind] += 1
-            diag.special.append(SpecialPoint(kind, bi, len(b) - 1, pt.lam, float(pt.y[0]), f"{kind}{counters[kind]}"))
-        if progress is not None:
-            progress({"branch": bi, "points": len(b), "value": pt.lam, "param": param})
-        if live is not None:
-            live.update()
-
-    def run_branch(cn, first_pt, parent, skip_first, known, first_ds=None, label_first=True):
-        """One branch; when it outgrows N or L, every point so far is solved again on a
-        finer discretisation and the branch goes on there (one branch, one discretisation)."""
-        bi, b = new_branch(parent, cn, first_pt.lam)
-        # the first point is new only on the primary branch
-        store(bi, b, first_pt, label_it=not parent and label_first)
-        b.end_reason = ""        # while it is being computed (an interrupted run shows it)
-        points = [first_pt]
-        special = [0] if (first_pt.kind == "BP" and not parent and label_first) else []
-        refinements = 0
-        while True:
-            result = cn.run(first_pt, run_lo, run_hi, stop, at=at, known=known, skip_first=skip_first,
-                            on_point=lambda pt: store(bi, b, pt), ds=first_ds)
-            offset = len(points) - 1
-            points.extend(result.points[1:])
-            special.extend(offset + i for i in result.special if i > 0)
-            b.end_reason = result.end_reason
-            b.notes.extend(n for n in result.notes if n not in b.notes)
-            if not result.end_reason.startswith("resolution") or refinements >= 8:
-                break
-            refinements += 1
-            cn2, moved, why_not = _refine(cn, points, plate, param, tol, basis, far, opts, result.end_reason,
-                                          coords)
-            if cn2 is None:
-                b.end_reason += f" (no finer discretisation: {why_not})"
-                break
-            cn, points = cn2, moved
-            _rewrite(bi, b, cn, points)
-            b.end_reason = ""
-            first_pt, skip_first, first_ds = points[-1], False, None
-        log.info("branch %d: %d points (N = %d, L = %g), ended: %s", bi, len(b), b.N, b.L, b.end_reason)
-        if live is not None:
-            live.update()
-        return [(bi, BranchResult(points, b.end_reason, sorted(set(special))), cn)]
-
-    def _rewrite(bi, b, cn, points):
-        """Replace the stored points of branch ``bi`` by ``points`` on ``cn``'s discretisation."""
-        d = cn.disc
-        kinds = list(b.kinds)
-        b.N, b.L, b.S = d.N, d.L, d.basis.S.copy()
-        diag_disc[bi] = d
-        b.values, b.phi0, b.profiles, b.n_unstable, b.eigenvalues, b.kinds = [], [], [], [], [], []
-        b.error_truncation = b.error_discretisation = 0.0
-        b.errors, b.flags = [], []
-        for pt, kind in zip(points, kinds):
-            err = _note_errors(b, d.basis, pt.y[:-1], far)
-            b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else nan_eigs, kind,
-                     err, _flags(err, tol, pt.note or shortfall, pt.stability_note))
-        for sp in diag.special:
-            if sp.branch == bi:
-                sp.value, sp.phi0 = b.values[sp.index], b.phi0[sp.index]
-
-    try:
-        # a regular start gives one branch; a fold or branch point at the start gives
-        # the two halves of the branch through it (the fold labelled once)
-        segs = []
-        for j, first in enumerate(firsts):
-            segs += run_branch(cont, first, "", len(firsts) > 1 or bool(first.kind), [], label_first=j == 0)
-        queue = [(segs, 1)] if switch and depth > 0 else []
-        while queue:
-            segs, level = queue.pop(0)
-            for bi, result, cn in segs:
-                for idx in result.special:
-                    pt = result.points[idx]
-                    if pt.kind != "BP" or (idx == 0 and diag.branches[bi].parent):
-                        continue
-                    label = next(s.label for s in diag.special if s.branch == bi and s.kind == "BP"
-                                 and s.value == pt.lam and s.phi0 == float(pt.y[0]))
-                    starts = branch_starts(cn, pt)
-                    if result.end_reason == "reached branch point" and idx == len(result.points) - 1:
-                        # arrived along one half of a pitchfork: go on along the trivial
-                        # branch towards the stop, and along the mirror half (the half
-                        # it came by is the branch itself)
-                        came = float(result.points[idx - 1].y[cn.system.monitor]) if idx > 0 else 0.0
-                        t_triv = pt.t.copy()
-                        if t_triv[-1] * (stop - pt.lam) < 0:
-                            t_triv = -t_triv
-                        triv = ContPoint(pt.y.copy(), t_triv, pt.det_sign, pt.logdet, pt.n_unstable,
-                                         pt.eigs, "BP", 0)
-                        starts = [triv] + [q for q in starts if q.t[cn.system.monitor] * came < 0]
-                    for start_pt in starts:
-                        known = [(s.value, s.phi0) for s in diag.special if s.kind == "BP"]
-                        new = run_branch(cn, start_pt, label, True, known, first_ds=opts.ds_max / 10)
-                        if level < depth:
-                            queue.append((new, level + 1))
-    except BaseException:
-        if live is not None:
-            live.update(force=True)
-        raise
+    trace_diagram(cont, firsts, run_lo, run_hi, stop, recorder=rec, at=at, switch=switch, depth=depth,
+                  refine=refine, first_ds=opts.ds_max / 10, progress=progress)
     diag.complete = True
     if live is not None:
         live.close(complete=True)
     return diag
+
+
+class _PlateRecorder:
+    """The :class:`elastobif.core.driver.Recorder` of a plate trace: writes the
+    branches into a :class:`Diagram` (profiles, error estimates, flags, special
+    points) and keeps its :class:`LiveArchive` up to date."""
+
+    def __init__(self, diag, live, plate, param, coords, basis, tol, far, shortfall, n_eigs):
+        self.diag, self.live = diag, live
+        self.plate, self.param, self.coords = plate, param, coords
+        self.basis, self.tol, self.far, self.shortfall = basis, tol, far, shortfall
+        self.nan_eigs = np.full(n_eigs, np.nan + 0j)
+        self.discs = []          # per branch: its discretisation
+
+    def new_branch(self, parent, cont, first_value):
+        d = cont.disc
+        b = Branch(param=self.param, basis=self.basis, N=d.N, L=d.L, tol=self.tol,
+                   fixed=self.plate.coords(self.coords), S=d.basis.S.copy(), parent=parent, coords=self.coords)
+        b.fixed[self.param] = first_value
+        # end_reason stays "" while the branch is computed (an interrupted run shows it)
+        self.diag.branches.append(b)
+        self.discs.append(d)
+        return len(self.diag.branches) - 1
+
+    def _append(self, b, basis, pt, kind):
+        err = _note_errors(b, basis, pt.y[:-1], self.far)
+        b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else self.nan_eigs, kind,
+                 err, _flags(err, self.tol, pt.note or self.shortfall, pt.stability_note))
+
+    def store(self, branch, point, label):
+        b = self.diag.branches[branch]
+        kind = point.kind if label else ""
+        self._append(b, self.discs[branch].basis, point, kind)
+        if label:
+            self.diag.special.append(SpecialPoint(kind, branch, len(b) - 1, point.lam, float(point.y[0]), label))
+
+    def rewrite(self, branch, cont, points):
+        """Replace the stored points of ``branch`` by ``points`` on ``cont``'s discretisation."""
+        b, d = self.diag.branches[branch], cont.disc
+        kinds = list(b.kinds)
+        b.N, b.L, b.S = d.N, d.L, d.basis.S.copy()
+        self.discs[branch] = d
+        b.values, b.phi0, b.profiles, b.n_unstable, b.eigenvalues, b.kinds = [], [], [], [], [], []
+        b.error_truncation = b.error_discretisation = 0.0
+        b.errors, b.flags = [], []
+        for pt, kind in zip(points, kinds):
+            self._append(b, d.basis, pt, kind)
+        for sp in self.diag.special:
+            if sp.branch == branch:
+                sp.value, sp.phi0 = b.values[sp.index], b.phi0[sp.index]
+
+    def end_branch(self, branch, end_reason, notes):
+        b = self.diag.branches[branch]
+        b.end_reason = end_reason
+        b.notes.extend(n for n in notes if n not in b.notes)
+        log.info("branch %d: %d points (N = %d, L = %g), ended: %s", branch, len(b), b.N, b.L, b.end_reason)
+
+    def update(self, force=False):
+        if self.live is not None:
+            self.live.update(force=force)
 
 
 def _back_edge(plate, param, v0, stop):
@@ -354,86 +303,6 @@ def _back_edge(plate, param, v0, stop):
         except ValueError:
             back = 0.5 * (back + v0)
     return v0
-
-
-def _start_points(cont, x0, v0, stop, kind, tol):
-    """The first point(s) of a trace: ``[point]`` at a regular start, two points
-    (the two halves of the branch) at a fold or a branch point.
-
-    A stored fold or branch point is singular: ``Jx`` has a null vector ``v``, and
-    Newton at fixed parameter does not converge (its steps stay at the rounding
-    level of ``1 / sigma_min``). A profile whose residual is already below ``tol``
-    on this discretisation is taken as it is; otherwise it is polished on the
-    hyperplane ``<v, x> = <v, x0>`` in ``(x, param)``, regular at a fold. Then:
-
-    * ``J_param`` outside the range of ``Jx``: the branch through it has tangent
-      ``~ (v, 0)``; both halves are traced (a fold of the new parameter when it was
-      stored as a fold; a branch point met by a symmetry-breaking parameter, such
-      as ``dtheta`` at a pitchfork of the straight plate, is passed through);
-    * a branch point (``J_param`` in the range): the branch that carries the
-      parameter has tangent ``(w, 1)`` with ``Jx w = -J_param``, ``w`` orthogonal to
-      ``v``; the first point is kind ``"BP"`` and switching leaves it along ``v``.
-    """
-    from .core.switching import null_vector
-    sysm = cont.system
-    cb = sysm.compiled
-    p = cont._params(v0)
-    res = newton(lambda x: cb.eval(x, p)[:2], x0, tol, max_iter=60, check=sysm.check, damped=True)
-    if res.success and kind not in ("BP", "LP"):
-        t0 = np.zeros(cont.n + 1)
-        t0[-1] = math.copysign(1.0, stop - v0)
-        return [cont.initial_point(np.append(res.y, v0), t0)]
-    x = res.y if res.success else x0
-    F, _, _ = cb.eval(x, p)
-    if not res.success and not float(np.abs(F).max()) <= tol:
-        # polish on the null-vector hyperplane (regular at a fold)
-        probe = ContPoint(np.append(x0, v0), np.zeros(cont.n + 1), 0.0, 0.0)
-        v, _ = null_vector(cont, probe)
-        row = cont.row(np.append(v, 0.0))
-        pt, _ = cont.solve_at(np.append(x0, v0), None, row, float(row @ np.append(x0, v0)), eigen=False)
-        if pt is None or abs(pt.lam - v0) > 1e3 * tol * max(1.0, abs(v0)):
-            raise RuntimeError(f"no solution at the start ({cont.system.param_names[cont.k]} = {v0:g}): "
-                               f"{res.message}")
-        x = pt.y[:-1]
-    y = np.append(x, v0)
-    probe = ContPoint(y, np.zeros(cont.n + 1), 0.0, 0.0)
-    v, _ = null_vector(cont, probe)
-    _, Jx, Jp = cb.eval(x, p)
-    Jx, Jp = np.array(Jx), Jp[:, cont.k].copy()
-    # [Jx v; v' 0] is regular at a simple singular point: solve Jx w + mu v = -Jp, v.w = 0
-    n = cont.n
-    A = np.zeros((n + 1, n + 1))
-    A[:n, :n], A[:n, n], A[n, :n] = Jx, v, v
-    sol = np.linalg.solve(A, np.append(-Jp, 0.0))
-    w, mu = sol[:n], sol[n]
-    # mu = 0 exactly when Jp lies in the range of Jx (a branch point); compare it with
-    # what a fold would give, |Jp| / |Jx| (both scale alike with the rows)
-    is_bp = abs(mu) <= 1e-6 * float(np.abs(Jp).max() + np.abs(Jx @ w).max() + 1e-300) or not np.any(Jp)
-    sign = math.copysign(1.0, stop - v0)
-    if is_bp:
-        t = np.append(w, 1.0) * sign
-        t /= math.sqrt(cont.dot(t, t))
-        pt = ContPoint(y.copy(), t, 0.0, -math.inf, kind="BP")
-        if cont.opts.eigen:
-            cont.add_eigen(pt)
-        log.info("start at a branch point (%s = %.10g)", cont.system.param_names[cont.k], v0)
-        return [pt]
-    # J_param outside the range of Jx: the branch through the point is tangent to
-    # (v, 0), and both halves leave along +-v. It is a fold of the new parameter when
-    # it was stored as one (generic); a branch point of the old parameter met by a
-    # parameter that breaks its symmetry (dtheta at a pitchfork of the straight
-    # plate) is passed through instead, its halves going opposite ways: no label.
-    out = []
-    for sgn in (1.0, -1.0):
-        t = np.append(sgn * v, 0.0)
-        t /= math.sqrt(cont.dot(t, t))
-        pt = ContPoint(y.copy(), t, 0.0, -math.inf, kind="LP" if kind == "LP" else "")
-        if cont.opts.eigen:
-            cont.add_eigen(pt)
-        out.append(pt)
-    log.info("start at a singular point (%s = %.10g, stored as %s): tracing both halves",
-             cont.system.param_names[cont.k], v0, kind or "a regular point")
-    return out
 
 
 def _note_errors(branch, basis, x, far):

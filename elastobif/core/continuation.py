@@ -292,10 +292,36 @@ class Continuation:
         return pt
 
     def _is_known(self, q, known):
-        """Is ``q`` one of the branch points ``known``, ``(lam, monitor)`` pairs?"""
+        """Is ``q`` one of the branch points ``known``?
+
+        Entries are ``(lam, monitor, y)``: the parameter, the monitored component
+        and the point ``y = (x, lam)`` (``(lam, monitor)`` pairs are taken too).
+        The same point: ``lam`` within ``1e-7`` (relative, at least absolute), and
+        the monitored component within ``1e-6``; without a monitor, the state
+        within ``1e-6 * max(1, |x|, |x_known|)`` in the weighted norm of
+        :meth:`dot` (two branch points at one parameter on different branches
+        differ there). An entry without ``y`` then compares ``lam`` only.
+        """
         mon = self.system.monitor
-        return any(abs(kp[0] - q.lam) < 1e-7 * max(1.0, abs(q.lam))
-                   and (mon is None or abs(kp[1] - q.y[mon]) < 1e-6) for kp in known)
+        w = None
+        for kp in known:
+            if not abs(kp[0] - q.lam) < 1e-7 * max(1.0, abs(q.lam)):
+                continue
+            if mon is not None:
+                if abs(kp[1] - q.y[mon]) < 1e-6:
+                    return True
+                continue
+            if len(kp) < 3 or kp[2] is None:
+                return True
+            if w is None:
+                w = self._W1[:-1]
+                xq = q.y[:-1]
+                nq = float(np.dot(xq, w * xq))
+            xk = np.asarray(kp[2], dtype=float)[:-1]
+            d = xk - xq
+            if math.sqrt(float(np.dot(d, w * d))) <= 1e-6 * math.sqrt(max(1.0, nq, float(np.dot(xk, w * xk)))):
+                return True
+        return False
 
     def _note(self, text):
         """Something the result must say (a missed or unlocated special point): kept
