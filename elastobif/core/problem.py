@@ -30,6 +30,7 @@ import inspect
 import logging
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import casadi as ca
 import numpy as np
@@ -153,9 +154,10 @@ class BVP:
         ``mass`` or from the size of ``fun``'s output).
     L : float, optional
         Truncation length of a half-line domain.
-    monitor : (component, s), optional
+    monitor : (component, s) or str, optional
         The scalar measure of a solution: component ``component`` (index or name)
-        at ``s``; default the first component at the middle of the domain. It is
+        at ``s``, or a free parameter by name; default the first component at the
+        middle of the domain. It is
         stored with every point, drawn by ``elastobif plot``, bounds a branch
         (``monitor_max``) and orients the branches leaving a branch point.
     name : str
@@ -256,6 +258,11 @@ class BVP:
         a, b = self.domain
         if monitor is None:
             return 0, 0.5 * (a + b)
+        if isinstance(monitor, str):
+            if monitor not in self.free:
+                raise ValueError(f"monitor {monitor!r}: a name alone must be a free parameter "
+                                 f"({', '.join(self.free) or 'none'}); a component needs (component, s)")
+            return monitor, None
         try:
             comp, at = monitor
         except (TypeError, ValueError):
@@ -275,6 +282,8 @@ class BVP:
     def monitor_name(self):
         """How the monitor reads: e.g. ``"u(0.5)"``."""
         comp, at = self.monitor
+        if at is None:
+            return comp
         return f"{self.components[comp]}({at:g})"
 
     def _mass(self, mass):
@@ -434,7 +443,10 @@ class Discretisation:
         # the monitor row: m - y_c(s_m) = 0, all linear
         comp, at = prob.monitor
         A[nx - 1, nx - 1] = 1.0
-        A[nx - 1, cols[comp]] = -self.basis.interpolate(np.eye(nn), np.array([at - a]))[0]
+        if at is None:       # a free parameter
+            A[nx - 1, n * nn + prob.free.index(comp)] = -1.0
+        else:
+            A[nx - 1, cols[comp]] = -self.basis.interpolate(np.eye(nn), np.array([at - a]))[0]
         rows.append(ca.SX(1, 1))
         g = ca.vertcat(*rows)
         if g.numel() != nx:
@@ -480,8 +492,44 @@ class Discretisation:
     def transfer(self, x, other):
         """State ``x`` of ``other`` (a Discretisation of the same problem) on this one."""
         Yv = other.layout.values(x)
-        out = self.basis_values(lambda s: other.basis.interpolate(Yv.T, s - other.s[0]).T)
+        M = _interpolation_matrix(other.basis.kind, other.N, self.basis.kind, self.N, self.basis.L)
+        out = Yv @ M.T
         return np.concatenate([out.ravel(), np.asarray(x[other.layout.n * (other.N + 1):], dtype=float)])
+
+    def decay_rate(self, x):
+        """``log rho`` of the geometric decay ``|a_k| ~ rho**-k`` of the polynomial
+        coefficients of ``x`` (the largest over the components, fitted over the upper
+        half of the degrees); 0 when they do not decay."""
+        a = np.abs(self.basis.coefficients(self.layout.values(x).T)).max(axis=1)
+        k = np.arange(a.size)
+        upper = k >= a.size // 2
+        top = float(a.max())
+        if not top > 0:
+            return math.inf          # zero: resolved at any degree
+        la = np.log(np.maximum(a[upper], 1e-17 * top))
+        slope = np.polyfit(k[upper], la, 1)[0]
+        return max(0.0, -float(slope))
+
+    def relative_error(self, v):
+        """:meth:`error` of ``v`` relative to its largest nodal value (for a direction:
+        a null vector, an eigenvector)."""
+        top = float(np.abs(self.layout.values(v)).max())
+        return self.error(v) / top if top > 0 else 0.0
+
+    def needed_N(self, x, tol, margin=1e-3):
+        """The degree at which the coefficients of ``x`` would fall to ``margin * tol``,
+        extrapolated from their geometric decay (twice ``N`` when they do not decay);
+        at least 1.25 times ``N``, at most 3 times, even."""
+        rate = self.decay_rate(x)
+        tail = max(self.error(x), np.finfo(float).tiny)
+        if tail <= margin * tol:
+            return self.N
+        if rate < 1e-2:
+            N_new = 2 * self.N
+        else:
+            N_new = self.N + math.log(tail / (margin * tol)) / rate
+        N_new = min(max(N_new, 1.25 * self.N), 3 * self.N)
+        return int(math.ceil(N_new / 2) * 2)
 
     def state(self, func, params=None):
         """The state ``x`` of the profile ``func(s) -> (n, len(s))`` (free parameters from
@@ -492,7 +540,10 @@ class Discretisation:
         vals.update(params or {})
         x = np.concatenate([Yv.ravel(), [vals[k] for k in prob.free], [0.0]])
         comp, at = prob.monitor
-        x[-1] = float(self.basis.interpolate(Yv[comp], np.array([at - prob.domain[0]]))[0])
+        if at is None:
+            x[-1] = vals[comp]
+        else:
+            x[-1] = float(self.basis.interpolate(Yv[comp], np.array([at - prob.domain[0]]))[0])
         return x
 
     def basis_values(self, func):
@@ -554,6 +605,14 @@ class Solution:
     def l2(self):
         """``sqrt(integral of sum_i y_i**2 ds)``: AUTO-07p's L2 norm."""
         return float(math.sqrt(float(np.sum(self.basis.w * np.sum(self.y ** 2, axis=0)))))
+
+
+@lru_cache(maxsize=64)
+def _interpolation_matrix(kind_from, N_from, kind_to, N_to, L):
+    """Nodal values on ``(kind_to, N_to)`` from those on ``(kind_from, N_from)``, both on
+    ``[0, L]``: a matrix of shape ``(N_to + 1, N_from + 1)``."""
+    src, dst = cached_basis(kind_from, N_from, L), cached_basis(kind_to, N_to, L)
+    return src.interpolate(np.eye(N_from + 1), dst.S)
 
 
 _CACHE = {}
