@@ -1,4 +1,10 @@
-"""``trace``: from a plate (or a stored point) to a whole bifurcation diagram."""
+"""``trace``: from a plate (or a stored point) to a whole bifurcation diagram.
+
+The plate's layer on the generic driver :func:`elastobif.core.driver.trace_diagram`:
+validation, the automatic resolution, the start, a :class:`_PlateRecorder` that
+writes :class:`Diagram` and its live archive, and :func:`_refine` (a finer
+``N, L`` for a branch that outgrows its discretisation) as the driver's callback.
+"""
 
 from __future__ import annotations
 
