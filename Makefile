@@ -22,7 +22,7 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
-SCENES := bendingonset bifurcationbending bucklingonset bifurcationbuckling shapes h h3 h4
+SCENES := bendingonset bifurcationbending bucklingonset bifurcationbuckling shapes h h3 h4 hysteresis
 
 figures: $(STAMP)
 	@mkdir -p docs

@@ -449,6 +449,39 @@ def _threshold_axes(sc, diag):
     return fig, [ax]
 
 
+def _fold_axes(sc, diag):
+    """Fold curves (the scene's ``[[fold]]`` tables, two curves each: fold, exact
+    onset; see :func:`elastobif.scenes._fold_scene`), one panel per ``panel``."""
+    plt = _pyplot()
+    folds = sc.raw["fold"]
+    keys = [str(fd.get("panel", i)) for i, fd in enumerate(folds)]
+    panels = list(dict.fromkeys(keys))
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.2 * len(panels), 4.2), dpi=120, squeeze=False)
+    axes = axes[0]
+    for i, fd in enumerate(folds):
+        if 2 * i + 1 >= len(diag.curves):
+            break
+        ax = axes[panels.index(keys[i])]
+        fc, ex = diag.curves[2 * i], diag.curves[2 * i + 1]
+        col = f"C{i}"
+        ax.plot(fc.along_values, fc.values, "-", color=col, lw=1.8,
+                label=f"fold{': ' + fc.label if fc.label else ''}")
+        if len(ex.values) == 1:
+            ax.plot(ex.along_values, ex.values, "*", color="k", ms=10, zorder=5,
+                    label=r"pitchfork at $\Delta\theta = 0$ (exact)")
+        else:
+            ax.plot(ex.along_values, ex.values, "-", color="k", lw=0.9,
+                    label=r"pitchfork onset, $\Delta\theta = 0$ (exact)")
+        ax.set_xlabel(LABELS.get(fc.along, fc.along))
+        ax.set_ylabel(LABELS.get(fc.param, fc.param))
+    titles = sc.plot.get("panel_titles")
+    for k, ax in enumerate(axes):
+        if titles:
+            ax.set_title(titles[k], fontsize=10)
+        ax.legend(fontsize=7, loc="best")
+    return fig, axes
+
+
 def shape(basis, phi, n=400):
     """Physical shape ``x(S) = int sin Phi``, ``z(S) = int cos Phi`` on a fine grid."""
     from scipy.integrate import cumulative_trapezoid
@@ -514,7 +547,7 @@ def scene_figure(sc, diag, path=None):
     """Draw a scene's figure from its diagram to ``path``; without a path, return the figure."""
     plt = _pyplot()
     fig, _ = {"diagram": _diagram_panels, "onset": _onset_axes, "threshold": _threshold_axes,
-              "shapes": _shapes_axes}[sc.kind](sc, diag)
+              "shapes": _shapes_axes, "fold": _fold_axes}[sc.kind](sc, diag)
     fig.suptitle(f"{sc.title}" + (f"  ({sc.figure})" if sc.figure else ""), fontsize=10)
     fig.tight_layout()
     if path is None:

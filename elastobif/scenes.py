@@ -24,6 +24,14 @@ Four kinds:
 ``shapes``
     Plate shapes ``x(z)`` (docs/model.md) of the neutral modes at the branch points of
     a trace and of points along its bent branches.
+``fold``
+    ``[[fold]]`` tables: a fold of the branch traced from ``plate`` in
+    ``search_param``, continued in ``along`` with ``param`` solved for
+    (:func:`elastobif.onset.fold_curve`); with hysteresis, the boundary of the
+    hysteresis region. Each is drawn against the straight plate's exact onset
+    (:func:`elastobif.onset.exact_onset`, ``dtheta = 0``): a curve over the same
+    range of ``along``, or for ``along = "dtheta"`` the pitchfork at
+    ``dtheta = 0``, the fold's limit. One panel per ``panel`` value.
 
 Angles may be numbers (radians) or strings such as ``"pi/4"``, ``"-2pi/3"``, ``"45deg"``.
 
@@ -55,7 +63,7 @@ from .plate.model import ALL_PARAMS, PARAMS, Plate
 
 log = logging.getLogger(__name__)
 
-KINDS = ("diagram", "onset", "threshold", "shapes")
+KINDS = ("diagram", "onset", "threshold", "shapes", "fold")
 TRACE_KEYS = {"id", "plate", "from", "param", "stop", "at", "switch", "depth", "tol", "basis", "N", "L",
               "eigen", "ds_max", "max_steps", "phi0_max", "panel", "style", "plot"}
 
@@ -230,7 +238,8 @@ _PLOT = {
 _PLOT_KEYS = {"diagram": ("xlim", "ylim", "xlabel", "panel_titles"),
               "onset": ("xlim", "ylim", "asymptote", "buckling_point"),
               "threshold": ("xlim", "ylim"),
-              "shapes": ("mode_amplitude", "z_max", "bent_points")}
+              "shapes": ("mode_amplitude", "z_max", "bent_points"),
+              "fold": ("panel_titles",)}
 
 
 def _trace_id(v, where):
@@ -332,6 +341,32 @@ def _check_threshold(path, raw):
             _check(spec, f"{path}: numeric {j}", checks, required=("theta_e", "H_over_Hc", "search_stop", "stop"))
 
 
+def _check_folds(path, raw):
+    if "fold" not in raw:
+        raise SceneError(f"{path}: a fold scene needs [[fold]] tables")
+    panels = []
+    for i, fd in enumerate(_tables(raw["fold"], _where(path, "fold"), "fold")):
+        where = f"{path}: fold {i}"
+        checks = {
+            "label": _str, "plate": _plate, "tol": _positive, "at": _numbers,
+            "param": lambda v, w: _str(v, w, ALL_PARAMS), "along": lambda v, w: _str(v, w, ALL_PARAMS),
+            "search_param": lambda v, w: _str(v, w, ALL_PARAMS), "search_stop": value,
+            "fold": lambda v, w: _int(v, w, 1),
+            "stop": lambda v, w: _pair(v, w, increasing=False) if isinstance(v, list) else value(v, w),
+            "panel": lambda v, w: v if (isinstance(v, (str, int)) and not isinstance(v, bool)) else
+            _str(v, w),
+        }
+        _check(fd, where, checks, required=("plate", "param", "along", "stop", "search_stop"))
+        if fd["param"] == fd["along"]:
+            raise SceneError(f"{where}: param and along must differ, both are {fd['param']!r}")
+        p = str(fd.get("panel", i))
+        if p not in panels:
+            panels.append(p)
+    titles = raw.get("plot", {}).get("panel_titles")
+    if titles is not None and len(titles) != len(panels):
+        raise SceneError(f"{path}: plot.panel_titles: {len(titles)} titles for {len(panels)} panels")
+
+
 def _modes(v, where):
     if not isinstance(v, list) or not v:
         raise SceneError(f"{where}: expected a list of mode numbers such as [1, 2], got {v!r}")
@@ -340,7 +375,7 @@ def _modes(v, where):
 
 #: top-level keys of each kind of scene
 _TOP = {"diagram": ("trace", "defaults"), "shapes": ("trace", "defaults"), "onset": ("curve",),
-        "threshold": ("r", "theta_range", "samples", "modes", "numeric")}
+        "threshold": ("r", "theta_range", "samples", "modes", "numeric"), "fold": ("fold",)}
 
 
 def _read_toml(path):
@@ -423,6 +458,8 @@ def load_scene(path):
         _check_traces(path, raw)
     elif kind == "onset":
         _check_curves(path, raw)
+    elif kind == "fold":
+        _check_folds(path, raw)
     else:
         _check_threshold(path, raw)
     return Scene(path, name, kind, raw.get("title", name), raw.get("figure", ""), raw, plot)
@@ -589,6 +626,46 @@ def _threshold_scene(sc):
     return diag
 
 
+def _fold_scene(sc):
+    """Each ``[[fold]]`` table gives two curves, in order: the fold curve (kind
+    ``"LP"``) and the exact onset it is drawn against (kind ``"exact"``)."""
+    from .onset import OnsetCurve, exact_onset, fold_curve
+    diag = Diagram(meta={"command": f"elastobif scene {sc.path}"}, complete=False)
+    for i, fd in enumerate(sc.raw["fold"]):
+        where = f"{sc.path}: fold {i}"
+        plate = _plate(fd["plate"], where + ".plate")
+        stop = ([value(v, where + ".stop") for v in fd["stop"]] if isinstance(fd["stop"], list)
+                else value(fd["stop"], where + ".stop"))
+        param, along = fd["param"], fd["along"]
+        t0 = time.perf_counter()
+        with _named(where):
+            curve = fold_curve(plate, param, along, stop, search_param=fd.get("search_param"),
+                               search_stop=value(fd["search_stop"], where + ".search_stop"),
+                               fold=int(fd.get("fold", 1)), at=[value(v, where + ".at") for v in fd.get("at", [])],
+                               tol=value(fd.get("tol", 1e-10), where + ".tol"))
+        log.info("%s: fold curve %d (%d points) in %.2f s, ended: %s", sc.name, i, len(curve),
+                 time.perf_counter() - t0, curve.end_reason)
+        label = fd.get("label", "")
+        curve.label = label
+        diag.curves.append(curve)
+        start = Plate.from_coords(curve.fixed, curve.coords)
+        av, pv = np.asarray(curve.along_values), np.asarray(curve.values)
+        if along == "dtheta":
+            # the fold's limit: the pitchfork of the straight plate at dtheta = 0
+            grid = np.array([0.0])
+            near = pv[int(np.argmin(np.abs(av)))]
+        else:
+            grid = np.linspace(av.min(), av.max(), 400)
+            near = pv[int(np.argmin(av))]
+        exact = exact_onset(start, param, along, grid, near)
+        c = OnsetCurve(param, along, "exact", 0, 0.0, 0.0, start.coords(curve.coords), np.zeros(0),
+                       coords=curve.coords, kind="exact", label=f"{label} (onset, exact)")
+        ok = np.isfinite(exact)
+        c.values, c.along_values, c.end_reason = list(exact[ok]), list(grid[ok]), "formula"
+        diag.curves.append(c)
+    return diag
+
+
 def run_scene(path, progress=None):
     """Compute a scene into ``<name>.h5`` beside it and draw ``<name>.png``. Returns the Diagram."""
     from .archive import check_writable
@@ -602,6 +679,8 @@ def run_scene(path, progress=None):
         diag, _ = _run_traces(sc, progress)
     elif sc.kind == "onset":
         diag = _onset_scene(sc)
+    elif sc.kind == "fold":
+        diag = _fold_scene(sc)
     else:
         diag = _threshold_scene(sc)
     diag.complete = True

@@ -136,7 +136,8 @@ class FoldSystem:
     n: int
     k1: int
     compiled: CompiledBVP
-    _second: ca.Function = field(repr=False, default=None)
+    #: ``r_xx[v, v]`` of the original residual, a Function of ``(x, p, v)``
+    second: Optional[ca.Function] = field(repr=False, default=None)
 
     def split(self, z):
         """``(x, v, lam1)`` of a state ``z`` of the fold system."""
@@ -255,10 +256,12 @@ class FoldResult:
         monitor's reason...), or ``"cusp at ..."`` / ``"branch point at ..."``
         where the fold stops being a regular fold.
     a, b : list of float
-        The test functions of :meth:`FoldSystem.tests` at every point: ``a``
-        vanishes at a cusp, ``b`` where ``J_lam1`` enters the range of ``Jx``.
-        The left null vector is oriented continuously along the curve, so a
-        sign change of either is meaningful.
+        The test functions at every point, with ``w`` the unit left null vector
+        of ``Jx`` and ``v`` the null vector (``l . v = 1``): ``a = w . r_xx[v, v]``
+        vanishes at a cusp, ``b = w . r_lam1`` where ``J_lam1`` enters the range
+        of ``Jx`` (a branch point of the one-parameter problem). ``w`` is
+        oriented continuously along the curve (``w . r_lam1 > 0`` at the start),
+        so a sign change of either is meaningful.
     notes : list of str
     """
 
@@ -291,7 +294,8 @@ def continue_fold(fs, p, k2, z0, lo, hi, stop, opts, at=(), lam1_range=None, lam
     at : sequence of float
         Values of ``lam2`` at which to store points exactly.
     lam1_range : (float, float), optional
-        The curve ends where ``lam1`` leaves it (reason ``lam1_reason``).
+        The curve ends where ``lam1`` leaves it (reason ``lam1_reason``);
+        unbounded by default.
 
     Returns
     -------
@@ -310,8 +314,10 @@ def continue_fold(fs, p, k2, z0, lo, hi, stop, opts, at=(), lam1_range=None, lam
         raise ValueError(f"stop ({stop!r}) must be lo ({lo!r}) or hi ({hi!r})")
     p = np.array(p, dtype=float)
     cont = Continuation(fs.system, p, k2, opts)
+    # the monitored component is lam1: without a range it is unbounded (the
+    # continuation's default, +-phi0_max, is the plate's bound on Phi(0))
+    cont.monitor_bounds = tuple(lam1_range) if lam1_range is not None else (-math.inf, math.inf)
     if lam1_range is not None:
-        cont.monitor_bounds = tuple(lam1_range)
         name1 = fs.system.param_names[fs.k1] if fs.system.param_names else "lam1"
         cont.monitor_reason = lam1_reason or f"{name1} left [{lam1_range[0]:g}, {lam1_range[1]:g}]"
     y0 = np.append(np.asarray(z0, dtype=float), p[k2])
@@ -341,7 +347,10 @@ def continue_fold(fs, p, k2, z0, lo, hi, stop, opts, at=(), lam1_range=None, lam
         out.b.append(b)
     if ends:
         q = ends[0]
-        kind = "cusp" if abs(out.a[-1]) <= abs(out.b[-1]) else "branch point"
+        # which of the two went to zero, relative to its size at the start
+        ra = abs(out.a[-1]) / max(abs(out.a[0]), np.finfo(float).tiny)
+        rb = abs(out.b[-1]) / max(abs(out.b[0]), np.finfo(float).tiny)
+        kind = "cusp" if ra <= rb else "branch point"
         name1 = names[fs.k1] if names else "lam1"
         out.end_reason = (f"{kind} at {name2} = {q.lam:.10g}, {name1} = {q.y[-2]:.10g} "
                           f"(test functions a = {out.a[-1]:.2e}, b = {out.b[-1]:.2e})")
@@ -351,7 +360,7 @@ def continue_fold(fs, p, k2, z0, lo, hi, stop, opts, at=(), lam1_range=None, lam
 
 
 def _tests(fs, q, cont, w_ref):
-    """``(a, b, w)`` of :meth:`FoldSystem.tests` at the point ``q``, ``w`` oriented along ``w_ref``."""
+    """``(a, b, w)`` at the point ``q`` (see :class:`FoldResult`), ``w`` oriented along ``w_ref``."""
     n = fs.n
     x, v = q.y[:n], q.y[n:2 * n]
     pq = fs.params(cont._params(q.lam), float(q.y[2 * n]))
@@ -363,7 +372,5 @@ def _tests(fs, q, cont, w_ref):
         w = -w
     elif w_ref is None and w @ rl < 0:
         w = -w
-    rxx = np.asarray(fs._second(x, pq, v)).ravel()
-    a = float(w @ rxx) / max(float(np.linalg.norm(rxx)), np.finfo(float).tiny)
-    b = float(w @ rl) / max(float(np.linalg.norm(rl)), np.finfo(float).tiny)
-    return a, b, w
+    rxx = np.asarray(fs.second(x, pq, v)).ravel()
+    return float(w @ rxx), float(w @ rl), w
