@@ -103,16 +103,20 @@ def trivial_branch_point_system(x, p, r, x_star, k1, weights, v0, param_names=()
 def _unit_null(M):
     """Unit null vector of the nearly singular ``M`` (inverse iteration on its LU,
     as :func:`elastobif.core.switching.null_vector`) and ``|M v| / |M|``."""
+    v = np.cos(np.arange(M.shape[0]) + 0.5)
+    norm = float(np.linalg.norm(M))
+    if norm == 0.0:
+        # every vector is a null vector of the zero matrix
+        return v / np.linalg.norm(v), 0.0
     LU, piv = lu_factor(np.array(M, order="F"))
     d = LU.diagonal().copy()
-    tiny = np.finfo(float).eps * max(float(np.abs(d).max()), np.finfo(float).tiny)
+    tiny = np.finfo(float).eps * float(np.abs(d).max())
     d[np.abs(d) < tiny] = tiny
     np.fill_diagonal(LU, d)
-    v = np.cos(np.arange(M.shape[0]) + 0.5)
     for _ in range(3):
         v = lu_solve((LU, piv), v)
         v /= np.linalg.norm(v)
-    return v, float(np.linalg.norm(M @ v) / np.linalg.norm(M))
+    return v, float(np.linalg.norm(M @ v) / norm)
 
 
 @dataclass
