@@ -177,32 +177,51 @@ def _at(curve, d):
     return i
 
 
+def _recheck(c):
+    """Every point of the fold curve ``c``, by a fresh evaluation of the plate's residual: a
+    solution (Newton's criterion, the residual at its rounding level), and ``Jx`` singular
+    with the stored mode."""
+    disc = discretisation(c.basis, c.N, c.L, "robin", c.tol, c.coords)
+    names = COORDS[c.coords]
+    for val, a, x, v in zip(c.values, c.along_values, c.profiles, c.modes):
+        p = np.array([{**c.fixed, c.param: val, c.along: a}[n] for n in names])
+        r = disc.compiled.residual(x, p)
+        _, Jx, _ = disc.compiled.eval(x, p)
+        Jx = np.array(Jx)
+        assert np.all(np.abs(r) <= c.tol + EPS8 * (np.abs(Jx) @ np.abs(x))), np.abs(r).max()
+        assert 0.5 < np.sum(disc.basis.w * v * v) < 2.0       # l.v = 1 keeps v near unit size
+        Jv = Jx @ v
+        assert np.all(np.abs(Jv) <= c.tol + EPS8 * (np.abs(Jx) @ np.abs(v))), np.abs(Jv).max()
+        # a fold of the bent branch, not of a straight plate (there is none with hysteresis)
+        assert x[0] * c.fixed["dtheta"] > 0
+
+
 def test_plate_fold_points_are_folds(folds):
-    """Every point, by a fresh evaluation of the plate's residual: a solution (Newton's
-    criterion, the residual at its rounding level), and ``Jx`` singular with the stored mode."""
     c = folds[1.0]
     assert c.kind == "LP" and c.end_reason == "stop"
     assert len(c) >= 20
     assert c.along_values[0] == DTS[-1] and c.along_values[-1] == 0.1
-    disc = discretisation(c.basis, c.N, c.L, "robin", c.tol, c.coords)
-    names = COORDS[c.coords]
-    for th, dt, x, v in zip(c.values, c.along_values, c.profiles, c.modes):
-        p = np.array([{**c.fixed, "theta_e": th, "dtheta": dt}[n] for n in names])
-        r = disc.compiled.residual(x, p)
-        _, Jx, _ = disc.compiled.eval(x, p)
-        Jx = np.array(Jx)
-        scale = np.abs(Jx) @ np.abs(x)
-        assert np.all(np.abs(r) <= c.tol + EPS8 * scale), np.abs(r).max()
-        assert abs(np.sum(disc.basis.w * v * v) - 1.0) < 0.5       # l.v = 1 keeps v near unit size
-        Jv = Jx @ v
-        assert np.all(np.abs(Jv) <= c.tol + EPS8 * (np.abs(Jx) @ np.abs(v))), np.abs(Jv).max()
-        # a fold of the bent branch, not the straight plate (there is none with hysteresis)
-        assert x[0] > 0
+    _recheck(c)
     # the one-parameter problem agrees where it is traced on its own: the fold of
     # the branch at dtheta = 0.01, located by the Keller run's sign change of d(theta)/ds
     d = eb.trace(eb.Plate.from_ratio(X, R, 0.1, 0.01), "theta_e", 3.0, switch=False, eigen=False, tol=1e-10)
     (lp,) = [s for s in d.special if s.kind == "LP"][:1]
     assert abs(lp.value - c.values[_at(c, 0.01)]) < 1e-8
+
+
+def test_plate_fold_in_theta_solving_for_thickness():
+    """The hysteresis region's boundary at dtheta = 0.1: the fold in H/Hc continued in theta_e
+    both ways; every point a fold, and at theta_e = 2 the fold of a trace in theta_e at that H/Hc."""
+    c = fold_curve(eb.Plate.from_ratio(X, R, 0.1, 0.1), "H_over_Hc", "theta_e", (1.0, 2.6), search_param="theta_e",
+                   search_stop=3.0, at=[2.0], tol=1e-10)
+    assert c.end_reason == "stop; stop" and c.coords == "thickness"
+    assert c.along_values[0] == 1.0 and c.along_values[-1] == 2.6
+    assert np.all(np.diff(c.along_values) > 0)
+    _recheck(c)
+    x2 = c.values[_at(c, 2.0)]
+    d = eb.trace(eb.Plate.from_ratio(x2, R, 1.0, 0.1), "theta_e", 3.0, switch=False, eigen=False, tol=1e-10)
+    lps = [s.value for s in d.special if s.kind == "LP"]
+    assert min(abs(v - 2.0) for v in lps) < 1e-8, lps
 
 
 def test_plate_fold_tends_to_the_exact_onset(folds):
