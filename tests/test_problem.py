@@ -29,6 +29,13 @@ def auto_bvp():
                integrals=lambda s, y, p: [y[0] - p["p2"]], free=("p2",))
 
 
+def free_in_fun():
+    """A free parameter inside fun (a column shared by every collocation row), two components."""
+    return BVP(lambda s, y, p: [p["c"] * y[0] + s * y[1] ** 2, y[1] * ca.sin(y[0]) - p["c"] * p["d"]],
+               lambda ya, yb, p: [ya[0], yb[0], ya[1] - p["d"], yb[1]], (0.0, 1.5), {"c": 0.5, "d": 0.2},
+               order=2, integrals=lambda s, y, p: [y[0] - 1.0], free=("c",))
+
+
 def odd_problem():
     """Two components, order 2, y' and s in fun, mixed and periodic-looking conditions."""
     def fun(s, y, p):
@@ -40,7 +47,7 @@ def odd_problem():
     return BVP(fun, bc, (-0.5, 2.0), {"a": 0.3, "b": 0.7}, order=2, mass=[1.0, 2.0])
 
 
-@pytest.mark.parametrize("make", [bratu1, bratu2, auto_bvp, odd_problem])
+@pytest.mark.parametrize("make", [bratu1, bratu2, auto_bvp, free_in_fun, odd_problem])
 @pytest.mark.parametrize("basis", ["chebyshev", "legendre"])
 def test_exact_jacobian_against_central_differences(make, basis):
     prob = make()
@@ -64,10 +71,14 @@ def test_exact_jacobian_against_central_differences(make, basis):
 
 
 def test_linear_terms_go_to_the_linear_part():
-    """y0' = y1 is constant in the Jacobian: only lam exp(y0) is left to CasADi (a dense
-    block through P, the boundary rows, nothing else)."""
+    """y0' = y1 is constant in the Jacobian: only lam exp(y0) is left to CasADi, one
+    nonzero per node (P is applied in NumPy), and the two boundary rows."""
     d = bratu1().discretise("chebyshev", 20)
-    assert d.compiled._nz.size == 20 * 21 + 2
+    assert d.compiled._nz.size == 21 + 2
+    # with y' in the nonlinear part the collocation rows are dense through D and P
+    prob = BVP(lambda s, y, p: [-p["lam"] * ca.exp(y[0]) * y[1] ** 2], lambda ya, yb, p: [ya[0], yb[0]],
+               (0.0, 1.0), {"lam": 1.0}, order=2)
+    assert prob.discretise("chebyshev", 20).compiled._nz.size == 19 * 21 + 2
 
 
 @pytest.mark.parametrize("make,mass", [(bratu1, 1.0), (bratu2, 1.0), (lambda: bratu2(mass=[4.0]), 4.0)])

@@ -34,6 +34,11 @@ class CompiledBVP:
     name : str
     linear : ndarray, shape (n, n), optional
         Constant matrix ``A`` of the residual ``A @ x + r(x, p)``.
+    left : ndarray, shape (n, n_r), optional
+        Constant matrix ``L`` of the residual ``A @ x + L @ r(x, p)``, with ``r`` of any
+        length ``n_r``: a pointwise ``r`` (sparse Jacobian) seen through a dense
+        interpolation, such as rectangular collocation's. ``L @ dr/dx`` is formed in
+        NumPy from the sparse nonzeros, instead of CasADi differentiating a dense graph.
 
     Notes
     -----
@@ -41,10 +46,15 @@ class CompiledBVP:
     the next call: copy what must be kept.
     """
 
-    def __init__(self, x, p, r, name="bvp", linear=None):
+    def __init__(self, x, p, r, name="bvp", linear=None, left=None):
         n, m = x.numel(), p.numel()
-        if r.numel() != n:
+        if left is not None:
+            left = np.array(left, dtype=float, order="F")
+            if left.shape != (n, r.numel()):
+                raise ValueError(f"left has shape {left.shape}, expected ({n}, {r.numel()})")
+        elif r.numel() != n:
             raise ValueError(f"residual has {r.numel()} rows for {n} unknowns")
+        self.left = left
         if linear is not None:
             linear = np.array(linear, dtype=float, order="F")
             if linear.shape != (n, n):
@@ -60,36 +70,60 @@ class CompiledBVP:
         # in a Fortran-ordered n x n array
         cols = np.repeat(np.arange(n), np.diff(np.asarray(sp.colind())))
         rows = np.asarray(sp.row(), dtype=np.intp)
-        self._jx_flat = rows + n * cols
-        # the same nonzeros in the n x n block of an (n + 1) x (n + 1) bordered matrix
-        self._bordered_flat = rows + (n + 1) * cols
+        if left is None:
+            self._jx_flat = rows + n * cols
+            # the same nonzeros in the n x n block of an (n + 1) x (n + 1) bordered matrix
+            self._bordered_flat = rows + (n + 1) * cols
+        else:
+            self._g_rows, self._g_cols = rows, cols
+            self._setup_left(left, rows, cols, n)
         Jp = ca.densify(ca.jacobian(r, p))
         self.function = ca.Function(name, [x, p], [r, Jx.nz[:], Jp], ["x", "p"], ["r", "Jx_nz", "Jp"])
         if self.function.has_free():
             raise ValueError(f"{name}: free symbols in the residual")
         self.residual_function = ca.Function(name + "_r", [x, p], [r], ["x", "p"], ["r"])
         self.n, self.m = n, m
+        ng = r.numel()
         self._x = np.zeros(n)
         self._p = np.zeros(m)
-        self._g = np.zeros(n)
-        self._nz = np.zeros(self._jx_flat.size)
+        self._g = np.zeros(ng)
+        self._nz = np.zeros(rows.size)
         self._r = np.zeros(n)
         self._Jx = np.zeros((n, n), order="F")
         self._Jx_flat = self._Jx.reshape(-1, order="F")   # a view: CasADi's layout
         self._Jp = np.zeros((n, m), order="F")
+        # dg/dp: the residual's own when there is no left factor
+        self._Jpg = self._Jp if left is None else np.zeros((ng, m), order="F")
         self._buf, self._trigger = self.function.buffer()
         self._buf.set_arg(0, memoryview(self._x))
         self._buf.set_arg(1, memoryview(self._p))
         self._buf.set_res(0, memoryview(self._g))
         self._buf.set_res(1, memoryview(self._nz))
-        self._buf.set_res(2, memoryview(self._Jp.reshape(-1, order="F")))
+        self._buf.set_res(2, memoryview(self._Jpg.reshape(-1, order="F")))
         self._rbuf, self._rtrigger = self.residual_function.buffer()
         self._rx = np.zeros(n)
         self._rp = np.zeros(m)
-        self._rr = np.zeros(n)
+        self._rr = np.zeros(ng)
         self._rbuf.set_arg(0, memoryview(self._rx))
         self._rbuf.set_arg(1, memoryview(self._rp))
         self._rbuf.set_res(0, memoryview(self._rr))
+
+    def _setup_left(self, left, rows, cols, n):
+        """Where the nonzeros of ``left @ dg/dx`` go: every nonzero ``k`` of ``dg/dx``
+        (row ``rows[k]``, column ``cols[k]``) adds ``left[i, rows[k]] * nz[k]`` to entry
+        ``(i, cols[k])`` for each row ``i`` where ``left[i, rows[k]]`` is nonzero."""
+        Lk = left[:, rows]
+        ii, kk = np.nonzero(Lk)
+        self._left_coef = Lk[ii, kk]
+        self._left_src = kk
+        targets = {}
+        for key, stride in (("jx", n), ("bordered", n + 1)):
+            t = ii + stride * cols[kk]
+            u, inv = np.unique(t, return_inverse=True)
+            # two nonzeros onto one entry (a column shared by many rows of g, such as
+            # a free parameter's): summed by bincount; otherwise a plain add
+            targets[key] = (t, None, None) if u.size == t.size else (u, inv, u.size)
+        self._jx_flat, self._bordered_flat = targets["jx"], targets["bordered"]
 
     def _assemble(self, x, p, r, Jx, J_mem, flat):
         """Evaluate at ``(x, p)``: ``r`` and ``Jx`` (views to fill), where ``J_mem``
@@ -97,7 +131,21 @@ class CompiledBVP:
         self._x[:] = x
         self._p[:] = p
         self._trigger()
-        A = self.linear
+        A, L = self.linear, self.left
+        if L is not None:
+            np.dot(L, self._g, out=r)
+            if A is not None:
+                r += A @ self._x
+                Jx[...] = A
+            else:
+                Jx.fill(0.0)
+            vals = self._left_coef * self._nz[self._left_src]
+            t, inv, size = flat
+            if inv is None:
+                J_mem[t] += vals
+            else:
+                J_mem[t] += np.bincount(inv, weights=vals, minlength=size)
+            return
         if A is None:
             r[:] = self._g
             Jx.fill(0.0)
@@ -111,6 +159,8 @@ class CompiledBVP:
     def eval(self, x, p):
         """Return ``(r, Jx, Jp)`` at ``(x, p)`` (views of internal buffers)."""
         self._assemble(x, p, self._r, self._Jx, self._Jx_flat, self._jx_flat)
+        if self.left is not None:
+            self._Jp[...] = self.left @ self._Jpg
         return self._r, self._Jx, self._Jp
 
     def eval_bordered(self, x, p, k, F, B):
@@ -124,16 +174,20 @@ class CompiledBVP:
             raise ValueError("B must be a Fortran-ordered (column-major) array")
         n = self.n
         self._assemble(x, p, F[:n], B[:n, :n], B.reshape(-1, order="F"), self._bordered_flat)
-        B[:n, n] = self._Jp[:, k]
+        if self.left is not None:
+            np.dot(self.left, self._Jpg[:, k], out=B[:n, n])
+        else:
+            B[:n, n] = self._Jp[:, k]
 
     def residual(self, x, p):
         """Residual only, as a new array."""
         self._rx[:] = x
         self._rp[:] = p
         self._rtrigger()
+        g = self._rr if self.left is None else self.left @ self._rr
         if self.linear is None:
-            return self._rr.copy()
-        return self.linear @ self._rx + self._rr
+            return g.copy()
+        return self.linear @ self._rx + g
 
 
 @dataclass

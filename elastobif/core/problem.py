@@ -398,6 +398,7 @@ class Discretisation:
         DY = [ca.mtimes(ca.DM(D), Yc[i]) for i in range(n)] if k == 2 else None
         z = ca.SX.sym("z", n) if k == 2 else None      # stand-in for y' at a node
         f_nl = [[None] * nn for _ in range(n)]
+        uses_z = False
         node_args = []
         for j in range(nn):
             yj = ca.vertcat(*[Yc[i][j] for i in range(n)])
@@ -423,14 +424,19 @@ class Discretisation:
                 if const:
                     fi = ca.substitute(fi, ca.vertcat(*[var[v] for v in const]), ca.SX.zeros(len(const)))
                 if k == 2 and ca.depends_on(fi, z):
+                    uses_z = True
                     fi = ca.substitute(fi, z, ca.vertcat(*[DY[c_][j] for c_ in range(n)]))
                 f_nl[i][j] = fi
             node_args.append(yj if k == 1 else ca.vertcat(yj, *[DY[c_][j] for c_ in range(n)]))
+        # a pointwise nonlinear part (no derivatives in it) is handed to CasADi as it is,
+        # node by node, and seen through P by CompiledBVP's left factor (NumPy forms
+        # P times its sparse Jacobian); one that involves y' is dense anyway
+        pointwise = not uses_z
         rows = []
         for i in range(n):
             A[i * m:(i + 1) * m, cols[i]] += PDk
             fi = ca.vertcat(*f_nl[i])
-            rows.append(-ca.mtimes(ca.DM(P), fi))
+            rows.append(-fi if pointwise else -ca.mtimes(ca.DM(P), fi))
         ya, yb = node_args[0], node_args[-1]
         rows.append(_as_column(_call(prob.bc, "bc", ya, yb, pd), "bc"))
         if prob.integrals is not None:
@@ -449,10 +455,22 @@ class Discretisation:
             A[nx - 1, cols[comp]] = -self.basis.interpolate(np.eye(nn), np.array([at - a]))[0]
         rows.append(ca.SX(1, 1))
         g = ca.vertcat(*rows)
-        if g.numel() != nx:
-            raise ValueError(f"the collocated problem has {g.numel()} equations for {nx} unknowns")
-        self.compiled = CompiledBVP(x, psym, g, name=f"{prob.name}_{basis}_{N}", linear=A)
-        self.symbols = (x, psym, g, A)
+        n_ode = n * (nn if pointwise else m)
+        if g.numel() - n_ode + n * m != nx:
+            raise ValueError(f"the collocated problem has {g.numel() - n_ode + n * m} equations for {nx} unknowns")
+        left = None
+        if pointwise:
+            left = np.zeros((nx, g.numel()))
+            for i in range(n):
+                left[i * m:(i + 1) * m, i * nn:(i + 1) * nn] = P
+            left[n * m:, n_ode:] = np.eye(nx - n * m)
+        name = f"{prob.name}_{basis}_{N}"
+        if left is None:
+            self.compiled = CompiledBVP(x, psym, g, name=name, linear=A)
+        else:
+            self.compiled = _PointwiseBVP(x, psym, g, name=name, linear=A, left=left, blocks=(n, m, nn))
+        # (x, p, g, A) with the residual A x + g, for augmented systems (folds)
+        self.symbols = (x, psym, g if left is None else ca.mtimes(ca.DM(left), g), A)
         # M: the ODE rows see the mass through P; boundary and integral rows are algebraic
         B = np.zeros((nx, nx))
         if prob.mass is not None:
@@ -605,6 +623,45 @@ class Solution:
     def l2(self):
         """``sqrt(integral of sum_i y_i**2 ds)``: AUTO-07p's L2 norm."""
         return float(math.sqrt(float(np.sum(self.basis.w * np.sum(self.y ** 2, axis=0)))))
+
+
+class _PointwiseBVP(CompiledBVP):
+    """:class:`CompiledBVP` with ``left = [[blockdiag(P, ..., P), 0], [0, I]]`` and a
+    nonlinear part that is pointwise on the collocation rows: the Jacobian of
+    ``f_i`` at node ``j`` with respect to ``y_c`` at node ``j`` is a diagonal per pair
+    ``(i, c)``, so ``P @ dg/dx`` is ``P * d_ic`` (columns scaled): one dense, contiguous
+    update per pair instead of a scatter of ``N**2`` entries. Every other nonzero
+    (free parameters, the boundary and integral rows) goes through the scatter."""
+
+    def __init__(self, x, p, g, name, linear, left, blocks):
+        n, m, nn = blocks
+        super().__init__(x, p, g, name=name, linear=linear, left=left)
+        rows, cols = self._g_rows, self._g_cols
+        ode = rows < n * nn
+        i_r, j_r = np.divmod(rows, nn)
+        c_c, j_c = np.divmod(cols, nn)
+        diag = ode & (cols < n * nn) & (j_r == j_c)
+        self._pairs = sorted(set(zip(i_r[diag].tolist(), c_c[diag].tolist())))
+        index = {pc: q for q, pc in enumerate(self._pairs)}
+        self._diag_nz = np.flatnonzero(diag)
+        self._diag_pos = np.array([index[(i, c)] for i, c in zip(i_r[diag], c_c[diag])], dtype=np.intp) * nn \
+            + j_r[diag]
+        self._dvals = np.zeros(len(self._pairs) * nn)
+        self._blk = (n, m, nn)
+        self._P = np.array(left[:m, :nn], order="F")
+        rest = np.flatnonzero(~diag)
+        self._setup_left(left, rows[rest], cols[rest], self.n)
+        self._left_src = rest[self._left_src]
+
+    def _assemble(self, x, p, r, Jx, J_mem, flat):
+        super()._assemble(x, p, r, Jx, J_mem, flat)
+        n, m, nn = self._blk
+        d = self._dvals
+        d.fill(0.0)
+        d[self._diag_pos] = self._nz[self._diag_nz]
+        P = self._P
+        for q, (i, c) in enumerate(self._pairs):
+            Jx[i * m:(i + 1) * m, c * nn:(c + 1) * nn] += P * d[q * nn:(q + 1) * nn]
 
 
 @lru_cache(maxsize=64)
