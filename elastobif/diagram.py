@@ -195,6 +195,8 @@ class StartPoint:
     params: dict = None
     problem: object = None
     problem_name: str = ""
+    #: the parameter its branch was continued in
+    param: str = ""
 
 
 @dataclass
@@ -273,7 +275,8 @@ class Diagram:
         kind = br.kinds[i] if i < len(br.kinds) else ""
         if br.problem:
             return StartPoint(None, np.asarray(br.profiles[i]), br.basis, br.N, br.L, label, kind,
-                              params=br.params_at(i), problem=self.problem, problem_name=br.problem)
+                              params=br.params_at(i), problem=self.problem, problem_name=br.problem,
+                              param=br.param)
         return StartPoint(br.plate_at(i), np.asarray(br.profiles[i]), br.basis, br.N, br.L, label, kind)
 
     def summary(self):

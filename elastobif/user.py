@@ -6,6 +6,7 @@ from __future__ import annotations
 import datetime as _dt
 import logging
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -430,3 +431,88 @@ def crossings(diag, name, value, problem=None):
             vals[b.param] = float(res.y[-1])
             out.append((bi, d.solution(res.y[:-1], vals)))
     return out
+
+
+@dataclass
+class FoldCurve:
+    """A fold of a user problem continued in a second parameter.
+
+    Attributes
+    ----------
+    param : str
+        The parameter the fold is a fold in (solved for along the curve).
+    along : str
+        The continued parameter.
+    values, along_values, monitor : ndarray, shape (n,)
+        ``param``, ``along`` and the monitor at every point.
+    states : ndarray, shape (n, size)
+        The solution's state at every point (see :meth:`solution`).
+    end_reason : str
+        ``"stop"``, or where the fold stops being one (``"cusp at ..."``,
+        ``"branch point at ..."``), or the continuation's early end.
+    notes : list of str
+    """
+
+    param: str
+    along: str
+    values: np.ndarray
+    along_values: np.ndarray
+    monitor: np.ndarray
+    states: np.ndarray
+    end_reason: str
+    notes: list
+    problem: object = None
+    basis: str = "chebyshev"
+    N: int = 0
+    fixed: dict = None
+
+    def solution(self, j):
+        d = discretisation(self.problem, self.basis, self.N)
+        vals = dict(self.fixed)
+        vals[self.param], vals[self.along] = float(self.values[j]), float(self.along_values[j])
+        return d.solution(self.states[j], vals)
+
+
+def fold_curve(point, along, stop, *, problem=None, tol=1e-10, ds=None, ds_max=None, ds_min=1e-9, max_steps=2000,
+               at=()):
+    """Continue the fold ``point`` (``diag.point("LP1")`` of a user problem) in ``along``.
+
+    The fold system ``r(x, p) = 0, Jx v = 0, l . v = 1`` in ``(x, v, param)`` is
+    continued in ``along`` (:func:`elastobif.core.codim2.continue_fold`), at the
+    point's discretisation; its second derivatives are exact (CasADi).
+
+    Returns
+    -------
+    FoldCurve
+    """
+    from .core.codim2 import continue_fold, fold_null_vector, fold_system
+    if not isinstance(point, StartPoint) or point.plate is not None:
+        raise ValueError("point must be a point of a user problem: diag.point(label)")
+    if point.kind != "LP":
+        raise ValueError(f"point {point.label!r} is not a fold (kind {point.kind!r}): start from an LP label")
+    prob, vals, x, _, _ = _start(point, None, problem)
+    if along not in prob.params or along in prob.free:
+        raise ValueError(f"along must be a parameter of the problem, not free ({', '.join(prob.params)}), "
+                         f"got {along!r}")
+    param = point.param
+    if along == param:
+        raise ValueError(f"along ({along!r}) is the fold's own parameter")
+    stop = _real("stop", stop)
+    v0 = vals[along]
+    if stop == v0:
+        raise ValueError(f"stop equals the start value of {along}")
+    lo, hi = min(v0, stop), max(v0, stop)
+    opts = ContinuationOptions(tol=tol, ds=ds, ds_min=ds_min, ds_max=ds_max if ds_max is not None else (hi - lo) / 25,
+                               max_steps=max_steps, eigen=False, phi0_max=1e300, dphi0_max=1e300)
+    d = discretisation(prob, point.basis, point.N, tol)
+    xs, ps, g, A = d.symbols
+    names = prob.param_names
+    k1, k2 = names.index(param), names.index(along)
+    pvec = np.array([vals[k] for k in names])
+    v, _ = fold_null_vector(d.compiled, x, pvec, d.system.weights)
+    fs = fold_system(xs, ps, g, k1, d.system.weights, v, names, name=f"{prob.name}_lp2", linear=A)
+    res = continue_fold(fs, pvec, k2, np.concatenate((x, v, [vals[param]])), lo, hi, stop, opts, at=at)
+    n = d.layout.size
+    Z = np.array([q.y for q in res.points])
+    return FoldCurve(param, along, Z[:, 2 * n], Z[:, -1], Z[:, n - 1], Z[:, :n], res.end_reason, list(res.notes),
+                     prob, point.basis, point.N, dict(vals))
