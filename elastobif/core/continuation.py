@@ -38,11 +38,24 @@ from typing import Optional
 
 import numpy as np
 from scipy import optimize
+from scipy.linalg import lapack
 
 from .newton import newton, lu_factor, lu_logdet, lu_solve
 from .stability import eigenvalues
 
 log = logging.getLogger(__name__)
+
+#: near-zero spectrum without eigenvalues: how many eigenvalues, at most how many
+#: subspace iterations, and their relative residual
+NEAR, NEAR_ITER, NEAR_TOL = 6, 40, 1e-3
+#: fewest subspace iterations: the random half of the block must grow where an
+#: eigenvalue nearer zero than the warm start's lies
+NEAR_MIN_ITER = 4
+#: least |cos| between an eigenvector and its partner across a step
+NEAR_COS = 0.9
+#: up to this size, the step control counts the unstable eigenvalues exactly (one
+#: dense solve, which there costs less than the subspace iteration)
+NEAR_DENSE_N = 64
 
 
 @dataclass(frozen=True)
@@ -139,6 +152,14 @@ class ContPoint:
     note: str = ""
     #: why the count of unstable eigenvalues is not certified ("" when it is)
     stability_note: str = ""
+    #: without eigenvalues (``eigen=False``): the eigenvalues of ``(Jx, M)`` nearest
+    #: zero, by magnitude (see :meth:`Continuation.add_near`); ``None``: not computed
+    near: Optional[np.ndarray] = None
+    #: their eigenvectors (unit columns; dropped once the point's steps are done)
+    near_vectors: Optional[np.ndarray] = field(default=None, repr=False)
+    #: without eigenvalues, on a small system (``n <= NEAR_DENSE_N``): the exact count
+    #: of unstable eigenvalues, kept for the step control only (-1: not computed)
+    near_unstable: int = -1
 
     @property
     def lam(self):
@@ -193,6 +214,11 @@ class Continuation:
         self._pw = self.p.copy()
         self._F = np.zeros(self.n + 1)
         self._B = np.zeros((self.n + 1, self.n + 1), order="F")
+        #: last subspace of the near-zero spectrum (warm start of add_near)
+        self._near_V = None
+        self._rng = np.random.default_rng(0)
+        #: subspace iterations of every near-zero spectrum (a measure of its cost)
+        self.near_iterations = []
 
     # -- small linear-algebra helpers ------------------------------------
     def dot(self, a, b):
@@ -228,8 +254,12 @@ class Continuation:
         return newton(self._bordered(row, target), y_guess, self.opts.tol,
                       max_iter or self.opts.max_newton, check=self._check, contract=contract)
 
-    def finish(self, res, t_ref, eigen=True):
-        """Turn a converged corrector into a :class:`ContPoint` (tangent, det sign, eigenvalues)."""
+    def finish(self, res, t_ref, eigen=True, near=False):
+        """Turn a converged corrector into a :class:`ContPoint` (tangent, det sign, eigenvalues).
+
+        Without eigenvalues (``opts.eigen`` False), a point that would get them
+        (``eigen``) or asks for it (``near``) gets its near-zero spectrum instead,
+        from the LU the corrector already has."""
         z = lu_solve(res.lu, self._e_lam)
         sB, lB = lu_logdet(res.lu)
         zl = z[-1]
@@ -242,7 +272,84 @@ class Continuation:
         pt = ContPoint(res.y, z * scale, det_sign, logdet, iterations=res.iterations)
         if eigen and self.opts.eigen:
             self.add_eigen(pt)
+        elif (eigen or near) and not self.opts.eigen:
+            self.add_near(pt, res.lu, z)
         return pt
+
+    def add_near(self, pt, lu=None, z=None):
+        """The ``NEAR`` eigenvalues of ``Jx v = mu M v`` nearest zero, on ``pt.near``.
+
+        Subspace iteration with Rayleigh-Ritz on ``Jx^-1 M`` (block size
+        ``2 NEAR``), warm-started from the last point's subspace: one iteration at
+        most points. ``Jx^-1`` comes from the bordered LU of the corrector (``lu``,
+        with ``z = B^-1 e_last``): ``B [U; m] = [W; 0]`` gives
+        ``Jx^-1 W = U - z_x m / z_lam``. Without ``lu`` (a point built elsewhere),
+        ``Jx`` is factorised. ``pt.near`` stays ``None`` where the iteration does not
+        converge or ``Jx`` is singular.
+        """
+        n = self.n
+        M = np.asarray(self.system.mass, dtype=float)
+        if n <= NEAR_DENSE_N:
+            # a dense eigenvalue solve costs less than the iteration below
+            _, Jx, _ = self.system.compiled.eval(pt.y[:-1], self._params(pt.lam))
+            try:
+                pt.near_unstable, _ = eigenvalues(Jx, self.system.mass, 1)
+            except (RuntimeError, np.linalg.LinAlgError):
+                pt.near_unstable = -1
+            return
+        if lu is not None and z is not None and z[-1] != 0 and math.isfinite(z[-1]):
+            zx = z[:n] / z[-1]
+
+            def solve(W):
+                X, _ = lapack.dgetrs(lu[0], lu[1], np.vstack([W, np.zeros((1, W.shape[1]))]))
+                return X[:n] - np.outer(zx, X[n])
+        else:
+            _, Jx, _ = self.system.compiled.eval(pt.y[:-1], self._params(pt.lam))
+            LU, piv, info = lapack.dgetrf(np.array(Jx, order="F"))
+            if info != 0:
+                pt.near = None
+                return
+
+            def solve(W):
+                return lapack.dgetrs(LU, piv, W)[0]
+        m = min(NEAR, n // 2)
+        # the last point's m Ritz vectors and m fresh random ones: a warm start alone
+        # converges to eigenpairs it already holds, not necessarily the nearest zero
+        V = self._rng.standard_normal((n, 2 * m))
+        if self._near_V is not None and self._near_V.shape[0] == n:
+            V[:, :m] = self._near_V[:, :m]
+        mu = None
+        with np.errstate(all="ignore"):
+            for it in range(NEAR_ITER):
+                Q, _ = np.linalg.qr(V)
+                AQ = solve(M[:, None] * Q)
+                th, Y = np.linalg.eig(Q.T @ AQ)
+                o = np.argsort(-np.abs(th))[:m]
+                th, Y = th[o], Y[:, o]
+                if not (np.all(np.isfinite(th)) and np.all(th != 0)):
+                    break
+                X = Q @ Y
+                R = AQ @ Y - X * th
+                V = AQ
+                # converged: the Ritz pairs within half the radius (the ones that are
+                # paired across a step), and the nearest
+                inner = np.abs(th) >= 2.0 * np.abs(th[-1])
+                inner[0] = True
+                ok = np.abs(R).max(axis=0) <= NEAR_TOL * np.abs(th) * np.abs(X).max(axis=0)
+                if it + 1 >= NEAR_MIN_ITER and np.all(ok[inner]):
+                    mu = 1.0 / th
+                    self.near_iterations.append(it + 1)
+                    break
+        if mu is not None:
+            # the Ritz vectors, real (a complex pair spans the real and imaginary parts)
+            W = np.hstack([X.real, X.imag])
+            self._near_V = np.linalg.qr(W[:, np.abs(W).max(axis=0) > 0])[0][:, :m]
+        if mu is None:
+            pt.near = pt.near_vectors = None
+            return
+        o = np.argsort(np.abs(mu))
+        pt.near = mu[o]
+        pt.near_vectors = X[:, o] / np.linalg.norm(X[:, o], axis=0)
 
     def add_eigen(self, pt):
         p = self._params(pt.lam)
@@ -251,18 +358,18 @@ class Continuation:
         if self.system.certify is not None:
             pt.stability_note = self.system.certify(pt.y[:-1], p, Jx) or ""
 
-    def solve_at(self, y_guess, t_ref, row, target, eigen=True, contract=False):
+    def solve_at(self, y_guess, t_ref, row, target, eigen=True, contract=False, near=False):
         res = self.correct(y_guess, row, target, contract=contract)
         if not res.success:
             return None, res
-        return self.finish(res, t_ref, eigen), res
+        return self.finish(res, t_ref, eigen, near), res
 
-    def keller(self, base, s, eigen=True, guess=None, contract=False):
+    def keller(self, base, s, eigen=True, guess=None, contract=False, near=False):
         """Point on the branch at arclength projection ``s`` from ``base`` along ``base.t``."""
         row = self.row(base.t)
         if guess is None:
             guess = base.y + s * base.t
-        return self.solve_at(guess, base.t, row, row @ base.y + s, eigen, contract)
+        return self.solve_at(guess, base.t, row, row @ base.y + s, eigen, contract, near)
 
     def predict(self, a, prev, s):
         """Predictor ``s`` along the branch from ``a``: the parabola through ``prev``
@@ -331,8 +438,11 @@ class Continuation:
             self._note(f"could not locate the {kind} between {self.system.param_names[self.k]} = "
                        f"{a.lam:.8g} and {b.lam:.8g}: {exc}")
             return None
-        pt, res = self.keller(a, s_star)
+        # no near-zero spectrum on a located point: it never ends a step
+        pt, res = self.keller(a, s_star, eigen=self.opts.eigen)
         if pt is None:
+            self._note(f"could not locate the {kind} between {self.system.param_names[self.k]} = "
+                       f"{a.lam:.8g} and {b.lam:.8g}: the point found does not converge ({res.message})")
             return None
         pt.kind = kind
         return pt
@@ -342,17 +452,39 @@ class Continuation:
         out = []
         fold = np.sign(a.t[-1]) != np.sign(b.t[-1]) and a.t[-1] != 0 and b.t[-1] != 0
         det_change = a.det_sign != b.det_sign
-        dn = abs(b.n_unstable - a.n_unstable) if self.opts.eigen else 0
-        # a step with more crossings than sign changes: split it
         n_sign = 1 if det_change else 0
-        if (dn > n_sign or (fold and det_change is False)) and depth < 8:
+        name = self.system.param_names[self.k]
+        if self.opts.eigen:
+            dn = abs(b.n_unstable - a.n_unstable)
+            # a step with more crossings than sign changes: split it
+            split = dn > n_sign
+        else:
+            # no eigenvalue count: the real crossings of the near-zero spectrum
+            self._near_of(a), self._near_of(b)
+            if a.near_unstable >= 0 and b.near_unstable >= 0:
+                dn = abs(b.near_unstable - a.near_unstable)
+            else:
+                dn = _near_crossings(a, b)
+            split = dn is None or dn > 1 or dn % 2 != n_sign
+        if (split or (fold and not det_change)) and depth < 8:
             s_b = self.dot(a.t, b.y - a.y)
-            mid, _ = self.keller(a, 0.5 * s_b)
+            mid, res = self.keller(a, 0.5 * s_b)
             if mid is not None:
                 return self.events_between(a, mid, depth + 1) + [mid] + self.events_between(mid, b, depth + 1)
-        if dn > n_sign:
-            self._note(f"n_unstable changes by {dn} near {self.system.param_names[self.k]} = {b.lam:.6g} "
+            self._note(f"a step that must be split ({name} = {a.lam:.8g} to {b.lam:.8g}) could not be: "
+                       f"its midpoint does not converge ({res.message}); special points in it may be missed")
+        elif fold and not det_change:
+            self._note(f"a fold without a sign change of det Jx between {name} = {a.lam:.8g} and "
+                       f"{b.lam:.8g}: a branch point next to it is not located")
+        if self.opts.eigen and dn > n_sign:
+            self._note(f"n_unstable changes by {dn} near {name} = {b.lam:.6g} "
                        "without a matching real crossing (a complex pair crossing, or a point not located)")
+        elif not self.opts.eigen and split:
+            self._note(f"without eigenvalues, the crossings of det Jx between {name} = {a.lam:.8g} and "
+                       f"{b.lam:.8g} are not certified ("
+                       + ("near-zero spectrum not matched across the step" if dn is None else
+                          f"{dn} eigenvalues cross, det Jx says {'an odd' if det_change else 'an even'}"
+                          " number of real ones") + "): a branch point may be missed")
         if fold:
             pt = self._locate(a, b, lambda p: p.t[-1], "LP")
             if pt is not None:
@@ -370,6 +502,11 @@ class Continuation:
             if pt is not None:
                 out.append(pt)
         return out
+
+    def _near_of(self, pt):
+        """Compute the near-zero spectrum of ``pt`` (factorising ``Jx``) where it has none."""
+        if pt.near is None and pt.near_unstable < 0:
+            self.add_near(pt)
 
     def _trivial_det(self, lam, ref):
         """Continuous sign-carrying ``det Jx`` on the trivial solution ``x = 0`` at ``lam``."""
@@ -488,14 +625,14 @@ class Continuation:
             v = None if leaving else _first_between(at_in, a_lam, lam_pred)
             if v is not None:
                 pred = self.predict(a, prev, (v - a_lam) / (lam_pred - a_lam) * ds)
-                b, res = self.solve_at(pred, a.t, self._e_lam, v, eigen=False, contract=True)
+                b, res = self.solve_at(pred, a.t, self._e_lam, v, eigen=False, contract=True, near=True)
                 if b is not None:
                     b.y[-1] = v
                     b.kind = "AT"
             if b is None:
                 pred = self.predict(a, prev, ds)
                 # stability only once the step is accepted (below)
-                b, res = self.keller(a, ds, eigen=False, guess=pred, contract=True)
+                b, res = self.keller(a, ds, eigen=False, guess=pred, contract=True, near=True)
             turn_ok = leaving or (b is not None and self.dot(a.t, b.t) >= cos_max)
             # a corrector that lands far from its predictor may have jumped to
             # another branch (near a sharp fold or an imperfect pitchfork)
@@ -549,7 +686,7 @@ class Continuation:
             if landing:
                 frac, e, target, why = min(landing, key=lambda q: q[0])
                 guess = a.y + frac * (b.y - a.y)
-                c, res = self.solve_at(guess, a.t, e, target, eigen=False)
+                c, res = self.solve_at(guess, a.t, e, target, eigen=False, near=True)
                 if c is None:
                     ds = max(0.5 * ds, o.ds_min)
                     if ds <= o.ds_min:
@@ -644,6 +781,45 @@ def _first_between(values, a, b):
     if not inside:
         return None
     return inside[0] if b > a else inside[-1]
+
+
+def _near_crossings(a, b):
+    """How many real eigenvalues cross zero between the near-zero spectra of the
+    points ``a`` and ``b``, or ``None`` when the spectra cannot be paired across the step.
+
+    Each point holds the ``m`` eigenvalues nearest zero, so every eigenvalue within
+    ``r = min(max|a.near|, max|b.near|)`` of zero at both ends. An eigenvalue is
+    followed across the step by its eigenvector, not by its value (a spectrum that
+    shifts by more than its spacing looks unchanged by value): every eigenvalue
+    within ``r / 2`` of zero, at either end, is paired with the one at the other end
+    whose eigenvector is most nearly parallel to its own, and so is the eigenvalue
+    nearest zero at ``a`` (so that a spectrum far from zero still measures its
+    motion). The pairing is trusted when
+    it is one-to-one, every pair's eigenvectors have ``|cos| >= NEAR_COS``, and
+    no pair moves by ``r / 4`` or more (an eigenvalue beyond ``r / 2`` that moves no
+    farther than those inside cannot reach zero). A crossing is a pair of real
+    eigenvalues of opposite signs.
+    """
+    la, lb, va, vb = a.near, b.near, a.near_vectors, b.near_vectors
+    if la is None or lb is None or va is None or vb is None or va.shape[0] != vb.shape[0]:
+        return None
+    r = min(float(np.abs(la).max()), float(np.abs(lb).max()))
+    cos = np.abs(va.conj().T @ vb)
+    # the nearest eigenvalue always: its motion bounds what lies beyond r / 2
+    pairs = {(0, int(np.argmax(cos[0])))}
+    for k in np.flatnonzero(np.abs(la) < 0.5 * r):
+        pairs.add((int(k), int(np.argmax(cos[k]))))
+    for j in np.flatnonzero(np.abs(lb) < 0.5 * r):
+        pairs.add((int(np.argmax(cos[:, j])), int(j)))
+    ii = np.array([p[0] for p in pairs])
+    jj = np.array([p[1] for p in pairs])
+    if np.unique(ii).size != ii.size or np.unique(jj).size != jj.size:
+        return None
+    x, y = la[ii], lb[jj]
+    if not (np.all(cos[ii, jj] >= NEAR_COS) and float(np.abs(x - y).max()) < 0.25 * r):
+        return None
+    real = (np.abs(x.imag) <= 1e-8 * np.abs(x)) & (np.abs(y.imag) <= 1e-8 * np.abs(y))
+    return int(np.count_nonzero(real & (np.sign(x.real) != np.sign(y.real))))
 
 
 class _LocateError(Exception):
