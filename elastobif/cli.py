@@ -87,8 +87,9 @@ def build_parser():
     t.add_argument("--phi0-max", type=number, default=1.5)
     t.add_argument("--dphi0-max", type=number, default=0.1, help="largest change of Phi(0) in one step (default 0.1)")
     t.add_argument("--no-eigen", action="store_true",
-                   help="skip the stability computation (faster, but two branch points within one step "
-                        "then go unseen: only det Jx is left to detect them)")
+                   help="skip the stability computation: no n_unstable on the points; steps are still split "
+                        "until no two branch points share one (by the eigenvalues nearest zero, a fraction "
+                        "of a full eigenvalue solve on large systems)")
     t.add_argument("--from", dest="from_", default=None, metavar="FILE:LABEL", help="restart from a stored point")
     t.add_argument("-o", "--output", required=True, help="archive to write (.h5)")
     t.add_argument("--plot", default=None, help="also draw the diagram to this image (.png, .pdf, .svg...)")

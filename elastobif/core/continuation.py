@@ -26,6 +26,30 @@ keeps its sign at a branch point (BP). Where the count of unstable eigenvalues
 changes by more than the determinant says (two crossings in one step), the
 step is subdivided until each crossing is alone. Each special point is then
 located by Brent's method on the arclength of the Keller family.
+
+Without eigenvalues (``eigen=False``) the same subdivision runs on a cheaper
+count. Up to ``NEAR_DENSE_N`` unknowns that count is exact: one dense eigenvalue
+solve per point, which at that size costs little more than the Python around it.
+Beyond, every point gets the ``NEAR = 6`` eigenvalues of ``Jx v = mu M v``
+nearest zero, by subspace iteration on ``Jx^-1 M`` with the LU the corrector
+already has (no factorisation; warm-started, half the block fresh random
+vectors; 4 to 6 solves with 12 right-hand sides a point on the 35-branch-point
+plate, against a dense solve 20 to 30 times as expensive). A step's ends are
+paired eigenvalue by eigenvalue through their eigenvectors (a spectrum that
+shifts by more than its spacing looks unchanged by value); the real pairs whose
+signs differ are the real crossings of ``det Jx``. The step is split while that
+pairing is not trusted (see ``_near_crossings``), while more than one real
+eigenvalue crosses, or while the count disagrees with the sign of ``det Jx``.
+What a step cannot split (8 levels, or a midpoint that fails) is a note on the
+result, never only a log line.
+
+Where this can still miss a pair: a real eigenvalue that starts beyond the six
+nearest zero and moves more than four times as fast as those inside (the bound
+is checked on the ones inside only); eigenvectors that stay parallel while their
+eigenvalues swap (a near-defective pair); and two crossings in opposite
+directions within one step, which leave a count of unstable eigenvalues unchanged
+(the dense path, as with eigenvalues) and are seen by the pairing only. A complex
+pair crossing the imaginary axis is no zero of ``det Jx`` and is not reported.
 """
 
 from __future__ import annotations
@@ -758,6 +782,10 @@ class Continuation:
                     special.append(len(pts) - 1)
                 if on_point is not None:
                     on_point(q)
+            # the eigenvectors of the near-zero spectrum pair one step's ends only
+            a.near_vectors = None
+            for q in inserted:
+                q.near_vectors = None
             if progress is not None:
                 progress(len(pts), pts[-1].lam)
             if b.iterations <= 2:
