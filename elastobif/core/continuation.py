@@ -558,24 +558,35 @@ class Continuation:
         ma = float(a.y[mon])
         if ma == 0.0 or a.t[mon] == 0.0:
             return None
+        onto = False
         if b is not None:
             mb = float(b.y[mon])
-            if not (mb * ma < 0 or abs(mb) <= 1e3 * self.opts.tol * abs(ma) or not np.any(b.y[:-1])):
+            onto = abs(mb) <= 1e3 * self.opts.tol * abs(ma) or not np.any(b.y[:-1])
+            if not (mb * ma < 0 or onto):
                 return None
         guess = a.lam - ma * a.t[-1] / a.t[mon]
         h = max(abs(guess - a.lam), abs(b.lam - a.lam) if b is not None else 0.0, 1e-9 * max(1.0, abs(guess)))
         _, Jx0, _ = sysm.compiled.eval(np.zeros(self.n), self._params(a.lam))
         _, ref = lu_logdet(lu_factor(np.array(Jx0, order="F")))
+        # a step that slid onto the trivial branch has met it: not locating the branch
+        # point there is a failure to report (a step that ends the branch, b None, has
+        # its end reason; one that crosses to the mirror half may not have met it)
+        where = (f"the branch reaches the trivial solution near {sysm.param_names[self.k]} = {guess:.8g}, "
+                 "but its branch point is not located")
         for _ in range(6):
             lo_, hi_ = guess - h, guess + h
             try:
                 f_lo, f_hi = self._trivial_det(lo_, ref), self._trivial_det(hi_, ref)
-            except (ValueError, np.linalg.LinAlgError):
+            except (ValueError, np.linalg.LinAlgError) as exc:
+                if onto:
+                    self._note(f"{where} ({exc})")
                 return None
             if f_lo * f_hi < 0:
                 break
             h *= 2
         else:
+            if onto:
+                self._note(f"{where} (det Jx(0) keeps its sign within {h / 2:.3g} of it)")
             return None
         lam = optimize.brentq(lambda v: self._trivial_det(v, ref), lo_, hi_, xtol=1e-14,
                               rtol=4 * np.finfo(float).eps, maxiter=100)
@@ -758,8 +769,11 @@ class Continuation:
                 end = "stop" if b_lam == stop else "window"
             for v in _between(at_all, a_lam, b_lam):
                 frac = (v - a_lam) / (b_lam - a_lam)
-                c, _ = self.solve_at(a.y + frac * (b.y - a.y), a.t, self._e_lam, v)
-                if c is not None:
+                c, res_v = self.solve_at(a.y + frac * (b.y - a.y), a.t, self._e_lam, v)
+                if c is None:
+                    self._note(f"no point stored at the requested {self.system.param_names[self.k]} = {v:.8g}: "
+                               f"it does not converge ({res_v.message})")
+                else:
                     # lam is fixed by a linear constraint, but near a singular point the
                     # bordered LU leaves it off by cond * eps: make it v exactly
                     c.y[-1] = v
