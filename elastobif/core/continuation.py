@@ -34,7 +34,8 @@ Beyond, every point gets the ``NEAR = 6`` eigenvalues of ``Jx v = mu M v``
 nearest zero, by subspace iteration on ``Jx^-1 M`` with the LU the corrector
 already has (no factorisation; warm-started, half the block fresh random
 vectors; 4 to 6 solves with 12 right-hand sides a point on the 35-branch-point
-plate, against a dense solve 20 to 30 times as expensive). A step's ends are
+plate, N = 193: 1.3 ms a point, median, against 6.7 ms for the eigenvalues and
+the stability certificate, one BLAS thread). A step's ends are
 paired eigenvalue by eigenvalue through their eigenvectors (a spectrum that
 shifts by more than its spacing looks unchanged by value); the real pairs whose
 signs differ are the real crossings of ``det Jx``. The step is split while that
