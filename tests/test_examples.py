@@ -111,6 +111,16 @@ def test_auto_bvp_against_auto07p(no_warnings):
     assert round(hits[0][1].params["p1"], 5) == 1.18420
     assert abs(hits[0][1].params["p2"] - 3.0) < 1e-12
     assert diag.problems() == []
+    # Second, tighter check against AUTO-07p's full printed precision (fort.7, 11 significant
+    # digits), run by benchmarks/anchor_auto_bvp.sh: AUTO commit 44cc1c4 (2025-06-26), demo bvp
+    # as bvp.auto runs it, NTST = 100, NCOL = 4, IAD = 3, EPSL = EPSU = EPSS = 1e-10, JAC = 1
+    # (analytic derivatives added to demos/bvp/bvp.f90; with the demo's JAC = 0 AUTO loses both
+    # folds at EPSS = 1e-10), NMX = 2000. NTST = 200 prints the same digits (NTST = 50 differs
+    # by 1e-10 in the p1 = 5 fold's p1, 6e-10 in its p2). Measured agreement: <= 4.9e-11, i.e.
+    # within AUTO's print rounding (half a unit of its last digit, 5e-11); atol = one unit, 1e-10.
+    assert_allclose([s.value for s in folds], [2.9631388834, 4.9782099776], rtol=0, atol=1e-10)
+    assert_allclose([s.phi0 for s in folds], [-1.9321226838, -1.9242239839], rtol=0, atol=1e-10)
+    assert_allclose(hits[0][1].params["p1"], 1.1842021393, rtol=0, atol=1e-10)
 
 
 @pytest.mark.parametrize("name", ["bratu", "elastica", "auto_bvp"])
