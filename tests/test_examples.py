@@ -128,3 +128,20 @@ def test_example_runs_as_a_script(name):
     out = subprocess.run([sys.executable, str(EXAMPLES / f"{name}.py")], capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
     assert "problems: none" in out.stdout
+
+
+@pytest.mark.parametrize("name,param,stop,kw", [
+    ("elastica", "P", 100.0, dict(monitor_max=3.0)),
+    ("auto_bvp", "p1", 5.5, dict(bounds=(0.0, 5.5), monitor_max=9.0)),
+])
+def test_without_eigenvalues_the_same_points(name, param, stop, kw, no_warnings):
+    """eigen=False certifies its steps by the near-zero spectrum of the pencil (a full mass
+    matrix here): the same branch points and folds as with eigenvalues, to 1e-10."""
+    import elastobif as eb
+    make = load(name)["elastica" if name == "elastica" else "auto_bvp"]
+    with_ = eb.continuation(make(), param, stop, **kw)
+    without = eb.continuation(make(), param, stop, eigen=False, **kw)
+    assert [s.kind for s in without.special] == [s.kind for s in with_.special]
+    assert_allclose([s.value for s in without.special], [s.value for s in with_.special], rtol=0, atol=1e-10)
+    assert without.problems() == []
+    assert set(without.branches[0].n_unstable) == {-1}

@@ -221,6 +221,11 @@ class BVPSystem:
     trivial : callable(p) -> bool
         True where ``x = 0`` solves the problem at ``p`` (a symmetric problem's
         trivial branch): a branch that runs into it ends there at a branch point.
+    certify_crossings : bool
+        Without eigenvalues, certify from the near-zero spectrum that no step
+        hides two real crossings (see :mod:`elastobif.core.continuation`). Off for
+        augmented systems (codimension two), whose Jacobian repeats the original
+        spectrum: there only the sign of ``det`` is watched.
     """
 
     compiled: CompiledBVP
@@ -232,6 +237,7 @@ class BVPSystem:
     resolved: Optional[Callable] = None
     certify: Optional[Callable] = None
     trivial: Optional[Callable] = None
+    certify_crossings: bool = True
 
     @property
     def n(self):

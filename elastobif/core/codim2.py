@@ -93,7 +93,8 @@ def trivial_branch_point_system(x, p, r, x_star, k1, weights, v0, param_names=()
         g = ca.vertcat(ca.mtimes(J, v), -1.0)
         compiled = CompiledBVP(z, p, g, name=name, linear=A)
     w = np.append(np.asarray(weights, dtype=float), 1.0)
-    return BVPSystem(compiled, w, np.zeros(n + 1), tuple(param_names), check=None, monitor=n)
+    return BVPSystem(compiled, w, np.zeros(n + 1), tuple(param_names), check=None, monitor=n,
+                     certify_crossings=False)
 
 
 # --------------------------------------------------------------------------
@@ -231,7 +232,8 @@ def fold_system(x, p, r, k1, weights, v0, param_names=(), name="lp2", linear=Non
             q = np.array(pp, dtype=float)
             q[k1] = zz[2 * n]
             return resolved(zz[:n], q)
-    system = BVPSystem(compiled, w, np.zeros(m), tuple(param_names), check=chk, monitor=2 * n, resolved=res)
+    system = BVPSystem(compiled, w, np.zeros(m), tuple(param_names), check=chk, monitor=2 * n, resolved=res,
+                       certify_crossings=False)
     return FoldSystem(system, n, k1, orig, second)
 
 

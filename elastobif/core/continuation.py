@@ -347,7 +347,7 @@ class Continuation:
         with np.errstate(all="ignore"):
             for it in range(NEAR_ITER):
                 Q, _ = np.linalg.qr(V)
-                AQ = solve(M[:, None] * Q)
+                AQ = solve(M @ Q if M.ndim == 2 else M[:, None] * Q)
                 th, Y = np.linalg.eig(Q.T @ AQ)
                 o = np.argsort(-np.abs(th))[:m]
                 th, Y = th[o], Y[:, o]
@@ -509,6 +509,11 @@ class Continuation:
             dn = abs(b.n_unstable - a.n_unstable)
             # a step with more crossings than sign changes: split it
             split = dn > n_sign
+        elif not self.system.certify_crossings:
+            # an augmented system (a fold or branch point continued in two parameters):
+            # its Jacobian repeats the spectrum of the original one, which the pairing
+            # below cannot tell apart; its own ends are found by test functions
+            dn, split = n_sign, False
         else:
             # no eigenvalue count: the real crossings of the near-zero spectrum
             self._near_of(a), self._near_of(b)
