@@ -647,8 +647,10 @@ class Continuation:
             ``lo`` or ``hi``: the edge that counts as the intended end.
         at : sequence of float
             Parameter values at which to store points exactly (kind ``"AT"``).
-        known : sequence of (lam, monitor)
-            Branch points already traced: running into one ends the branch.
+        known : sequence of (lam, monitor, y)
+            Branch points already traced (:func:`elastobif.core.driver.known_entry`):
+            running into one ends the branch. Compared by the parameter and the
+            monitored component, or by the state without a monitor.
         skip_first : bool
             No event detection on the first step (``first`` is a branch point).
         progress : callable(n_points, lam), optional
