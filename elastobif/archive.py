@@ -7,11 +7,17 @@ Layout (schema 1)::
     /branches/<NNN>/       attrs: param, basis, N, L, tol, end_reason, parent, coords, group,
                                   error_truncation, error_discretisation (estimates, max over the branch),
                                   the fixed parameters: T0, S0, theta_e, dtheta (coords "plate")
-                                  or H_over_Hc, r, theta_e, dtheta (coords "thickness")
-        S                  (N+1,)      nodes on [0, L]
+                                  or H_over_Hc, r, theta_e, dtheta (coords "thickness");
+                                  a user problem's branch (coords ""): problem (its name),
+                                  components (m,), domain (2,) = (a, b), free (names solved for),
+                                  monitor (what phi0 holds, e.g. "u(0.5)") and every parameter
+                                  as fixed_<name> (the continued one at the branch's first point)
+        S                  (N+1,)      nodes on [0, L] (a user problem's: on [a, b])
         values             (n,)        continued parameter
-        phi0               (n,)        Phi(0)
-        profiles           (n, N+1)    Phi at the nodes
+        phi0               (n,)        Phi(0) (a user problem's: its monitor)
+        profiles           (n, N+1)    Phi at the nodes (a user problem's: its whole state,
+                                       shape (n, m (N+1) + len(free) + 1): every component
+                                       at the nodes, the free parameters, the monitor)
         n_unstable         (n,)        eigenvalues with positive real part (-1: not computed)
         eigenvalues        (n, k)      leading eigenvalues, complex
         kinds              (n,)        "", "BP", "LP" or "AT"
@@ -98,8 +104,10 @@ def _write(diag, f):
         attr(h, where, "tol", b.tol)
         attr(h, where, "error_truncation", b.error_truncation)
         attr(h, where, "error_discretisation", b.error_discretisation)
-        for key in COORDS[b.coords]:
+        for key in (COORDS[b.coords] if not b.problem else ()):
             attr(h, where, key, b.fixed[key])
+        if b.problem:
+            _write_problem(b, h, where, attr)
         data(h, where, "S", np.asarray(b.S))
         for key, arr in b.freeze().items():
             data(h, where, key, arr)
@@ -134,6 +142,18 @@ def _write(diag, f):
     return dig.hexdigest()
 
 
+def _write_problem(b, h, where, attr):
+    """The attributes of a user problem's branch: its name, components, domain, free
+    parameters, monitor, and every parameter by name as ``fixed_<name>``."""
+    attr(h, where, "problem", b.problem)
+    attr(h, where, "components", np.array(list(b.components), dtype=h5py.string_dtype()))
+    attr(h, where, "domain", np.asarray(b.domain, dtype=float).reshape(2))
+    attr(h, where, "free", np.array(list(b.free), dtype=h5py.string_dtype()))
+    attr(h, where, "monitor", b.monitor)
+    for key, val in b.fixed.items():
+        attr(h, where, "fixed_" + key, float(val))
+
+
 USERBLOCK = 512
 _MAGIC = b"elastobif archive\nsha256 "
 _CONTENT = b"content "
@@ -143,6 +163,8 @@ _SEAL = b"seal "
 ROOT_ATTRS = ("format", "schema_version", "package_version", "command", "created", "complete")
 BRANCH_ATTRS = ("param", "basis", "end_reason", "parent", "coords", "group", "N", "L", "tol",
                 "error_truncation", "error_discretisation")
+#: a user problem's branch also has these, and ``fixed_<name>`` (a plate's has neither)
+PROBLEM_ATTRS = ("problem", "components", "domain", "free", "monitor")
 BRANCH_DATA = ("S", "values", "phi0", "profiles", "n_unstable", "eigenvalues", "errors", "kinds", "flags",
                "notes")
 CURVE_ATTRS = ("param", "along", "basis", "end_reason", "coords", "kind", "label", "N", "L", "tol")
@@ -199,10 +221,12 @@ def _content_digest(f, names=None):
             g = f[group][name]
             where = f"{group}/{name}"
             names.add(where)
+            fixed = tuple(sorted(k for k in g.attrs if k.startswith("fixed_")))
             if group == "branches":
-                extra = COORDS.get(_s(g.attrs.get("coords", "plate")), ())
+                # a plate archive's digest is what it always was: it has none of these
+                extra = COORDS.get(_s(g.attrs.get("coords", "plate")), ()) + PROBLEM_ATTRS + fixed
             else:
-                extra = sorted(k for k in g.attrs if k.startswith("fixed_"))
+                extra = fixed
             for k in attrs + tuple(extra):
                 if k in g.attrs:
                     add(where, k, g.attrs[k])
@@ -426,17 +450,30 @@ def load(path, verify=True):
                 h = f["branches"][name]
                 a = h.attrs
                 coords = _s(a.get("coords", "plate"))
-                if coords not in COORDS:
+                problem = _s(a.get("problem", ""))
+                if problem:
+                    fixed = {k[6:]: float(a[k]) for k in a if k.startswith("fixed_")}
+                    user = dict(problem=problem, components=tuple(_s(v) for v in a["components"]),
+                                domain=tuple(float(v) for v in a["domain"]),
+                                free=tuple(_s(v) for v in a["free"]), monitor=_s(a["monitor"]))
+                    if len(user["domain"]) != 2:
+                        raise ArchiveError(f"{path!r}: branch {name} has a domain of {len(user['domain'])} values")
+                elif coords not in COORDS:
                     raise ArchiveError(f"{path!r}: branch {name} has unknown coords {coords!r}")
+                else:
+                    fixed, user = {k: float(a[k]) for k in COORDS[coords]}, {}
                 b = Branch(param=_s(a["param"]), basis=_s(a["basis"]), N=int(a["N"]), L=float(a["L"]),
-                           tol=float(a["tol"]), fixed={k: float(a[k]) for k in COORDS[coords]},
+                           tol=float(a["tol"]), fixed=fixed,
                            coords=coords, group=_s(a.get("group", "")),
                            S=h["S"][()], end_reason=_s(a["end_reason"]), parent=_s(a["parent"]),
                            error_truncation=float(a.get("error_truncation", 0.0)),
-                           error_discretisation=float(a.get("error_discretisation", 0.0)))
+                           error_discretisation=float(a.get("error_discretisation", 0.0)), **user)
                 b.values = list(h["values"][()])
                 b.phi0 = list(h["phi0"][()])
                 b.profiles = list(h["profiles"][()])
+                if len(b.profiles) and len(b.profiles[0]) != b.state_size:
+                    raise ArchiveError(f"{path!r}: branch {name} has states of {len(b.profiles[0])} entries, "
+                                       f"its layout {b.state_size}")
                 b.n_unstable = list(int(v) for v in h["n_unstable"][()])
                 b.eigenvalues = list(h["eigenvalues"][()])
                 b.kinds = [_s(k) for k in h["kinds"][()]]
