@@ -65,7 +65,12 @@ def build_parser():
     sub = p.add_subparsers(dest="command", parser_class=_Parser)
 
     t = sub.add_parser("trace", help="trace a bifurcation diagram into an HDF5 archive")
-    t.add_argument("--param", required=True, help="continued parameter: T0, S0, theta_e, dtheta, H_over_Hc or r")
+    t.add_argument("--problem", default=None, metavar="FILE.py:NAME",
+                   help="your own problem: NAME is an elastobif.BVP in the Python file FILE.py, or a function "
+                        "with no required arguments that returns one (default: the plate)")
+    t.add_argument("--param", required=True,
+                   help="continued parameter: T0, S0, theta_e, dtheta, H_over_Hc or r (with --problem: one of "
+                        "its parameters)")
     t.add_argument("--stop", required=True,
                    help="end value of the parameter (an angle, e.g. 100deg, for theta_e and dtheta)")
     t.add_argument("--T0", type=number, default=None, help="bending strength (default 0)")
@@ -84,13 +89,21 @@ def build_parser():
     t.add_argument("--tol", type=number, default=1e-10)
     t.add_argument("--ds-max", type=number, default=None)
     t.add_argument("--max-steps", type=integer, default=2000)
-    t.add_argument("--phi0-max", type=number, default=1.5)
-    t.add_argument("--dphi0-max", type=number, default=0.1, help="largest change of Phi(0) in one step (default 0.1)")
+    t.add_argument("--phi0-max", type=number, default=None, help="largest |Phi(0)| of a branch (default 1.5)")
+    t.add_argument("--dphi0-max", type=number, default=None, help="largest change of Phi(0) in one step (default 0.1)")
+    t.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="with --problem: a parameter's start value (repeat for several)")
+    t.add_argument("--monitor-max", type=number, default=None,
+                   help="with --problem: a branch ends where |monitor| reaches this (default none)")
+    t.add_argument("--bounds", default=None, metavar="LO,HI",
+                   help="with --problem: the window of --param every branch stays in (default: from the start "
+                        "to --stop, and as far again behind the start)")
     t.add_argument("--no-eigen", action="store_true",
                    help="skip the stability computation (faster, but two branch points within one step "
                         "then go unseen: only det Jx is left to detect them)")
     t.add_argument("--from", dest="from_", default=None, metavar="FILE:LABEL", help="restart from a stored point")
-    t.add_argument("-o", "--output", required=True, help="archive to write (.h5)")
+    t.add_argument("-o", "--output", default=None,
+                   help="archive to write (.h5; required for the plate, optional with --problem)")
     t.add_argument("--plot", default=None, help="also draw the diagram to this image (.png, .pdf, .svg...)")
     t.add_argument("--quiet", action="store_true",
                    help="no progress line and no summary (warnings, problems and the verdict stay)")
@@ -107,11 +120,12 @@ def build_parser():
     g.add_argument("-o", "--output", required=True,
                    help="image to write; its extension gives the format (.png, .pdf, .svg...)")
     g.add_argument("--y", default="phi0", choices=list(Y_CHOICES),
-                   help="what is drawn against the parameter: phi0 (Phi(0), default), max_phi (largest |Phi| "
-                        "of the profile), x_end (horizontal displacement x(L)), n_unstable")
+                   help="what is drawn against the parameter: phi0 (Phi(0), default; a user problem's "
+                        "monitor), max_phi (largest |Phi| of the profile), x_end (horizontal displacement x(L)), "
+                        "n_unstable")
     g.add_argument("--shapes", default="", metavar="LABEL,...",
                    help="also draw the plate shapes x(z) of these points (BP1, b1:-1...; FILE:LABEL with "
-                        "several archives)")
+                        "several archives); of a user problem's archive, every component against s")
 
     s = sub.add_parser("scene", help="compute a scene file (branches/NAME.toml) into NAME.h5 and NAME.png")
     s.add_argument("files", nargs="+")
@@ -208,9 +222,193 @@ def _start_plate(a):
     return eb.Plate(T0=a.T0 or 0.0, S0=a.S0 or 0.0, theta_e=theta_e, dtheta=dtheta)
 
 
+#: options of ``trace`` that are the plate's (refused with --problem), by argparse dest
+PLATE_ONLY = (("--T0", "T0"), ("--S0", "S0"), ("--theta-e", "theta_e"), ("--dtheta", "dtheta"),
+              ("--H-over-Hc", "H_over_Hc"), ("--r", "r"), ("--L", "L"), ("--far", "far"),
+              ("--phi0-max", "phi0_max"), ("--dphi0-max", "dphi0_max"))
+#: options of ``trace`` that only a user problem takes
+PROBLEM_ONLY = (("--set", "set"), ("--monitor-max", "monitor_max"), ("--bounds", "bounds"))
+
+
+def load_problem(spec):
+    """``FILE.py:NAME`` -> the :class:`elastobif.BVP` named ``NAME`` in the Python file
+    ``FILE.py`` (a BVP, or a function with no required arguments returning one).
+    Every failure, the file's own exceptions included, is a one-line ``UsageError``."""
+    import importlib.util
+    import inspect
+    from .core.problem import BVP
+    path, sep, name = str(spec).rpartition(":")
+    if not sep or not path or not name:
+        raise UsageError(f"--problem must be FILE.py:NAME, got {spec!r}")
+    if not os.path.isfile(path):
+        raise UsageError(f"--problem: no file {path!r}")
+    modname = "elastobif_problem_" + re.sub(r"\W", "_", os.path.splitext(os.path.basename(path))[0])
+    try:
+        spec_ = importlib.util.spec_from_file_location(modname, os.path.abspath(path))
+        if spec_ is None or spec_.loader is None:
+            raise UsageError(f"--problem: {path!r} is not a Python file")
+        module = importlib.util.module_from_spec(spec_)
+        # registered, as an import does (dataclasses and pickling look the module up)
+        sys.modules[modname] = module
+        # the file may import its neighbours, as it does when run as a script
+        sys.path.insert(0, os.path.dirname(os.path.abspath(path)))
+        try:
+            spec_.loader.exec_module(module)
+        finally:
+            sys.path.pop(0)
+    except UsageError:
+        raise
+    except (Exception, SystemExit) as exc:
+        raise UsageError(f"--problem: importing {path!r} raised {type(exc).__name__}: {_one_line(exc)}") from None
+    if not hasattr(module, name):
+        found = [k for k, v in vars(module).items() if isinstance(v, BVP) or (
+            inspect.isfunction(v) and v.__module__ == modname)]
+        raise UsageError(f"--problem: {path!r} has no {name!r} (it defines: {', '.join(found) or 'nothing usable'})")
+    obj = getattr(module, name)
+    if isinstance(obj, BVP):
+        return obj
+    if not callable(obj):
+        raise UsageError(f"--problem: {name!r} in {path!r} is a {type(obj).__name__}, not an elastobif.BVP "
+                         "or a function returning one")
+    try:
+        required = [q.name for q in inspect.signature(obj).parameters.values()
+                    if q.default is q.empty and q.kind in (q.POSITIONAL_ONLY, q.POSITIONAL_OR_KEYWORD, q.KEYWORD_ONLY)]
+    except (TypeError, ValueError):
+        required = []
+    if required:
+        raise UsageError(f"--problem: {name}() in {path!r} has required arguments ({', '.join(required)}); "
+                         "give a BVP or a function with no required arguments")
+    try:
+        prob = obj()
+    except (Exception, SystemExit) as exc:
+        raise UsageError(f"--problem: {name}() in {path!r} raised {type(exc).__name__}: {_one_line(exc)}") from None
+    if not isinstance(prob, BVP):
+        raise UsageError(f"--problem: {name}() in {path!r} returned a {type(prob).__name__}, not an elastobif.BVP")
+    return prob
+
+
+def _one_line(exc):
+    text = str(exc).strip().splitlines()
+    return text[0] if text else "(no message)"
+
+
+def _settings(items, prob):
+    """``--set NAME=VALUE`` -> {name: value}, names checked against the problem's."""
+    out = {}
+    for item in items:
+        name, sep, value = str(item).partition("=")
+        name = name.strip()
+        if not sep or not name:
+            raise UsageError(f"--set must be NAME=VALUE, got {item!r}")
+        if name not in prob.params:
+            raise UsageError(f"--set: {name!r} is not a parameter of the problem {prob.name!r} "
+                             f"({', '.join(prob.params)})")
+        try:
+            out[name] = number(value.strip())
+        except argparse.ArgumentTypeError as exc:
+            raise UsageError(f"--set {name}: {exc}") from None
+    return out
+
+
+def _numbers(text, option):
+    parts = str(text).split(",")
+    if any(not v.strip() for v in parts):
+        raise UsageError(f"{option}: empty value in {text!r} (give comma-separated numbers)")
+    try:
+        return [number(v.strip()) for v in parts]
+    except argparse.ArgumentTypeError as exc:
+        raise UsageError(f"{option}: {exc}") from None
+
+
+def _trace_problem(a, argv):
+    """``trace --problem FILE.py:NAME``: :func:`elastobif.continuation` of a user problem."""
+    import elastobif as eb
+    from .archive import check_writable
+    given = [opt for opt, dest in PLATE_ONLY if getattr(a, dest, None) is not None]
+    if given:
+        raise UsageError(f"{', '.join(given)} {'is an option' if len(given) == 1 else 'are options'} of the plate, "
+                         "not of --problem (set the problem's parameters with --set NAME=VALUE)")
+    prob = load_problem(a.problem)
+    if a.param not in prob.params:
+        raise UsageError(f"--param: {a.param!r} is not a parameter of the problem {prob.name!r} "
+                         f"({', '.join(prob.params)})")
+    if a.param in prob.free:
+        raise UsageError(f"--param: {a.param!r} is a free parameter of {prob.name!r} (solved for): "
+                         "it cannot be continued")
+    try:
+        stop = number(str(a.stop).strip())
+    except argparse.ArgumentTypeError as exc:
+        raise UsageError(f"--stop: {exc}") from None
+    at = _numbers(a.at, "--at") if a.at is not None else []
+    bounds = None
+    if a.bounds is not None:
+        bounds = _numbers(a.bounds, "--bounds")
+        if len(bounds) != 2:
+            raise UsageError(f"--bounds must be LO,HI (two numbers), got {a.bounds!r}")
+    params = _settings(a.set, prob)
+    if a.output is not None:
+        check_writable(a.output)
+    if a.plot:
+        from .plot import image_format
+        image_format(a.plot)
+        check_writable(a.plot)
+    if a.from_:
+        if params:
+            raise UsageError("with --from, the parameters come from the stored point; drop --set")
+        path, label = split_from(a.from_)
+        diag0 = eb.load(path)
+        try:
+            start = diag0.point(label)
+        except KeyError as exc:
+            raise UsageError(str(exc.args[0])) from None
+        if start.plate is not None:
+            raise UsageError(f"--from: {label} in {path} is a point of the plate, not of the problem {prob.name!r}")
+        if start.problem_name != prob.name:
+            raise UsageError(f"--from: {label} in {path} is a point of the problem {start.problem_name!r}, "
+                             f"not of {prob.name!r}")
+    else:
+        start = prob
+    if a.N is not None and a.N < 8:
+        raise UsageError(f"--N must be at least 8, got {a.N}")
+    prog = _Progress(a.quiet)
+    t0 = time.perf_counter()
+    try:
+        diag = eb.continuation(start, a.param, stop, params=params or None, at=at, switch=not a.no_switch,
+                               depth=a.depth, tol=a.tol, basis=a.basis, N=a.N, eigen=False if a.no_eigen else None,
+                               ds_max=a.ds_max, max_steps=a.max_steps, monitor_max=a.monitor_max, bounds=bounds,
+                               archive=a.output, progress=prog, problem=prob,
+                               command="elastobif " + " ".join(shlex.quote(v) for v in argv))
+    finally:
+        prog.done()
+    dt = time.perf_counter() - t0
+    if a.plot:
+        from .plot import save_diagram_png
+        save_diagram_png(diag, a.plot)
+    if not a.quiet:
+        n = sum(len(b) for b in diag.branches)
+        b0 = diag.branches[0]
+        print(f"{prob.name}: {len(diag.branches)} branches, {n} points, {len(diag.special)} special points "
+              f"in {dt:.2f} s ({b0.basis}, N = {b0.N}) -> {a.output or 'no archive (no -o)'}")
+        for s in diag.special:
+            if s.kind != "AT":
+                b = diag.branches[s.branch]
+                print(f"  {s.label:>5}  {s.kind}  {b.param} = {s.value:.12g}  {b.monitor} = {s.phi0:.6g}")
+        if a.plot:
+            print(f"figure -> {a.plot}")
+    return report_problems(diag.problems())
+
+
 def cmd_trace(a, argv):
     import elastobif as eb
     from .archive import check_writable
+    if a.problem is not None:
+        return _trace_problem(a, argv)
+    given = [opt for opt, dest in PROBLEM_ONLY if getattr(a, dest) not in (None, [])]
+    if given:
+        raise UsageError(f"{', '.join(given)} {'is an option' if len(given) == 1 else 'are options'} of "
+                         "--problem FILE.py:NAME, not of the plate")
+    if a.output is None:
+        raise UsageError("the following arguments are required: -o/--output")
     stop = param_value(a.stop, a.param, "--stop")
     at = []
     if a.at is not None:
@@ -230,6 +428,9 @@ def cmd_trace(a, argv):
             start = diag0.point(label)
         except KeyError as exc:
             raise UsageError(str(exc.args[0])) from None
+        if start.plate is None:
+            raise UsageError(f"--from: {label} in {path} is a point of the problem {start.problem_name!r}: "
+                             "give --problem FILE.py:NAME too")
         changes = {k: v for k, v in (("T0", a.T0), ("S0", a.S0), ("theta_e", a.theta_e), ("dtheta", a.dtheta),
                                      ("H_over_Hc", a.H_over_Hc), ("r", a.r)) if v is not None}
         if changes:
@@ -244,7 +445,8 @@ def cmd_trace(a, argv):
     try:
         diag = eb.trace(start, a.param, stop, at=at, switch=not a.no_switch, depth=a.depth, tol=a.tol,
                         basis=a.basis, N=a.N, L=a.L, eigen=not a.no_eigen, ds_max=a.ds_max,
-                        max_steps=a.max_steps, phi0_max=a.phi0_max, dphi0_max=a.dphi0_max,
+                        max_steps=a.max_steps, phi0_max=1.5 if a.phi0_max is None else a.phi0_max,
+                        dphi0_max=0.1 if a.dphi0_max is None else a.dphi0_max,
                         archive=a.output, progress=prog,
                         command="elastobif " + " ".join(shlex.quote(v) for v in argv))
     finally:

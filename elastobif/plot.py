@@ -20,6 +20,18 @@ Y_CHOICES = {
     "n_unstable": "unstable eigenvalues",
 }
 
+#: what a user problem's diagram can draw (``phi0`` is its monitor)
+USER_Y = ("phi0", "n_unstable")
+
+
+def y_label(diag, y="phi0"):
+    """The y label of ``y``: a user problem's monitor (``Branch.monitor``) for ``phi0``."""
+    b = diag.branches[0] if diag.branches else None
+    if y == "phi0" and b is not None and b.problem:
+        return b.monitor
+    return Y_CHOICES[y]
+
+
 #: styles of the markers of special points
 MARKERS = {"BP": ("o", "C0"), "LP": ("s", "C2"), "AT": ("^", "0.5")}
 
@@ -41,9 +53,14 @@ def branch_y(b, y="phi0"):
     interpolant on a fine grid and the nodes); ``x_end`` the horizontal
     displacement ``x(L) = int_0^L sin Phi dS`` (the basis' quadrature weights);
     ``n_unstable`` the count of unstable eigenvalues (NaN where not computed).
+    A user problem's branch (``b.problem``) has ``phi0`` (its monitor, ``b.monitor``)
+    and ``n_unstable``; ``max_phi`` and ``x_end`` are the plate's.
     """
     if y not in Y_CHOICES:
         raise ValueError(f"y must be one of {', '.join(Y_CHOICES)}, got {y!r}")
+    if b.problem and y not in USER_Y:
+        raise ValueError(f"y {y!r} is the plate's; a branch of the problem {b.problem!r} draws "
+                         f"{' or '.join(USER_Y)} (phi0: its monitor, {b.monitor})")
     if y == "phi0":
         return np.asarray(b.phi0, dtype=float)
     if y == "n_unstable":
@@ -167,7 +184,7 @@ def plot_diagram(diag, ax=None, title=None, y="phi0", color=None, name=None, leg
                                        for g, _ in group))
         ax.annotate(text, (s.value, yy), textcoords="offset points", xytext=(4, 4), fontsize=8, gid=LABEL_GID)
     ax.set_xlabel(LABELS.get(param, param))
-    ax.set_ylabel(Y_CHOICES[y])
+    ax.set_ylabel(y_label(diag, y))
     if title is None and diag.branches:
         title = fixed_title(diag.branches[0])
     ax.set_title(title, fontsize=10)
@@ -212,14 +229,55 @@ def _problem_legend(ax):
 
 def _branch_of(diag, label):
     """Index of the branch that holds the point ``label`` (a special label or ``b<j>:<i>``)."""
+    return _locate(diag, label)[0]
+
+
+def _locate(diag, label):
+    """``(branch, index)`` of the point ``label`` (a special label or ``b<j>:<i>``)."""
     sp = next((s for s in diag.special if s.label == label), None)
-    return sp.branch if sp is not None else int(str(label).strip()[1:].split(":", 1)[0])
+    if sp is not None:
+        return sp.branch, sp.index
+    j, i = (int(v) for v in str(label).strip()[1:].split(":", 1))
+    return j, range(len(diag.branches[j]))[i]
+
+
+#: the gid of a user problem's solution lines (``SOLUTION_GID:<label>``)
+SOLUTION_GID = "elastobif-solution"
+
+
+def plot_solutions(ax, diag, labels, name=None, n=400):
+    """Every component of a user problem's solution against ``s``, at the stored points
+    ``labels`` of ``diag`` (``BP1``, ``b1:-1``...): one colour per point, one line
+    style per component. Returns the lines drawn."""
+    lines = []
+    styles = ("-", "--", ":", "-.")
+    for lab in labels:
+        pt = diag.point(lab)
+        j, idx = _locate(diag, lab)
+        b = diag.branches[j]
+        s = np.linspace(b.domain[0], b.domain[1], n)
+        y = b.solution(idx)(s)
+        who = f"{name}:{lab}" if name else lab
+        pv = pt.params[b.param]
+        names = b.components or tuple(f"y{c}" for c in range(len(y)))
+        # one colour per point, also over several calls on one axes
+        drawn = {ln.get_gid() for ln in ax.get_lines() if (ln.get_gid() or "").startswith(SOLUTION_GID)}
+        color = f"C{len(drawn) % 10}"
+        for c, comp in enumerate(names):
+            lines += ax.plot(s, y[c], styles[c % len(styles)], color=color, lw=1.3, gid=f"{SOLUTION_GID}:{who}",
+                             label=f"{who}: {comp} ({LABELS.get(b.param, b.param)} = {pv:.4g})")
+    ax.set_xlabel("s")
+    ax.set_ylabel(", ".join(diag.branches[0].components) if diag.branches else "y")
+    return lines
 
 
 def plot_shapes(ax, diag, labels, name=None):
     """Plate shapes ``x(z)`` (docs/model.md) of the stored points ``labels`` of ``diag``
-    (``diag.point`` labels: ``BP1``, ``b1:-1``...). Returns the lines drawn."""
+    (``diag.point`` labels: ``BP1``, ``b1:-1``...); a user problem's solutions against
+    ``s`` (:func:`plot_solutions`). Returns the lines drawn."""
     from .core.basis import cached_basis
+    if diag.branches and diag.branches[0].problem:
+        return plot_solutions(ax, diag, labels, name)
     lines = []
     for lab in labels:
         pt = diag.point(lab)
@@ -263,7 +321,8 @@ def diagram_figure(diags, names=None, y="phi0", shapes=()):
         sax = axes[0][1]
         for k, lab in shapes:
             plot_shapes(sax, diags[k], [lab], name=names[k] if many else None)
-        sax.set_title("plate shapes", fontsize=10)
+        user = any(diags[k].branches[0].problem for k, _ in shapes)
+        sax.set_title("solutions" if user else "plate shapes", fontsize=10)
         sax.legend(fontsize=7, loc="best")
     fig.tight_layout()
     declutter(ax, _labels(ax))
