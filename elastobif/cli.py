@@ -268,7 +268,7 @@ def load_problem(spec):
     if isinstance(obj, BVP):
         return obj
     if not callable(obj):
-        raise UsageError(f"--problem: {name!r} in {path!r} is a {type(obj).__name__}, not an elastobif.BVP "
+        raise UsageError(f"--problem: {name!r} in {path!r} is of type {type(obj).__name__}, not an elastobif.BVP "
                          "or a function returning one")
     try:
         required = [q.name for q in inspect.signature(obj).parameters.values()
@@ -283,7 +283,8 @@ def load_problem(spec):
     except (Exception, SystemExit) as exc:
         raise UsageError(f"--problem: {name}() in {path!r} raised {type(exc).__name__}: {_one_line(exc)}") from None
     if not isinstance(prob, BVP):
-        raise UsageError(f"--problem: {name}() in {path!r} returned a {type(prob).__name__}, not an elastobif.BVP")
+        raise UsageError(f"--problem: {name}() in {path!r} returned an object of type {type(prob).__name__}, "
+                         "not an elastobif.BVP")
     return prob
 
 
