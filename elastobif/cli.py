@@ -230,6 +230,14 @@ PLATE_ONLY = (("--T0", "T0"), ("--S0", "S0"), ("--theta-e", "theta_e"), ("--dthe
 PROBLEM_ONLY = (("--set", "set"), ("--monitor-max", "monitor_max"), ("--bounds", "bounds"))
 
 
+def _subcommand(name):
+    """The parser of the subcommand ``name``."""
+    for action in build_parser()._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            return action.choices[name]
+    raise KeyError(name)
+
+
 def load_problem(spec):
     """``FILE.py:NAME`` -> the :class:`elastobif.BVP` named ``NAME`` in the Python file
     ``FILE.py`` (a BVP, or a function with no required arguments returning one).
@@ -325,7 +333,9 @@ def _trace_problem(a, argv):
     """``trace --problem FILE.py:NAME``: :func:`elastobif.continuation` of a user problem."""
     import elastobif as eb
     from .archive import check_writable
-    given = [opt for opt, dest in PLATE_ONLY if getattr(a, dest, None) is not None]
+    # given: not the option's default (an option another version may lack counts as absent)
+    defaults = _subcommand("trace").parse_known_args(["--param", "x", "--stop", "0"])[0]
+    given = [opt for opt, dest in PLATE_ONLY if getattr(a, dest, None) != getattr(defaults, dest, None)]
     if given:
         raise UsageError(f"{', '.join(given)} {'is an option' if len(given) == 1 else 'are options'} of the plate, "
                          "not of --problem (set the problem's parameters with --set NAME=VALUE)")

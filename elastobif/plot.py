@@ -252,13 +252,12 @@ def plot_solutions(ax, diag, labels, name=None, n=400):
     lines = []
     styles = ("-", "--", ":", "-.")
     for lab in labels:
-        pt = diag.point(lab)
         j, idx = _locate(diag, lab)
         b = diag.branches[j]
         s = np.linspace(b.domain[0], b.domain[1], n)
         y = b.solution(idx)(s)
         who = f"{name}:{lab}" if name else lab
-        pv = pt.params[b.param]
+        pv = b.values[idx]
         names = b.components or tuple(f"y{c}" for c in range(len(y)))
         # one colour per point, also over several calls on one axes
         drawn = {ln.get_gid() for ln in ax.get_lines() if (ln.get_gid() or "").startswith(SOLUTION_GID)}
