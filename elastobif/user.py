@@ -85,12 +85,10 @@ def _guess_state(disc, guess, vals):
         raise ValueError(f"guess(s) must return an array of shape ({disc.layout.n}, len(s)): {exc}") from None
 
 
-def _resolution(prob, basis, N, N_max, tol, guess, vals, x_src, src, N_first=None, kind=""):
+def _resolution(prob, basis, N, N_max, tol, guess, vals, x_src, src, N_first=None):
     """The discretisation of the start and the start state on it: the user's ``N``, or
     the smallest automatic one (``N_START`` times 1.5**k) on which the start solution
-    (Newton from the guess) is resolved to ``tol``. A stored fold or branch point
-    (``kind`` "LP", "BP") is singular at its fixed parameter, where Newton does not
-    converge quadratically: it was a solution already, and only its resolution is checked."""
+    (Newton from the guess) is resolved to ``tol``."""
     pvec = np.array([vals[k] for k in prob.params])
 
     def state_on(d):
@@ -105,20 +103,14 @@ def _resolution(prob, basis, N, N_max, tol, guess, vals, x_src, src, N_first=Non
     while True:
         d = discretisation(prob, basis, N, tol)
         x0 = state_on(d)
-        if x_src is not None and kind in ("LP", "BP"):
-            if d.error(x0) <= tol:
-                return d, x0
-            res = None
-        else:
-            res = newton(lambda x: d.compiled.eval(x, pvec)[:2], x0, tol, max_iter=60, damped=True)
-            if res.success and d.error(res.y) <= tol:
-                return d, x0
+        res = newton(lambda x: d.compiled.eval(x, pvec)[:2], x0, tol, max_iter=60, damped=True)
+        if res.success and d.error(res.y) <= tol:
+            return d, x0
         if _next_N(N) > N_max:
             # the start is refined no further: start_points reports a start that does
             # not converge, and the stored points carry their error estimates
             log.warning("the start is not resolved to tol = %g by N <= %d (%s)", tol, N_max,
-                        res.message if res is not None and not res.success
-                        else "estimate %.1e" % d.error(x0 if res is None else res.y))
+                        "estimate %.1e" % d.error(res.y) if res.success else res.message)
             return d, x0
         N = _next_N(N)
 
@@ -363,7 +355,7 @@ def _run(prob, param, v0, stop, vals, x_src, src, kind, guess, basis, N, N_first
          depth, run_lo, run_hi, archive, progress, command):
     """One pass of :func:`continuation`: ``(diagram, None)``, or ``(diagram, N)`` when its
     special points need the degree ``N`` to start from."""
-    disc, x0 = _resolution(prob, basis, N, N_max, tol, guess, vals, x_src, src, N_first, kind)
+    disc, x0 = _resolution(prob, basis, N, N_max, tol, guess, vals, x_src, src, N_first)
     log.info("continuation of %s in %s from %g to %g: basis %s, N = %d", prob.name, param, v0, stop, basis, disc.N)
 
     k = prob.param_names.index(param)
