@@ -86,7 +86,7 @@ def _guess_state(disc, guess, vals):
         raise ValueError(f"guess(s) must return an array of shape ({disc.layout.n}, len(s)): {exc}") from None
 
 
-def _resolution(prob, basis, N, N_max, tol, guess, vals, x_src, src, N_first=None):
+def _resolution(prob, basis, N, N_max, tol, guess, vals, x_src, src, N_first=None, singular=False):
     """The discretisation of the start and the start state on it: the user's ``N``, or
     the smallest automatic one (``N_START`` times 1.5**k) on which the start solution
     (Newton from the guess) is resolved to ``tol``."""
@@ -101,6 +101,11 @@ def _resolution(prob, basis, N, N_max, tol, guess, vals, x_src, src, N_first=Non
         d = discretisation(prob, basis, N, tol)
         return d, state_on(d)
     N = max(N_START, N_first or 0, src.N if src is not None and src.basis.kind == basis else 0)
+    if singular and src is not None and src.basis.kind == basis and N == src.N and src.error(x_src) <= tol:
+        # a stored fold or branch point: Newton at its fixed parameter has a singular
+        # Jacobian there (start_points polishes it on the null vector's hyperplane), so
+        # only its resolution is judged
+        return discretisation(prob, basis, N, tol), x_src.copy()
     while True:
         d = discretisation(prob, basis, N, tol)
         x0 = state_on(d)
@@ -356,7 +361,7 @@ def _run(prob, param, v0, stop, vals, x_src, src, kind, guess, basis, N, N_first
          depth, run_lo, run_hi, archive, progress, command):
     """One pass of :func:`continuation`: ``(diagram, None)``, or ``(diagram, N)`` when its
     special points need the degree ``N`` to start from."""
-    disc, x0 = _resolution(prob, basis, N, N_max, tol, guess, vals, x_src, src, N_first)
+    disc, x0 = _resolution(prob, basis, N, N_max, tol, guess, vals, x_src, src, N_first, kind in ("LP", "BP"))
     log.info("continuation of %s in %s from %g to %g: basis %s, N = %d", prob.name, param, v0, stop, basis, disc.N)
 
     k = prob.param_names.index(param)
