@@ -40,6 +40,7 @@ BENCH_DIR ?= build/bench
 bench: $(STAMP)
 	ELASTOBIF_BENCH_DIR=$(BENCH_DIR) $(BIN)/python benchmarks/bench_core.py
 	ELASTOBIF_BENCH_DIR=$(BENCH_DIR) $(BIN)/python benchmarks/profile_step.py
+	ELASTOBIF_BENCH_DIR=$(BENCH_DIR) $(BIN)/python benchmarks/bench_user.py
 	ELASTOBIF_BENCH_DIR=$(BENCH_DIR) $(BIN)/python benchmarks/anchor_auto.py
 	ELASTOBIF_BENCH_DIR=$(BENCH_DIR) $(BIN)/python benchmarks/scaling.py
 	ELASTOBIF_BENCH_DIR=$(BENCH_DIR) $(BIN)/python benchmarks/work_precision.py

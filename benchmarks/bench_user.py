@@ -9,8 +9,9 @@ REPEATS interleaved repeats):
   eigenvalues, for
     - the plate: ``Plate(S0=10, theta_e=pi/4)`` in T0 from 0 to 6 from the bent
       start at T0 = 3.5 (a bent branch, every point a full Newton solve), L = 12;
-    - Bratu ``u'' + lam exp(u) = 0`` (examples/bratu.py, order 2) in lam from 0 to 4,
-      to u(1/2) = 4;
+    - Bratu ``u'' + lam exp(u) = 0`` (examples/bratu.py, order 2) in lam from 0 to 3.4,
+      the lower branch short of its fold (no special point on either job: the same
+      work per point, a Newton corrector and a tangent, plus the eigenvalues);
   and their ratio (Bratu / plate). The user problem's residual passes through the
   rectangular-collocation matrix (dense in the nonlinear term), the plate's does not;
 * Bratu's whole branch with the automatic resolution, to u(1/2) = 4 and to 10,
@@ -67,8 +68,7 @@ def main():
         for eigen in (True, False):
             jobs = {
                 "plate": lambda: eb.trace(sp, "T0", 6.0, switch=False, N=N, L=12.0, eigen=eigen),
-                "bratu": lambda: eb.continuation(prob, "lam", 4.0, N=N, eigen=eigen, monitor_max=4.0,
-                                                 switch=False),
+                "bratu": lambda: eb.continuation(prob, "lam", 3.4, N=N, eigen=eigen, switch=False),
             }
             for f in jobs.values():
                 f()
