@@ -392,22 +392,8 @@ def _trace_problem(a, argv):
                                command="elastobif " + " ".join(shlex.quote(v) for v in argv))
     finally:
         prog.done()
-    dt = time.perf_counter() - t0
-    if a.plot:
-        from .plot import save_diagram_png
-        save_diagram_png(diag, a.plot)
-    if not a.quiet:
-        n = sum(len(b) for b in diag.branches)
-        b0 = diag.branches[0]
-        print(f"{prob.name}: {len(diag.branches)} branches, {n} points, {len(diag.special)} special points "
-              f"in {dt:.2f} s ({b0.basis}, N = {b0.N}) -> {a.output or 'no archive (no -o)'}")
-        for s in diag.special:
-            if s.kind != "AT":
-                b = diag.branches[s.branch]
-                print(f"  {s.label:>5}  {s.kind}  {b.param} = {s.value:.12g}  {b.monitor} = {s.phi0:.6g}")
-        if a.plot:
-            print(f"figure -> {a.plot}")
-    return report_problems(diag.problems())
+    return finish_trace(a, diag, time.perf_counter() - t0, f"{prob.name}: ",
+                        f"N = {diag.branches[0].N}", a.output or "no archive (no -o)")
 
 
 def cmd_trace(a, argv):
@@ -463,18 +449,24 @@ def cmd_trace(a, argv):
                         command="elastobif " + " ".join(shlex.quote(v) for v in argv))
     finally:
         prog.done()
-    dt = time.perf_counter() - t0
+    b0 = diag.branches[0]
+    return finish_trace(a, diag, time.perf_counter() - t0, "", f"N = {b0.N}, L = {b0.L:g}", a.output)
+
+
+def finish_trace(a, diag, dt, prefix, resolution, output):
+    """A trace's figure (``--plot``), its summary (unless ``--quiet``) and the verdict;
+    the exit code."""
     if a.plot:
         from .plot import save_diagram_png
         save_diagram_png(diag, a.plot)
     if not a.quiet:
         n = sum(len(b) for b in diag.branches)
-        b0 = diag.branches[0]
-        print(f"{len(diag.branches)} branches, {n} points, {len(diag.special)} special points "
-              f"in {dt:.2f} s ({b0.basis}, N = {b0.N}, L = {b0.L:g}) -> {a.output}")
+        print(f"{prefix}{len(diag.branches)} branches, {n} points, {len(diag.special)} special points "
+              f"in {dt:.2f} s ({diag.branches[0].basis}, {resolution}) -> {output}")
         for s in diag.special:
             if s.kind != "AT":
-                print(f"  {s.label:>5}  {s.kind}  {diag.branches[s.branch].param} = {s.value:.12g}  phi0 = {s.phi0:.6g}")
+                b = diag.branches[s.branch]
+                print(f"  {s.label:>5}  {s.kind}  {b.param} = {s.value:.12g}  {b.monitor} = {s.phi0:.6g}")
         if a.plot:
             print(f"figure -> {a.plot}")
     return report_problems(diag.problems())

@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .plate.model import Plate
+
+_log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -364,3 +367,82 @@ class Diagram:
                 lines.append(f"{s.label:>6} {s.kind:>4} {s.branch:>6} {s.index:>5} "
                              f"{br.param + '=' + format(s.value, '.12g'):>20} {s.phi0:>12.4g} {nu:>10}  {flags or '-'}")
         return "\n".join(lines)
+
+
+def point_flags(err, tol, note="", stability_note=""):
+    """The flags of a stored point: ``"unresolved"`` for an error estimate above
+    ``tol`` or a reason (``note``) why its discretisation cannot resolve it;
+    ``"stability"`` when its count of unstable eigenvalues is not certified."""
+    out = []
+    if err > tol or note:
+        out.append("unresolved")
+    if stability_note:
+        out.append("stability")
+    return ",".join(out)
+
+
+class DiagramRecorder:
+    """The :class:`elastobif.core.driver.Recorder` that writes a :class:`Diagram`:
+    branches, points (with error estimates and flags), special points, and the
+    live archive. A model says how a branch starts (:meth:`new_branch`), what a
+    point's error estimate is (:meth:`estimate`) and what a discretisation's
+    resolution looks like on the branch (:meth:`set_resolution`)."""
+
+    def __init__(self, diag, live, tol, n_eigs, note=""):
+        self.diag, self.live, self.tol = diag, live, tol
+        #: a reason every point is flagged (a user-fixed resolution that falls short)
+        self.note = note
+        self.nan_eigs = np.full(n_eigs, np.nan + 0j)
+        self.discs = []          # per branch: its discretisation
+
+    def open(self, b, disc):
+        """Add the new branch ``b`` on ``disc``; its index."""
+        self.diag.branches.append(b)
+        self.discs.append(disc)
+        return len(self.diag.branches) - 1
+
+    def estimate(self, b, disc, x):
+        """Error estimate of state ``x`` on ``disc`` (keeping ``b``'s largest up to date)."""
+        raise NotImplementedError
+
+    def set_resolution(self, b, disc):
+        """Write ``disc``'s ``N`` (and ``L``, nodes) on ``b``."""
+        raise NotImplementedError
+
+    def _append(self, b, disc, pt, kind):
+        x = pt.y[:-1]
+        err = self.estimate(b, disc, x)
+        b.append(pt.lam, x, pt.n_unstable, pt.eigs if pt.eigs is not None else self.nan_eigs, kind, err,
+                 point_flags(err, self.tol, pt.note or self.note, pt.stability_note))
+
+    def store(self, branch, point, label):
+        b = self.diag.branches[branch]
+        kind = point.kind if label else ""
+        self._append(b, self.discs[branch], point, kind)
+        if label:
+            self.diag.special.append(SpecialPoint(kind, branch, len(b) - 1, point.lam, b.phi0[-1], label))
+
+    def rewrite(self, branch, cont, points):
+        """Replace the stored points of ``branch`` by ``points`` on ``cont``'s discretisation."""
+        b, d = self.diag.branches[branch], cont.disc
+        kinds = list(b.kinds)
+        self.set_resolution(b, d)
+        self.discs[branch] = d
+        b.values, b.phi0, b.profiles, b.n_unstable, b.eigenvalues, b.kinds = [], [], [], [], [], []
+        b.error_truncation = b.error_discretisation = 0.0
+        b.errors, b.flags = [], []
+        for pt, kind in zip(points, kinds):
+            self._append(b, d, pt, kind)
+        for sp in self.diag.special:
+            if sp.branch == branch:
+                sp.value, sp.phi0 = b.values[sp.index], b.phi0[sp.index]
+
+    def end_branch(self, branch, end_reason, notes):
+        b = self.diag.branches[branch]
+        b.end_reason = end_reason
+        b.notes.extend(n for n in notes if n not in b.notes)
+        _log.info("branch %d: %d points (N = %d, L = %g), ended: %s", branch, len(b), b.N, b.L, end_reason)
+
+    def update(self, force=False):
+        if self.live is not None:
+            self.live.update(force=force)

@@ -18,7 +18,7 @@ from scipy import special
 from .archive import LiveArchive
 from .core.continuation import ContPoint, ContinuationOptions, Continuation
 from .core.driver import start_points, trace_diagram
-from .diagram import Branch, Diagram, SpecialPoint, StartPoint
+from .diagram import Branch, Diagram, DiagramRecorder, StartPoint
 from .plate.model import (ALL_PARAMS, COORDS, Plate, c_coefficient, c_range, choose_resolution, coords_of,
                           X_TAIL_MIN, domain_length, kappa_range, minimal_N, to_plate, torque_slope)
 from .plate.problem import discretisation
@@ -226,17 +226,15 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     return diag
 
 
-class _PlateRecorder:
-    """The :class:`elastobif.core.driver.Recorder` of a plate trace: writes the
-    branches into a :class:`Diagram` (profiles, error estimates, flags, special
-    points) and keeps its :class:`LiveArchive` up to date."""
+class _PlateRecorder(DiagramRecorder):
+    """The plate's :class:`DiagramRecorder`: a branch holds the plate's four
+    parameters; a point's estimate is the larger of the far-end truncation and the
+    coefficient tail (:func:`_note_errors`)."""
 
     def __init__(self, diag, live, plate, param, coords, basis, tol, far, shortfall, n_eigs):
-        self.diag, self.live = diag, live
+        super().__init__(diag, live, tol, n_eigs, note=shortfall)
         self.plate, self.param, self.coords = plate, param, coords
-        self.basis, self.tol, self.far, self.shortfall = basis, tol, far, shortfall
-        self.nan_eigs = np.full(n_eigs, np.nan + 0j)
-        self.discs = []          # per branch: its discretisation
+        self.basis, self.far = basis, far
 
     def new_branch(self, parent, cont, first_value):
         d = cont.disc
@@ -244,46 +242,13 @@ class _PlateRecorder:
                    fixed=self.plate.coords(self.coords), S=d.basis.S.copy(), parent=parent, coords=self.coords)
         b.fixed[self.param] = first_value
         # end_reason stays "" while the branch is computed (an interrupted run shows it)
-        self.diag.branches.append(b)
-        self.discs.append(d)
-        return len(self.diag.branches) - 1
+        return self.open(b, d)
 
-    def _append(self, b, basis, pt, kind):
-        err = _note_errors(b, basis, pt.y[:-1], self.far)
-        b.append(pt.lam, pt.y[:-1], pt.n_unstable, pt.eigs if pt.eigs is not None else self.nan_eigs, kind,
-                 err, _flags(err, self.tol, pt.note or self.shortfall, pt.stability_note))
+    def estimate(self, b, disc, x):
+        return _note_errors(b, disc.basis, x, self.far)
 
-    def store(self, branch, point, label):
-        b = self.diag.branches[branch]
-        kind = point.kind if label else ""
-        self._append(b, self.discs[branch].basis, point, kind)
-        if label:
-            self.diag.special.append(SpecialPoint(kind, branch, len(b) - 1, point.lam, float(point.y[0]), label))
-
-    def rewrite(self, branch, cont, points):
-        """Replace the stored points of ``branch`` by ``points`` on ``cont``'s discretisation."""
-        b, d = self.diag.branches[branch], cont.disc
-        kinds = list(b.kinds)
-        b.N, b.L, b.S = d.N, d.L, d.basis.S.copy()
-        self.discs[branch] = d
-        b.values, b.phi0, b.profiles, b.n_unstable, b.eigenvalues, b.kinds = [], [], [], [], [], []
-        b.error_truncation = b.error_discretisation = 0.0
-        b.errors, b.flags = [], []
-        for pt, kind in zip(points, kinds):
-            self._append(b, d.basis, pt, kind)
-        for sp in self.diag.special:
-            if sp.branch == branch:
-                sp.value, sp.phi0 = b.values[sp.index], b.phi0[sp.index]
-
-    def end_branch(self, branch, end_reason, notes):
-        b = self.diag.branches[branch]
-        b.end_reason = end_reason
-        b.notes.extend(n for n in notes if n not in b.notes)
-        log.info("branch %d: %d points (N = %d, L = %g), ended: %s", branch, len(b), b.N, b.L, b.end_reason)
-
-    def update(self, force=False):
-        if self.live is not None:
-            self.live.update(force=force)
+    def set_resolution(self, b, disc):
+        b.N, b.L, b.S = disc.N, disc.L, disc.basis.S.copy()
 
 
 def _back_edge(plate, param, v0, stop):
@@ -322,16 +287,6 @@ def _note_errors(branch, basis, x, far):
     return max(trunc, disc)
 
 
-def _flags(err, tol, note="", stability_note=""):
-    """The flags of a stored point: ``"unresolved"`` for an error estimate above
-    ``tol`` or a reason (``note``) why its discretisation cannot resolve it;
-    ``"stability"`` when its count of unstable eigenvalues is not certified."""
-    out = []
-    if err > tol or note:
-        out.append("unresolved")
-    if stability_note:
-        out.append("stability")
-    return ",".join(out)
 
 
 def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"):

@@ -15,7 +15,7 @@ from .core.continuation import ContPoint, Continuation, ContinuationOptions
 from .core.driver import start_points, trace_diagram
 from .core.newton import newton
 from .core.problem import BVP, discretisation
-from .diagram import Branch, Diagram, SpecialPoint, StartPoint
+from .diagram import Branch, Diagram, DiagramRecorder, StartPoint
 
 log = logging.getLogger(__name__)
 
@@ -32,15 +32,6 @@ def _real(name, v):
 def _next_N(N):
     """The next degree of the automatic resolution: 1.5 times, even."""
     return int(math.ceil(1.5 * N / 2) * 2)
-
-
-def _flags(err, tol, note="", stability_note=""):
-    out = []
-    if err > tol or note:
-        out.append("unresolved")
-    if stability_note:
-        out.append("stability")
-    return ",".join(out)
 
 
 def _start(start, params, problem):
@@ -121,17 +112,14 @@ def _resolution(prob, basis, N, N_max, tol, guess, vals, x_src, src, N_first=Non
         N = _next_N(N)
 
 
-class _Recorder:
-    """The :class:`elastobif.core.driver.Recorder` of a user problem: branches into a
-    :class:`Diagram`, with error estimates, flags and special points."""
+class _Recorder(DiagramRecorder):
+    """A user problem's :class:`DiagramRecorder`: a branch holds every parameter by
+    name, the problem's components, domain and monitor; a point's estimate is its
+    coefficient tail (:meth:`Discretisation.error`)."""
 
-    def __init__(self, diag, live, prob, param, vals, basis, tol, n_eigs, user_N):
-        self.diag, self.live = diag, live
-        self.prob, self.param, self.vals = prob, param, vals
-        self.basis, self.tol = basis, tol
-        self.nan_eigs = np.full(n_eigs, np.nan + 0j)
-        self.user_N = user_N
-        self.discs = []
+    def __init__(self, diag, live, prob, param, vals, basis, tol, n_eigs):
+        super().__init__(diag, live, tol, n_eigs)
+        self.prob, self.param, self.vals, self.basis = prob, param, vals, basis
 
     def new_branch(self, parent, cont, first_value):
         d = cont.disc
@@ -141,47 +129,15 @@ class _Recorder:
                    S=d.s.copy(), parent=parent, coords="", problem=self.prob.name,
                    components=self.prob.components, domain=self.prob.domain, free=self.prob.free,
                    monitor=self.prob.monitor_name)
-        self.diag.branches.append(b)
-        self.discs.append(d)
-        return len(self.diag.branches) - 1
+        return self.open(b, d)
 
-    def _append(self, b, d, pt, kind):
-        x = pt.y[:-1]
-        err = d.error(x)
+    def estimate(self, b, disc, x):
+        err = disc.error(x)
         b.error_discretisation = max(b.error_discretisation, err)
-        b.append(pt.lam, x, pt.n_unstable, pt.eigs if pt.eigs is not None else self.nan_eigs, kind, err,
-                 _flags(err, self.tol, pt.note, pt.stability_note))
+        return err
 
-    def store(self, branch, point, label):
-        b = self.diag.branches[branch]
-        kind = point.kind if label else ""
-        self._append(b, self.discs[branch], point, kind)
-        if label:
-            self.diag.special.append(SpecialPoint(kind, branch, len(b) - 1, point.lam, float(point.y[-2]), label))
-
-    def rewrite(self, branch, cont, points):
-        b, d = self.diag.branches[branch], cont.disc
-        kinds = list(b.kinds)
-        b.N, b.S = d.N, d.s.copy()
-        self.discs[branch] = d
-        b.values, b.phi0, b.profiles, b.n_unstable, b.eigenvalues, b.kinds = [], [], [], [], [], []
-        b.errors, b.flags = [], []
-        b.error_discretisation = 0.0
-        for pt, kind in zip(points, kinds):
-            self._append(b, d, pt, kind)
-        for sp in self.diag.special:
-            if sp.branch == branch:
-                sp.value, sp.phi0 = b.values[sp.index], b.phi0[sp.index]
-
-    def end_branch(self, branch, end_reason, notes):
-        b = self.diag.branches[branch]
-        b.end_reason = end_reason
-        b.notes.extend(n for n in notes if n not in b.notes)
-        log.info("branch %d: %d points (N = %d), ended: %s", branch, len(b), b.N, end_reason)
-
-    def update(self, force=False):
-        if self.live is not None:
-            self.live.update(force=force)
+    def set_resolution(self, b, disc):
+        b.N, b.S = disc.N, disc.s.copy()
 
 
 def _refiner(prob, basis, tol, N_max):
@@ -373,7 +329,7 @@ def _run(prob, param, v0, stop, vals, x_src, src, kind, guess, basis, N, N_first
     diag = Diagram(meta=meta, complete=False)
     diag.problem = prob
     live = LiveArchive(archive, diag) if archive is not None else None
-    rec = _Recorder(diag, live, prob, param, vals, basis, tol, opts.n_eigs, N is not None)
+    rec = _Recorder(diag, live, prob, param, vals, basis, tol, opts.n_eigs)
     try:
         firsts = start_points(cont, x0, v0, stop, kind, tol)
         traced = trace_diagram(cont, firsts, run_lo, run_hi, stop, recorder=rec, at=at, switch=switch, depth=depth,
