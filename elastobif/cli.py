@@ -191,6 +191,17 @@ def split_from(text):
 ANGLES = ("theta_e", "dtheta")
 
 
+def stored_point(text):
+    """``(path, label, StartPoint)`` of ``--from FILE:LABEL``."""
+    import elastobif as eb
+    path, label = split_from(text)
+    diag = eb.load(path)
+    try:
+        return path, label, diag.point(label)
+    except KeyError as exc:
+        raise UsageError(str(exc.args[0])) from None
+
+
 def param_value(text, param, option):
     """The value of ``option`` for the continued ``param``: an angle (radians or ``deg``)
     for ``theta_e`` and ``dtheta``, a plain number for the others."""
@@ -367,12 +378,7 @@ def _trace_problem(a, argv):
     if a.from_:
         if params:
             raise UsageError("with --from, the parameters come from the stored point; drop --set")
-        path, label = split_from(a.from_)
-        diag0 = eb.load(path)
-        try:
-            start = diag0.point(label)
-        except KeyError as exc:
-            raise UsageError(str(exc.args[0])) from None
+        path, label, start = stored_point(a.from_)
         if start.plate is not None:
             raise UsageError(f"--from: {label} in {path} is a point of the plate, not of the problem {prob.name!r}")
         if start.problem_name != prob.name:
@@ -420,12 +426,7 @@ def cmd_trace(a, argv):
         image_format(a.plot)
         check_writable(a.plot)
     if a.from_:
-        path, label = split_from(a.from_)
-        diag0 = eb.load(path)
-        try:
-            start = diag0.point(label)
-        except KeyError as exc:
-            raise UsageError(str(exc.args[0])) from None
+        path, label, start = stored_point(a.from_)
         if start.plate is None:
             raise UsageError(f"--from: {label} in {path} is a point of the problem {start.problem_name!r}: "
                              "give --problem FILE.py:NAME too")

@@ -20,6 +20,17 @@ from .plate.problem import discretisation
 log = logging.getLogger(__name__)
 
 
+def _curve_coords(param, along, search_param):
+    """The coordinate system of a curve's three parameters (they must share one)."""
+    if param not in ALL_PARAMS or along not in ALL_PARAMS or param == along:
+        raise ValueError(f"param and along must be two different names of {ALL_PARAMS}, got {param!r}, {along!r}")
+    used = (param, along, search_param)
+    coords = "thickness" if any(coords_of(u) == "thickness" for u in used) else "plate"
+    if any(u not in COORDS[coords] for u in used):
+        raise ValueError(f"{param}, {along} and {search_param} must be parameters of one coordinate system")
+    return coords
+
+
 @dataclass
 class OnsetCurve:
     """Points ``(values, along_values)`` where the straight plate has a branch point.
@@ -86,12 +97,7 @@ def trace_onset(plate, param, along, stop, *, search_param=None, search_stop=Non
     """
     from .trace import trace, _real
     search_param = search_param or param
-    if param not in ALL_PARAMS or along not in ALL_PARAMS or param == along:
-        raise ValueError(f"param and along must be two different names of {ALL_PARAMS}, got {param!r}, {along!r}")
-    used = (param, along, search_param)
-    coords = "thickness" if any(coords_of(u) == "thickness" for u in used) else "plate"
-    if any(u not in COORDS[coords] for u in used):
-        raise ValueError(f"{param}, {along} and {search_param} must be parameters of one coordinate system")
+    coords = _curve_coords(param, along, search_param)
     if plate.dtheta != 0:
         raise ValueError("onset curves are branch points of the straight plate, which needs dtheta = 0")
     if search_stop is None:
@@ -199,12 +205,7 @@ def fold_curve(plate, param, along, stop, *, search_param=None, search_stop=None
     """
     from .trace import _real, _transfer, resolution, trace
     search_param = search_param or param
-    if param not in ALL_PARAMS or along not in ALL_PARAMS or param == along:
-        raise ValueError(f"param and along must be two different names of {ALL_PARAMS}, got {param!r}, {along!r}")
-    used = (param, along, search_param)
-    coords = "thickness" if any(coords_of(u) == "thickness" for u in used) else "plate"
-    if any(u not in COORDS[coords] for u in used):
-        raise ValueError(f"{param}, {along} and {search_param} must be parameters of one coordinate system")
+    coords = _curve_coords(param, along, search_param)
     if search_stop is None:
         raise ValueError("search_stop (where the search for the fold ends) is required")
     if isinstance(fold, bool) or not isinstance(fold, int) or fold < 1:
