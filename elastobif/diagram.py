@@ -295,6 +295,8 @@ class Diagram:
         for j, b in enumerate(self.branches):
             branches.append({
                 "branch": j, "param": b.param, "coords": b.coords, "group": b.group, "parent": b.parent,
+                "problem": b.problem, "components": list(b.components), "domain": [num(v) for v in b.domain],
+                "free": list(b.free), "monitor": b.monitor,
                 "basis": b.basis, "N": int(b.N), "L": num(b.L), "tol": num(b.tol),
                 "fixed": {k: num(v) for k, v in b.fixed.items()},
                 "end_reason": b.end_reason, "ended_early": bool(b.ended_early),

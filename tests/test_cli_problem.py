@@ -102,6 +102,11 @@ def test_info_of_user_archive(traced):
     assert_allclose(float(value), LAM_FOLD, rtol=0, atol=1e-10)
     p = run_cli(["info", "out.h5", "--json"], d)
     assert p.returncode == 0, p.stderr
+    import json
+    br = json.loads(p.stdout)["branches"][0]
+    assert br["problem"] == eb.load(d / "out.h5").branches[0].problem != ""
+    assert br["monitor"] == "u(0.5)" and br["components"] == ["u"] and br["domain"] == [0.0, 1.0]
+    assert br["fixed"]["lam"] == 0.5          # the start (--set lam=0.5)
 
 
 def test_plot_of_user_archive(traced):
