@@ -15,7 +15,9 @@ from numpy.testing import assert_allclose
 
 import elastobif as eb
 from elastobif.core import continuation as C
-from elastobif.core.continuation import ContPoint, Continuation, ContinuationOptions, _near_crossings
+from elastobif.core.continuation import (ContPoint, Continuation, ContinuationOptions, _chord_certificate,
+                                         _near_crossings)
+from elastobif.core.newton import lu_factor, lu_solve
 from elastobif.plate.linear import onset_roots
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -54,6 +56,10 @@ def test_elastica_one_step_over_two_branch_points(N):
     assert_allclose(bps, [(2 * np.pi) ** 2, (3 * np.pi) ** 2], rtol=1e-9, atol=0)
     assert res.notes == []
     assert all(q.n_unstable == -1 for q in res.points)      # no eigenvalues were stored
+    # the step over both has the same sign of det Jx at its ends: the chord certificate
+    # must refuse it (Jx is affine in P on the trivial branch: the chord is the path)
+    if N == 48:
+        assert cont.cert_refused >= 1
     if N == 96:
         assert cont.near_iterations and all(q.near is not None for q in res.points[1:] if not q.kind)
 
@@ -121,3 +127,79 @@ def test_unsplittable_step_is_noted(monkeypatch):
     monkeypatch.setattr(cont, "keller", failing_midpoint)
     res = cont.run(first, 20.0, 100.0, 100.0)
     assert any("could not be" in n and "P = 20 to 100" in n for n in res.notes), res.notes
+
+
+def _cert_pt(J, seed=0):
+    """A point carrying the chord certificate's data for ``Jx = J``: a bordered
+    matrix with a random border (seeded), its LU and ``z = B^-1 e_last``."""
+    J = np.asarray(J, dtype=float)
+    n = J.shape[0]
+    rng = np.random.default_rng(seed)
+    B = np.zeros((n + 1, n + 1), order="F")
+    B[:n, :n] = J
+    B[:n, n] = rng.standard_normal(n)
+    B[n, :n] = rng.standard_normal(n)
+    B[n, n] = 3.0
+    lu = lu_factor(B.copy(order="F"))
+    e = np.zeros(n + 1)
+    e[-1] = 1.0
+    pt = ContPoint(np.zeros(n + 1), e, 1.0, 0.0)
+    pt.cert = [J, lu, lu_solve(lu, e), None]
+    return pt
+
+
+def test_chord_certificate_refuses_a_double_crossing():
+    """Jx = diag(d, d, 1) to diag(-d, -d, 1): det has one sign at both ends and sigma_min
+    = d is small at both, while the chord is singular at t = 1/2 (two eigenvalues cross
+    together). By hand: Ja^-1 D = Jb^-1 D = diag(-2, -2, 0) up to sign, ra = rb = 2 sqrt 2,
+    q = sqrt 2 >= 1, for any d."""
+    for d in (1e-3, 1.0, 1e4):
+        a, b = _cert_pt(np.diag([d, d, 1.0])), _cert_pt(np.diag([-d, -d, 1.0]), seed=1)
+        assert np.sign(np.linalg.det(a.cert[0])) == np.sign(np.linalg.det(b.cert[0]))
+        q = _chord_certificate(a, b)
+        assert q >= 1.0
+        assert_allclose(q, math.sqrt(2.0), rtol=1e-12, atol=0)
+        # nor with a margin of nothing (the theorem says q < 1 would be false here)
+        assert _chord_certificate(a, b, accept=0.0) >= 1.0
+    # a full (non-diagonal) version: the same pair in another basis, Q diag Q^-1
+    Q = np.linalg.qr(np.random.default_rng(3).standard_normal((5, 5)))[0] @ np.diag([1, 2, 3, 4, 5.0])
+    Qi = np.linalg.inv(Q)
+    a = _cert_pt(Q @ np.diag([1e-2, 1e-2, 1, 2, -3]) @ Qi)
+    b = _cert_pt(Q @ np.diag([-1e-2, -1e-2, 1, 2, -3]) @ Qi, seed=2)
+    assert _chord_certificate(a, b) >= 1.0
+
+
+def test_chord_certificate_accepts_and_is_blind_to_row_scaling():
+    """Jx = diag(1e6, 1) to diag(1.2e6, 1): sigma_min = 1 at both ends next to
+    ||D||_2 = 2e5, so the Lipschitz bound of sigma_min says nothing, but
+    Ja^-1 D = diag(0.2, 0): ra = 1/5, rb = 1/6, q = 1/11 (by hand). From a's side alone
+    ra = 1/5 <= CERT_Q already settles it."""
+    a, b = _cert_pt(np.diag([1e6, 1.0])), _cert_pt(np.diag([1.2e6, 1.0]), seed=1)
+    assert_allclose(_chord_certificate(a, b), 0.2, rtol=1e-12, atol=0)
+    assert_allclose(_chord_certificate(a, b, accept=0.0), 1 / 11, rtol=1e-12, atol=0)
+    # both sides needed: diag(1, 1) to diag(1.8, 1): ra = 4/5 > CERT_Q, rb = 4/9, q = 2/7
+    a, b = _cert_pt(np.eye(2)), _cert_pt(np.diag([1.8, 1.0]), seed=1)
+    assert 0.8 > C.CERT_Q
+    assert_allclose(_chord_certificate(a, b), 2 / 7, rtol=1e-12, atol=0)
+    # the same Jacobians without certificate data at one end: refused
+    b.cert = None
+    assert _chord_certificate(a, b) == math.inf
+
+
+def test_chord_certificate_settles_steps_between_branch_points():
+    """The elastica's trivial branch with short steps (N = 48, the dense count): Jx is
+    affine in P there, so the chord is the path; the steps away from P = 4 pi**2 and
+    9 pi**2 are settled by the certificate, and both branch points are still found."""
+    sysm = elastica(48)
+    opts = ContinuationOptions(tol=1e-10, ds=2.0, ds_max=2.0, eigen=False)
+    cont = Continuation(sysm, np.array([20.0]), 0, opts)
+    t0 = np.zeros(sysm.n + 1)
+    t0[-1] = 1.0
+    first = cont.initial_point(np.append(np.zeros(sysm.n), 20.0), t0)
+    res = cont.run(first, 20.0, 100.0, 100.0)
+    assert res.end_reason == "stop"
+    bps = [res.points[i].lam for i in res.special if res.points[i].kind == "BP"]
+    assert_allclose(bps, [(2 * np.pi) ** 2, (3 * np.pi) ** 2], rtol=1e-9, atol=0)
+    assert res.notes == []
+    assert cont.cert_settled > cont.cert_refused > 0
+    assert all(q.cert is None for q in res.points)      # dropped once the steps are done
