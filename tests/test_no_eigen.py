@@ -17,7 +17,7 @@ import elastobif as eb
 from elastobif.core import continuation as C
 from elastobif.core.continuation import (ContPoint, Continuation, ContinuationOptions, _chord_certificate,
                                          _near_crossings)
-from elastobif.core.newton import lu_factor, lu_solve
+from elastobif.core.newton import lu_factor
 from elastobif.plate.linear import onset_roots
 
 sys.path.insert(0, str(Path(__file__).parent))
@@ -131,7 +131,7 @@ def test_unsplittable_step_is_noted(monkeypatch):
 
 def _cert_pt(J, seed=0):
     """A point carrying the chord certificate's data for ``Jx = J``: a bordered
-    matrix with a random border (seeded), its LU and ``z = B^-1 e_last``."""
+    matrix with a random border (seeded) and its LU."""
     J = np.asarray(J, dtype=float)
     n = J.shape[0]
     rng = np.random.default_rng(seed)
@@ -140,11 +140,8 @@ def _cert_pt(J, seed=0):
     B[:n, n] = rng.standard_normal(n)
     B[n, :n] = rng.standard_normal(n)
     B[n, n] = 3.0
-    lu = lu_factor(B.copy(order="F"))
-    e = np.zeros(n + 1)
-    e[-1] = 1.0
-    pt = ContPoint(np.zeros(n + 1), e, 1.0, 0.0)
-    pt.cert = [J, lu, lu_solve(lu, e), None]
+    pt = ContPoint(np.zeros(n + 1), np.zeros(n + 1), 1.0, 0.0)
+    pt.cert = [J, lu_factor(B.copy(order="F")), None]
     return pt
 
 

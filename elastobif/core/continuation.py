@@ -51,8 +51,8 @@ first offered to a cheaper certificate (``_chord_certificate``): with
 ``0 <= t <= 1``, regular. A step with ``q <= CERT_Q = 1/2`` is settled: no real
 eigenvalue crosses zero in it, and no count is computed. The inverses come from
 the corrector's LU, one a point (about 20 us at ``n = 43``), and a step costs one
-or two products with ``D`` (about 6 us each), against about 0.25 ms for the dense
-count at each end. Only steps
+or two products with ``D`` (about 6 us each), against about 0.2 ms for the dense
+count at each end (one BLAS thread). Only steps
 that it refuses (near a branch point or a fold, or where ``Jx`` changes fast) pay
 for the count. Default scene (``T0`` to 6 at ``S0 = 10``, ``theta_e = pi/4``):
 53 of 57 steps settled.
@@ -209,10 +209,10 @@ class ContPoint:
     #: without eigenvalues, on a small system (``n <= NEAR_DENSE_N``): the exact count
     #: of unstable eigenvalues, kept for the step control only (-1: not computed)
     near_unstable: int = -1
-    #: without eigenvalues, on a small system (``n <= CERT_N``): ``[Jx, lu, z, Jx^-1]``
-    #: of the corrector's last iterate (``Jx`` copied, the bordered LU, ``z = B^-1
-    #: e_last``, the inverse once computed) for :func:`_chord_certificate` (dropped
-    #: once the point's steps are done)
+    #: without eigenvalues, on a small system (``n <= CERT_N``): ``[Jx, lu, Jx^-1]``
+    #: of the corrector's last iterate (``Jx`` copied, the bordered LU, the inverse
+    #: once computed) for :func:`_chord_certificate` (dropped once the point's steps
+    #: are done)
     cert: Optional[list] = field(default=None, repr=False, compare=False)
 
     @property
@@ -334,7 +334,7 @@ class Continuation:
             if self.n <= CERT_N and self.system.certify_crossings:
                 # the dense count waits until a step's chord certificate refuses
                 # (events_between); the corrector's Jx and LU are kept for it
-                pt.cert = [self._B[:self.n, :self.n].copy(), res.lu, z, None]
+                pt.cert = [self._B[:self.n, :self.n].copy(), res.lu, None]
             else:
                 self.add_near(pt, res.lu, z)
         return pt
@@ -1001,21 +1001,21 @@ def _chord_certificate(a, b, accept=CERT_Q):
 
 
 def _cert_inverse(c):
-    """``Jx^-1`` of a point's certificate data ``c = [Jx, lu, z, inverse]``, computed
+    """``Jx^-1`` of a point's certificate data ``c = [Jx, lu, inverse]``, computed
     once from the bordered LU (``None`` where ``Jx`` is singular to it).
 
     ``Jx^-1`` is the Schur complement of the bordered inverse:
     ``Jx^-1 = Bi_xx - Bi_x,lam Bi_lam,x / Bi_lam,lam`` with ``Bi = B^-1``.
     """
-    if c[3] is None:
+    if c[2] is None:
         lu, n = c[1], c[0].shape[0]
         Bi, info = lapack.dgetri(lu[0], lu[1])
         d = Bi[n, n] if info == 0 else 0.0
         if not (d != 0 and math.isfinite(d)):
-            c[3] = False
+            c[2] = False
         else:
-            c[3] = Bi[:n, :n] - np.outer(Bi[:n, n], Bi[n, :n] / d)
-    return c[3] if c[3] is not False else None
+            c[2] = Bi[:n, :n] - np.outer(Bi[:n, n], Bi[n, :n] / d)
+    return c[2] if c[2] is not False else None
 
 
 class _LocateError(Exception):
