@@ -37,11 +37,11 @@ def test_plate_35_branch_points_without_eigenvalues():
     assert d.problems() == []
 
 
-@pytest.mark.parametrize("N", [48, 96])
+@pytest.mark.parametrize("N", [48, 160])
 def test_elastica_one_step_over_two_branch_points(N):
     """theta'' + P sin(theta) = 0, Neumann ends: one step of 80 from P = 20 spans
     P = 4 pi**2 and 9 pi**2, and det Jx has the same sign at both ends. N = 48 takes
-    the dense count (n <= NEAR_DENSE_N), N = 96 the subspace iteration."""
+    the dense count (n <= NEAR_DENSE_N), N = 160 the subspace iteration."""
     sysm = elastica(N)
     assert (sysm.n <= C.NEAR_DENSE_N) == (N == 48)
     opts = ContinuationOptions(tol=1e-10, ds=80.0, ds_max=80.0, eigen=False)
@@ -60,7 +60,7 @@ def test_elastica_one_step_over_two_branch_points(N):
     # must refuse it (Jx is affine in P on the trivial branch: the chord is the path)
     if N == 48:
         assert cont.cert_refused >= 1
-    if N == 96:
+    if N == 160:
         assert cont.near_iterations and all(q.near is not None for q in res.points[1:] if not q.kind)
 
 

@@ -96,8 +96,13 @@ NEAR_MIN_ITER = 4
 #: least |cos| between an eigenvector and its partner across a step
 NEAR_COS = 0.9
 #: up to this size, the step control counts the unstable eigenvalues exactly (one
-#: dense solve, which there costs less than the subspace iteration)
-NEAR_DENSE_N = 64
+#: dense solve, which there costs less than the subspace iteration) where the chord
+#: certificate refuses a step. Measured on the plate's bent branch, one BLAS thread:
+#: 0.32 against 1.20 ms a point at N = 64 and 0.62 against 1.38 at N = 96 (certificate
+#: and dense count against the iteration); 1.39 against 1.83 at N = 128, 2.6 against
+#: 3.0 at N = 192, but the 35 branch points at N = 193 (many refused steps) take
+#: 519 ms against 428 with the iteration
+NEAR_DENSE_N = 128
 #: up to this size a step is first offered to the chord certificate
 #: (:func:`_chord_certificate`, two solves with ``n`` right-hand sides a step); the
 #: dense count is computed only where the certificate refuses
