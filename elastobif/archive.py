@@ -21,7 +21,12 @@ Layout (schema 1)::
         n_unstable         (n,)        eigenvalues with positive real part (-1: not computed)
         eigenvalues        (n, k)      leading eigenvalues, complex
         kinds              (n,)        "", "BP", "LP" or "AT"
-        errors             (n,)        per-point error estimate (compare with tol)
+        errors             (n,)        per-point error bound (compare with tol)
+        error_phi0         (n,)        per point: bound on the error of Phi(0) at its parameter value
+        error_param        (n,)        per point: bound on the error of the parameter at its Phi(0)
+                                       (a branch point: of its located value); inf: undefined,
+                                       nan: not computed (these three are absent from older archives)
+        estimated          (n,)        per point: True where the bounds are its own refined solve's
         flags              (n,)        per point: "" or comma-separated "unresolved", "stability"
         notes              (m,)        what the continuation could not settle, in words
     /curves/<NNN>/         onset curves: attrs param, along, kind ("numeric" or "exact"), label,
@@ -166,7 +171,7 @@ BRANCH_ATTRS = ("param", "basis", "end_reason", "parent", "coords", "group", "N"
 #: a user problem's branch also has these, and ``fixed_<name>`` (a plate's has neither)
 PROBLEM_ATTRS = ("problem", "components", "domain", "free", "monitor")
 BRANCH_DATA = ("S", "values", "phi0", "profiles", "n_unstable", "eigenvalues", "errors", "kinds", "flags",
-               "notes")
+               "notes", "error_phi0", "error_param", "estimated")
 CURVE_ATTRS = ("param", "along", "basis", "end_reason", "coords", "kind", "label", "N", "L", "tol")
 CURVE_DATA = ("S", "values", "along_values", "modes")
 SPECIAL_DATA = ("kind", "branch", "index", "value", "phi0", "label")
@@ -481,8 +486,12 @@ def load(path, verify=True):
                 b.errors = list(h["errors"][()]) if "errors" in h else [float("nan")] * n
                 b.flags = [_s(k) for k in h["flags"][()]] if "flags" in h else [""] * n
                 b.notes = [_s(k) for k in h["notes"][()]] if "notes" in h else []
+                b.error_phi0 = list(h["error_phi0"][()]) if "error_phi0" in h else [float("nan")] * n
+                b.error_param = list(h["error_param"][()]) if "error_param" in h else [float("nan")] * n
+                b.estimated = [bool(v) for v in h["estimated"][()]] if "estimated" in h else [False] * n
                 if not (len(b.values) == len(b.phi0) == len(b.profiles) == len(b.n_unstable) == len(b.kinds)
-                        == len(b.errors) == len(b.flags)):
+                        == len(b.errors) == len(b.flags) == len(b.error_phi0) == len(b.error_param)
+                        == len(b.estimated)):
                     raise ArchiveError(f"{path!r}: branch {name} has datasets of different lengths")
                 diag.branches.append(b)
             if "curves" in f:

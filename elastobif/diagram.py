@@ -56,8 +56,21 @@ class Branch:
     kinds : list of str
         Per point: ``""``, ``"BP"``, ``"LP"`` or ``"AT"``.
     errors : list of float
-        Per point: the estimated error of the stored profile (the larger of the
-        truncation and the discretisation estimates), to compare with ``tol``.
+        Per point: its error bound as a point of the diagram, to compare with
+        ``tol``: for a branch point or fold, the error of its located parameter
+        value; otherwise the smaller of ``error_phi0`` and ``error_param``. Where the
+        bounds were not computed (``trace(..., estimates=False)``, an archive written
+        before them, a branch still being computed) the tail estimate: the larger of
+        the far-end truncation and the last coefficients (which is no bound).
+    error_phi0, error_param : list of float
+        Per point: bounds on the error of ``Phi(0)`` at the point's parameter value,
+        and of the parameter at its ``Phi(0)`` (at a branch point: of its located
+        value), from the point solved again on a refined discretisation
+        (:func:`elastobif.trace.refined_errors`); ``inf`` where one is undefined (a
+        fold, a flat branch), ``nan`` where not computed.
+    estimated : list of bool
+        Per point: its bounds come from its own refined solve (``False``:
+        interpolated from its neighbours', see :func:`elastobif.trace.interpolate_bounds`).
     flags : list of str
         Per point: ``""`` when the point is converged, resolved to ``tol`` and its
         stability decided; otherwise comma-separated reasons, among
@@ -80,6 +93,9 @@ class Branch:
     kinds: list = field(default_factory=list)
     errors: list = field(default_factory=list)
     flags: list = field(default_factory=list)
+    error_phi0: list = field(default_factory=list)
+    error_param: list = field(default_factory=list)
+    estimated: list = field(default_factory=list)
     #: what the continuation could not settle on this branch, in words (a special
     #: point it could not locate, a change of n_unstable without a crossing)
     notes: list = field(default_factory=list)
@@ -115,6 +131,9 @@ class Branch:
         self.kinds.append(kind)
         self.errors.append(float(error))
         self.flags.append(flags)
+        self.error_phi0.append(float("nan"))
+        self.error_param.append(float("nan"))
+        self.estimated.append(False)
 
     @property
     def ended_early(self):
@@ -136,6 +155,9 @@ class Branch:
             n_unstable=np.asarray(self.n_unstable, dtype=np.int64),
             eigenvalues=np.asarray(self.eigenvalues, dtype=complex).reshape(len(self.values), k),
             errors=np.asarray(self.errors, dtype=float),
+            error_phi0=np.asarray(self.error_phi0, dtype=float),
+            error_param=np.asarray(self.error_param, dtype=float),
+            estimated=np.asarray(self.estimated, dtype=bool),
         )
 
     def __len__(self):
@@ -305,6 +327,8 @@ class Diagram:
                 "values": [num(v) for v in b.values], "phi0": [num(v) for v in b.phi0],
                 "n_unstable": [int(v) for v in b.n_unstable], "kinds": list(b.kinds),
                 "errors": [num(v) for v in b.errors], "flags": list(b.flags),
+                "error_phi0": [num(v) for v in b.error_phi0], "error_param": [num(v) for v in b.error_param],
+                "estimated": [bool(v) for v in b.estimated],
             })
         special = []
         for s in self.special:
@@ -313,25 +337,29 @@ class Diagram:
                             "param": br.param, "value": num(s.value), "phi0": num(s.phi0),
                             "n_unstable": int(br.n_unstable[s.index]),
                             "error": num(br.errors[s.index]) if s.index < len(br.errors) else None,
+                            "error_param": num(br.error_param[s.index]) if s.index < len(br.error_param) else None,
                             "flags": br.flags[s.index] if s.index < len(br.flags) else ""})
         return {"complete": bool(self.complete), "meta": {k: str(v) for k, v in self.meta.items()},
                 "branches": branches, "special": special, "problems": self.problems()}
 
     #: columns of :meth:`point_rows` (``elastobif info --csv``)
     POINT_COLUMNS = ("branch", "index", "param", "value", "phi0", "n_unstable", "kind", "label", "error",
-                     "flags", "parent", "end_reason", "ended_early")
+                     "flags", "parent", "end_reason", "ended_early", "error_phi0", "error_param", "estimated")
 
     def point_rows(self):
         """One row (a tuple in :attr:`POINT_COLUMNS` order) per stored point: its branch,
         index, parameter value, ``phi0``, ``n_unstable``, kind and special label, error
-        estimate, flags, and its branch's parent, end reason and whether it ended early."""
+        bound (``errors``), flags, its branch's parent, end reason and whether it ended
+        early, and its bounds in ``phi0`` and in the parameter and whether they are its
+        own (``estimated``) or interpolated."""
         labels = {(s.branch, s.index): s.label for s in self.special}
         rows = []
         for j, b in enumerate(self.branches):
             for i in range(len(b)):
                 rows.append((j, i, b.param, float(b.values[i]), float(b.phi0[i]), int(b.n_unstable[i]),
                              b.kinds[i], labels.get((j, i), ""), float(b.errors[i]), b.flags[i], b.parent,
-                             b.end_reason, bool(b.ended_early)))
+                             b.end_reason, bool(b.ended_early), float(b.error_phi0[i]),
+                             float(b.error_param[i]), bool(b.estimated[i])))
         return rows
 
     def table(self):
@@ -339,7 +367,8 @@ class Diagram:
 
         Per branch, ``early`` is ``EARLY`` when it ended before its intended end
         (:attr:`Branch.ended_early`) and ``flagged`` counts its flagged points; per
-        special point, ``flags`` are the point's flags. The problems themselves,
+        special point, ``err est`` is its bound (:attr:`Branch.errors`) and ``flags``
+        are the point's flags; a branch's ``err est`` is the largest of its points'. The problems themselves,
         in words, are :meth:`problems`."""
         lines = []
         state = "complete" if self.complete else "INCOMPLETE"
@@ -355,20 +384,29 @@ class Diagram:
             if len(v):
                 lines.append(f"{j:>6} {b.param:>8} {len(v):>6} {v[0]:>10.6g} {v[-1]:>10.6g} "
                              f"{ph.min():>10.4g} .. {ph.max():<9.4g} {b.basis:>9} {b.N:>4} {b.L:>6.3g} "
-                             f"{max(b.error_truncation, b.error_discretisation):>8.1e} "
+                             f"{_err_est(b):>8.1e} "
                              f"{'EARLY' if b.ended_early else '-':>5} {len(b.flagged) or '-':>7}  "
                              f"{b.parent or '-':>6}  {b.end_reason or ('' if self.complete else 'interrupted')}")
         if self.special:
             lines.append("")
             lines.append(f"{'label':>6} {'kind':>4} {'branch':>6} {'index':>5} {'value':>20} {'phi0':>12} {'n_unstable':>10}"
-                         f"  flags")
+                         f" {'err est':>8}  flags")
             for s in self.special:
                 br = self.branches[s.branch]
                 nu = br.n_unstable[s.index]
                 flags = br.flags[s.index] if s.index < len(br.flags) else ""
                 lines.append(f"{s.label:>6} {s.kind:>4} {s.branch:>6} {s.index:>5} "
-                             f"{br.param + '=' + format(s.value, '.12g'):>20} {s.phi0:>12.4g} {nu:>10}  {flags or '-'}")
+                             f"{br.param + '=' + format(s.value, '.12g'):>20} {s.phi0:>12.4g} {nu:>10} "
+                             f"{br.errors[s.index] if s.index < len(br.errors) else float('nan'):>8.1e}  {flags or '-'}")
         return "\n".join(lines)
+
+
+def _err_est(b):
+    """A branch's ``err est`` column: the largest of its points' ``errors`` (bounds,
+    or tail estimates where there are none), or its tail estimates without points."""
+    e = np.asarray(b.errors, dtype=float)
+    e = e[~np.isnan(e)]
+    return float(e.max()) if len(e) else max(b.error_truncation, b.error_discretisation)
 
 
 def point_flags(err, tol, note="", stability_note=""):
@@ -432,7 +470,7 @@ class DiagramRecorder:
         self.discs[branch] = d
         b.values, b.phi0, b.profiles, b.n_unstable, b.eigenvalues, b.kinds = [], [], [], [], [], []
         b.error_truncation = b.error_discretisation = 0.0
-        b.errors, b.flags = [], []
+        b.errors, b.flags, b.error_phi0, b.error_param, b.estimated = [], [], [], [], []
         for pt, kind in zip(points, kinds):
             self._append(b, d, pt, kind)
         for sp in self.diag.special:

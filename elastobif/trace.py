@@ -18,7 +18,7 @@ from scipy import special
 from .archive import LiveArchive
 from .core.continuation import ContPoint, ContinuationOptions, Continuation
 from .core.driver import start_points, trace_diagram
-from .diagram import Branch, Diagram, DiagramRecorder, StartPoint
+from .diagram import Branch, Diagram, DiagramRecorder, StartPoint, point_flags
 from .plate.model import (ALL_PARAMS, COORDS, Plate, c_coefficient, c_range, choose_resolution, coords_of,
                           X_TAIL_MIN, domain_length, kappa_range, minimal_N, to_plate, torque_slope)
 from .plate.problem import discretisation
@@ -99,7 +99,8 @@ def _transfer(sp, disc):
 
 def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="chebyshev",
           N=None, L=None, far="robin", eigen=True, ds=None, ds_min=1e-9, ds_max=None,
-          max_steps=2000, phi0_max=1.5, dphi0_max=0.1, archive=None, progress=None, command=""):
+          max_steps=2000, phi0_max=1.5, dphi0_max=0.1, archive=None, progress=None, command="",
+          estimates=True):
     """Trace the branches of the plate through ``param`` from its start value to ``stop``.
 
     Parameters
@@ -130,6 +131,10 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         Keep an HDF5 archive of the diagram up to date while computing.
     progress : callable(dict), optional
         Called after every point with ``branch``, ``points``, ``value``.
+    estimates : bool
+        When a branch ends, bound the error of its points by solving a sample of
+        them again on a refined discretisation (``Branch.error_phi0``,
+        ``Branch.error_param``); without, ``errors`` holds the tail estimates.
 
     Returns
     -------
@@ -209,7 +214,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     meta = {"command": command, "created": _dt.datetime.now(_dt.timezone.utc).isoformat()}
     diag = Diagram(meta=meta, complete=False)
     live = LiveArchive(archive, diag) if archive is not None else None
-    rec = _PlateRecorder(diag, live, plate, param, coords, basis, tol, far, shortfall, opts.n_eigs)
+    rec = _PlateRecorder(diag, live, plate, param, coords, basis, tol, far, shortfall, opts.n_eigs, estimates)
 
     # the first point(s)
     x0 = _transfer(x_start, disc) if x_start is not None else np.zeros(disc.N + 1)
@@ -221,6 +226,8 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     trace_diagram(cont, firsts, run_lo, run_hi, stop, recorder=rec, at=at, switch=switch, depth=depth,
                   refine=refine, first_ds=opts.ds_max / 10, progress=progress)
     diag.complete = True
+    if rec.estimate_solves:
+        log.info("error bounds: %d refined solves, %.3g s", rec.estimate_solves, rec.estimate_seconds)
     if live is not None:
         live.close(complete=True)
     return diag
@@ -228,21 +235,86 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
 
 class _PlateRecorder(DiagramRecorder):
     """The plate's :class:`DiagramRecorder`: a branch holds the plate's four
-    parameters; a point's estimate is the larger of the far-end truncation and the
-    coefficient tail (:func:`_note_errors`)."""
+    parameters; while it is computed a point's estimate is the larger of the far-end
+    truncation and the coefficient tail (:func:`_note_errors`); when it ends, a
+    sample of its points is solved again on a refined discretisation and every
+    point gets bounds in ``Phi(0)`` and in the parameter (:meth:`bound_errors`)."""
 
-    def __init__(self, diag, live, plate, param, coords, basis, tol, far, shortfall, n_eigs):
+    def __init__(self, diag, live, plate, param, coords, basis, tol, far, shortfall, n_eigs, estimates=True):
         super().__init__(diag, live, tol, n_eigs, note=shortfall)
         self.plate, self.param, self.coords = plate, param, coords
         self.basis, self.far = basis, far
+        self.estimates = estimates
+        self.conts, self.cpts = [], []
+        self.cache = {}
+        self.warned = False
+        #: seconds spent on the refined solves, and how many there were
+        self.estimate_seconds = 0.0
+        self.estimate_solves = 0
 
     def new_branch(self, parent, cont, first_value):
         d = cont.disc
         b = Branch(param=self.param, basis=self.basis, N=d.N, L=d.L, tol=self.tol,
                    fixed=self.plate.coords(self.coords), S=d.basis.S.copy(), parent=parent, coords=self.coords)
         b.fixed[self.param] = first_value
+        self.conts.append(cont)
+        self.cpts.append([])
         # end_reason stays "" while the branch is computed (an interrupted run shows it)
         return self.open(b, d)
+
+    def store(self, branch, point, label):
+        self.cpts[branch].append(point)
+        super().store(branch, point, label)
+
+    def rewrite(self, branch, cont, points):
+        self.conts[branch], self.cpts[branch] = cont, list(points)
+        super().rewrite(branch, cont, points)
+
+    def end_branch(self, branch, end_reason, notes):
+        if self.estimates and len(self.cpts[branch]):
+            notes = list(notes) + self.bound_errors(branch)
+        super().end_branch(branch, end_reason, notes)
+
+    def bound_errors(self, branch):
+        """Replace the tail estimates of ``branch`` by bounds (see :func:`refined_errors`):
+        at the points of :func:`sample_indices`, by a solve on the refined
+        discretisation; in between by :func:`interpolate_bounds`. A point's
+        ``errors`` entry is its error as a point of the diagram: for a branch point or
+        fold the error of its located parameter value, otherwise the smaller of the
+        two (its ``Phi(0)`` at its parameter value, or its parameter at its
+        ``Phi(0)``: the first is large where the branch is steep, the second where
+        it is flat). Returns the branch's notes."""
+        import time
+        t0 = time.perf_counter()
+        b, cn, pts = self.diag.branches[branch], self.conts[branch], self.cpts[branch]
+        cheap = np.asarray(b.errors, dtype=float)
+        idx = sample_indices(b.kinds, cheap, self.tol)
+        eph, epa, rnd = [], [], 0.0
+        for i in idx:
+            e1, e2, r = refined_errors(cn, pts[i], b.kinds[i], self.far, self.tol, self.cache)
+            eph.append(e1)
+            epa.append(e2)
+            rnd = max(rnd, r)
+        self.estimate_solves += len(idx)
+        b.error_phi0 = list(interpolate_bounds(idx, eph, cheap))
+        b.error_param = list(interpolate_bounds(idx, epa, cheap))
+        b.estimated = [i in set(idx) for i in range(len(b))]
+        for i, pt in enumerate(pts):
+            special = b.kinds[i] in ("BP", "LP")
+            e = b.error_param[i] if special else min(b.error_phi0[i], b.error_param[i])
+            b.errors[i] = float(e)
+            b.flags[i] = point_flags(b.errors[i], self.tol, pt.note or self.note, pt.stability_note)
+        self.estimate_seconds += time.perf_counter() - t0
+        out = []
+        if rnd > self.tol:
+            d = cn.disc
+            out.append(f"tol = {self.tol:g} is below what double precision allows here: the collocation's "
+                       f"rounding at N = {refined_discretisation(d.basis.kind, d.N, d.L, self.far, self.tol, d.coords).N} "
+                       f"is ~{rnd:.1e} in Phi(0)")
+            if not self.warned:
+                self.warned = True
+                log.warning("branch %d: %s", branch, out[-1])
+        return out
 
     def estimate(self, b, disc, x):
         return _note_errors(b, disc.basis, x, self.far)
@@ -343,3 +415,158 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
             new.stability_note = pt.stability_note
         moved.append(new)
     return cn2, moved, ""
+
+
+# -- error estimates that bound the true error ----------------------------------
+#: the refined discretisation of an estimate: ``L' = REFINE_L * L`` and
+#: ``N' = REFINE_N * N * L' / L`` (even), so that the nodes are denser by REFINE_N
+#: over the old domain too
+REFINE_N, REFINE_L = 1.5, 1.25
+#: besides its special points, its first and last, and every point whose tail
+#: estimate is within a factor ``NEAR_TOL`` of ``tol``, a branch's points are solved
+#: again on the refined discretisation every ``EVERY``-th
+EVERY = 4
+NEAR_TOL = 100.0
+#: the rounding level of a collocated solution, ``ROUNDING * eps * N'**2 * max|Phi|``
+#: (the refined and unrefined solutions disagree by this much however fine)
+ROUNDING = 1.0
+#: the estimate is ``SAFETY`` times the difference of the two solutions: the refined
+#: solution's own error (spectrally smaller, but not zero) and the rounding of both
+SAFETY = 2.0
+_EPS = float(np.finfo(float).eps)
+
+
+def refined_discretisation(basis, N, L, far, tol, coords="plate"):
+    """The discretisation on which a point of ``(basis, N, L)`` is solved again for its estimate."""
+    L2 = L * REFINE_L
+    N2 = max(N + 8, int(math.ceil(N * REFINE_N * REFINE_L / 2) * 2))
+    return discretisation(basis, N2, L2, far, tol, coords)
+
+
+def rounding_level(N, x):
+    """``eps * N**2 * max|Phi|``: below this no collocation on ``N`` can resolve ``x``."""
+    return ROUNDING * _EPS * N**2 * max(float(np.abs(x).max()), 1e-300)
+
+
+def _bp_shift(cn2, base, lam0, tol):
+    """The parameter value of the branch point nearest ``base`` (a point on ``cn2``'s
+    discretisation) minus ``lam0``: secant on the bordered determinant along the
+    branch; ``nan`` when it does not converge."""
+    h = 1e-6 * max(1.0, abs(base.lam))
+
+    def f(s):
+        if s == 0.0:
+            return base.det_sign, base
+        q, _ = cn2.keller(base, s, eigen=False)
+        if q is None:
+            raise ArithmeticError
+        return q.det_sign * math.exp(min(q.logdet - base.logdet, 700.0)), q
+    try:
+        s0, s1 = 0.0, h
+        f0, _ = f(s0)
+        f1, q = f(s1)
+        for _ in range(30):
+            if f1 == f0:
+                break
+            s2 = s1 - f1 * (s1 - s0) / (f1 - f0)
+            s0, f0 = s1, f1
+            s1 = s2
+            f1, q = f(s1)
+            if abs(s1 - s0) <= 1e-13 * max(1.0, abs(base.lam)):
+                return q.lam - lam0
+    except (ArithmeticError, OverflowError, ValueError):
+        pass
+    return float("nan")
+
+
+def refined_errors(cn, pt, kind, far, tol, cache):
+    """``(e_phi0, e_param, rounding)``: bounds on the error of the stored point ``pt`` of
+    continuation ``cn`` in ``Phi(0)`` (at its parameter value) and in the parameter
+    (at its ``Phi(0)``), from the point solved again on :func:`refined_discretisation`
+    on its own Keller hyperplane (regular at folds); for a branch point ``e_param``
+    is the shift of its located value. ``rounding`` is the rounding level of the
+    refined solve. ``cache`` keeps a continuation per refined discretisation."""
+    d = cn.disc
+    d2 = refined_discretisation(d.basis.kind, d.N, d.L, far, tol, d.coords)
+    key = (d2.N, d2.L, tuple(cn.p), cn.k)
+    cn2 = cache.get(key)
+    if cn2 is None:
+        opts = ContinuationOptions(tol=max(tol * 1e-2, 1e-14), eigen=False, max_newton=30)
+        cn2 = cache[key] = Continuation(d2.system, cn.p, cn.k, opts)
+    x = pt.y[:-1]
+    rnd = rounding_level(d2.N, x)
+    if not np.any(x) and kind != "BP":
+        return 0.0, 0.0, 0.0
+    plate = to_plate(cn._params(pt.lam), d.coords)
+    pl = Plate(*(float(v) for v in plate))
+    sp = StartPoint(pl, x, d.basis.kind, d.N, d.L)
+    x2 = _transfer(sp, d2)
+    t2 = np.append(_transfer(StartPoint(pl, pt.t[:-1], d.basis.kind, d.N, d.L), d2), pt.t[-1])
+    t2 /= math.sqrt(cn2.dot(t2, t2))
+    y2 = np.append(x2, pt.lam)
+    row = cn2.row(t2)
+    res = cn2.correct(y2, row, row @ y2)
+    if not res.success:
+        # at the rounding level a tighter Newton may stall: the trace's own tolerance
+        res = newton_at(cn2, y2, row, tol)
+        if res is None:
+            return math.inf, math.inf, rnd
+    dy = res.y - y2
+    tp, tl = float(t2[0]), float(t2[-1])
+    dp, dl = float(dy[0]), float(dy[-1])
+    # the refined branch through res.y runs along t2: at the stored lam its Phi(0)
+    # is dp - (tp/tl) dl off; at the stored Phi(0) its lam is dl - (tl/tp) dp off
+    e_phi = abs(dp - tp / tl * dl) if tl != 0 else math.inf
+    e_lam = abs(dl - tl / tp * dp) if tp != 0 else math.inf
+    tail = _cheap(d2.basis, res.y[:-1], far)
+    e_phi = max(SAFETY * e_phi, rnd) + tail
+    e_lam = (max(SAFETY * e_lam, rnd * abs(tl / tp)) + tail * abs(tl / tp)) if tp != 0 else math.inf
+    if kind == "BP":
+        q = cn2.finish(res, t2, eigen=False)
+        e_lam = SAFETY * abs(_bp_shift(cn2, q, pt.lam, tol))
+        if not math.isfinite(e_lam):
+            e_lam = math.inf
+    return e_phi, e_lam, rnd
+
+
+def newton_at(cn2, y, row, tol):
+    from .core.newton import newton
+    res = newton(cn2._bordered(row, row @ y), y, tol, 30, check=cn2._check)
+    return res if res.success else None
+
+
+def _cheap(basis, x, far):
+    end = abs(float(x[-1]))
+    return max(end**3 / 6 if far == "robin" else end, float(np.abs(basis.last_coefficients(x)).max()))
+
+
+def sample_indices(kinds, cheap, tol, every=EVERY):
+    """The points of a branch solved again on the refined discretisation: every
+    ``every``-th, the special ones, the first and the last, and any whose tail
+    estimate is within ``NEAR_TOL`` of ``tol``."""
+    n = len(kinds)
+    out = {0, n - 1} | set(range(0, n, every))
+    out |= {i for i in range(n) if kinds[i] or cheap[i] * NEAR_TOL > tol}
+    return sorted(i for i in out if 0 <= i < n)
+
+
+def interpolate_bounds(idx, bounds, cheap):
+    """The bound at every point from the ``bounds`` at the sampled ``idx``: at a
+    point between two samples, the larger of the two, scaled up by the point's
+    tail estimate over the larger of theirs when that ratio exceeds one (where the
+    tail grows between two samples the error is taken to grow as much). A point
+    whose tail estimate is within ``NEAR_TOL`` of ``tol`` is always a sample
+    (:func:`sample_indices`)."""
+    n = len(cheap)
+    out = np.empty(n)
+    pos = {j: k for k, j in enumerate(idx)}
+    for i in range(n):
+        if i in pos:
+            out[i] = bounds[pos[i]]
+            continue
+        k = int(np.searchsorted(idx, i))
+        a, b = idx[k - 1], idx[k]
+        ref = max(cheap[a], cheap[b])
+        scale = max(1.0, cheap[i] / ref) if ref > 0 else 1.0
+        out[i] = max(bounds[pos[a]], bounds[pos[b]]) * scale
+    return out

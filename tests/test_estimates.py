@@ -1,0 +1,168 @@
+"""Error bounds per stored point (elastobif.trace.refined_errors) against independent truths.
+
+* a branch point of the straight plate against the exact onset ``T0c`` of
+  :mod:`elastobif.plate.linear` (Airy functions, nothing of the solver);
+* bent points (the issue's case ``T0 = 8.5576, S0 = 15.13973, theta_e = 0.691772,
+  dtheta = 0.357486``) against the same points solved on a much finer
+  discretisation (3x the degree, 1.6x the length; itself checked against a finer
+  one still, and only errors well above that truth's own uncertainty are compared).
+
+The target (issue 11): a bound is never below the true error, and at most 10 times above it.
+"""
+
+import logging
+import math
+
+import numpy as np
+import pytest
+
+import elastobif as eb
+from elastobif.core.continuation import Continuation, ContinuationOptions
+from elastobif.diagram import StartPoint
+from elastobif.plate.linear import onset_T0
+from elastobif.plate.model import COORDS
+from elastobif.plate.problem import discretisation
+from elastobif.trace import _transfer
+
+ISSUE = dict(S0=15.13973, theta_e=0.691772, dtheta=0.357486)
+T0_ISSUE = 8.5576
+
+
+def fine(b, i, n_mult, l_mult, fix):
+    """Point ``i`` of ``b`` solved on ``(n_mult N, l_mult L)``: at its parameter value
+    (``fix="param"``) or at its ``Phi(0)`` (``fix="phi0"``); the solved state ``(x, lam)``."""
+    pl = b.plate_at(i)
+    N = int(math.ceil(b.N * n_mult / 2) * 2)
+    d = discretisation(b.basis, N, b.L * l_mult, "robin", 1e-12, b.coords)
+    names = COORDS[b.coords]
+    p = np.array([getattr(pl, n) for n in names])
+    cn = Continuation(d.system, p, names.index(b.param), ContinuationOptions(tol=1e-13, eigen=False))
+    x = _transfer(StartPoint(pl, b.profiles[i], b.basis, b.N, b.L), d)
+    y = np.append(x, b.values[i])
+    row = np.zeros(len(y))
+    j = -1 if fix == "param" else 0
+    row[j] = 1.0
+    res = cn.correct(y, row, y[j], max_iter=40)
+    assert res.success, res.message
+    return res.y
+
+
+def true_errors(b, i):
+    """``(err_phi0, err_param, uncertainty_phi0, uncertainty_param)`` of point ``i``."""
+    a, a2 = fine(b, i, 3, 1.6, "param"), fine(b, i, 3.5, 1.8, "param")
+    c, c2 = fine(b, i, 3, 1.6, "phi0"), fine(b, i, 3.5, 1.8, "phi0")
+    return (abs(a[0] - b.phi0[i]), abs(c[-1] - b.values[i]), abs(a[0] - a2[0]), abs(c[-1] - c2[-1]))
+
+
+@pytest.mark.parametrize("N", [16, 20])
+@pytest.mark.parametrize("S0, theta_e", [(0.0, 1.0), (5.0, 2.0), (10.0, 0.5)])
+def test_branch_point_bound_against_exact_onset(N, S0, theta_e):
+    """A coarse ``N`` (the error well above the rounding level): the bound on the
+    branch point's ``T0`` holds the exact onset, within 10 times its distance."""
+    T0c = float(onset_T0(S0, theta_e))
+    d = eb.trace(eb.Plate(T0=0.0, S0=S0, theta_e=theta_e), "T0", 1.5 * T0c + 0.5, tol=1e-10, N=N,
+                 switch=False, eigen=False)
+    b = d.branches[0]
+    bps = [i for i, k in enumerate(b.kinds) if k == "BP"]
+    assert len(bps) == 1
+    i = bps[0]
+    true = abs(b.values[i] - T0c)
+    assert true > 1e-11          # the case measures a discretisation error, not rounding
+    assert b.estimated[i]
+    assert true <= b.error_param[i] <= 10 * true
+    assert b.errors[i] == b.error_param[i]
+
+
+def test_branch_point_at_auto_resolution_is_not_below_truth():
+    """At the automatic resolution the onset is found to the rounding level: the
+    bound still holds it (no upper ratio at the rounding level)."""
+    T0c = float(onset_T0(5.0, 2.0))
+    d = eb.trace(eb.Plate(T0=0.0, S0=5.0, theta_e=2.0), "T0", 1.5 * T0c, tol=1e-10, switch=False, eigen=False)
+    b = d.branches[0]
+    i = b.kinds.index("BP")
+    assert abs(b.values[i] - T0c) <= b.error_param[i] <= 1e-10
+    assert not b.flags[i]
+
+
+@pytest.fixture(scope="module")
+def issue_branch():
+    d = eb.trace(eb.Plate(T0=0.0, **ISSUE), "T0", 10.0, at=(T0_ISSUE,), tol=1e-10, switch=False, eigen=False)
+    return d.branches[0]
+
+
+def test_issue_point(issue_branch):
+    """The issue's point (N = 42, L = 3.75: true error 1.8e-11 in Phi(0), 3.0e-12 reported)."""
+    b = issue_branch
+    i = b.kinds.index("AT")
+    assert (b.N, b.L) == (42, 3.75)
+    assert abs(b.phi0[i] - 0.75884) < 1e-5
+    ep, el, up, ul = true_errors(b, i)
+    assert up < 0.1 * ep and ul < 0.1 * el
+    assert ep <= b.error_phi0[i] <= 10 * ep
+    assert el <= b.error_param[i] <= 10 * el
+    # the tail estimate it replaces was below the truth
+    assert max(b.error_truncation, b.error_discretisation) < ep
+
+
+@pytest.mark.parametrize("N", [16, 20])
+def test_bent_branch_bounds(N):
+    """Every point of a coarse branch (sampled or interpolated) whose true error is
+    well above its truth's uncertainty: bound >= truth, and <= 10 truth at the samples."""
+    d = eb.trace(eb.Plate(T0=0.0, **ISSUE), "T0", 10.0, tol=1e-10, N=N, switch=False, eigen=False)
+    b = d.branches[0]
+    compared = 0
+    for i in range(len(b)):
+        ep, el, up, ul = true_errors(b, i)
+        if ep > 10 * up and ep > 1e-12:
+            assert b.error_phi0[i] >= ep
+            if b.estimated[i]:
+                assert b.error_phi0[i] <= 10 * ep
+            compared += 1
+        if el > 10 * ul and el > 1e-12:
+            assert b.error_param[i] >= el
+            if b.estimated[i]:
+                assert b.error_param[i] <= 10 * el
+    assert compared >= len(b) - 2
+    assert all(f.startswith("unresolved") for f in b.flags[1:])   # above tol at N = 16, 20
+
+
+def test_unresolved_flag_follows_the_bound(issue_branch):
+    b = issue_branch
+    assert all((e > b.tol) == ("unresolved" in f) for e, f in zip(b.errors, b.flags))
+    assert not any(b.flags)
+
+
+def test_tol_below_double_precision_says_so(caplog):
+    """tol = 1e-13: one line on the branch, one warning, not a pretence."""
+    with caplog.at_level(logging.WARNING, logger="elastobif.trace"):
+        d = eb.trace(eb.Plate(T0=0.0, **ISSUE), "T0", 2.0, tol=1e-13, switch=False, eigen=False)
+    b = d.branches[0]
+    lines = [n for n in b.notes if "below what double precision allows" in n]
+    assert len(lines) == 1
+    assert sum("below what double precision allows" in r.getMessage() for r in caplog.records) == 1
+    assert any("below what double precision allows" in p for p in d.problems())
+    assert any("unresolved" in f for f in b.flags)
+
+
+def test_archive_round_trip_and_old_archives(tmp_path, issue_branch):
+    import h5py
+    d = eb.Diagram(branches=[issue_branch])
+    path = tmp_path / "a.h5"
+    d.save(path)
+    e = eb.load(path).branches[0]
+    assert np.array_equal(e.error_phi0, issue_branch.error_phi0)
+    assert np.array_equal(e.error_param, issue_branch.error_param)
+    assert e.estimated == issue_branch.estimated
+    # an archive written before the bounds: NaN, and it still loads (its digest is its own)
+    old = tmp_path / "old.h5"
+    d.save(old)
+    from elastobif.archive import _content_digest, _read_header, _seal
+    with h5py.File(old, "r+") as f:
+        for k in ("error_phi0", "error_param", "estimated"):
+            del f["branches/000"][k]
+    with h5py.File(old, "r") as f:
+        content = _content_digest(f)
+    _seal(str(old), content)
+    g = eb.load(old).branches[0]
+    assert np.isnan(g.error_phi0).all() and np.isnan(g.error_param).all() and not any(g.estimated)
+    assert g.errors == list(issue_branch.errors)
