@@ -166,3 +166,26 @@ def test_archive_round_trip_and_old_archives(tmp_path, issue_branch):
     g = eb.load(old).branches[0]
     assert np.isnan(g.error_phi0).all() and np.isnan(g.error_param).all() and not any(g.estimated)
     assert g.errors == list(issue_branch.errors)
+
+
+def test_info_shows_the_bounds(tmp_path, issue_branch, capsys):
+    """``elastobif info``: the branch's ``err est`` is its largest bound; --json and
+    --csv carry every point's bounds."""
+    import csv
+    import io
+    import json
+    from elastobif.cli import main
+    path = tmp_path / "a.h5"
+    eb.Diagram(branches=[issue_branch]).save(path)
+    b = issue_branch
+    main(["info", str(path)])
+    out = capsys.readouterr().out
+    assert f"{max(b.errors):>8.1e}" in out.splitlines()[2]
+    main(["info", str(path), "--json"])
+    s = json.loads(capsys.readouterr().out)["branches"][0]
+    assert s["error_phi0"] == [float(v) for v in b.error_phi0]
+    assert s["error_param"] == [float(v) for v in b.error_param]
+    main(["info", str(path), "--csv"])
+    rows = list(csv.DictReader(io.StringIO(capsys.readouterr().out)))
+    assert [float(r["error_phi0"]) for r in rows] == [float(v) for v in b.error_phi0]
+    assert [r["estimated"] for r in rows] == [str(bool(v)) for v in b.estimated]
