@@ -506,6 +506,11 @@ def refined_errors(cn, pt, kind, far, tol, cache):
     y2 = np.append(x2, pt.lam)
     row = cn2.row(t2)
     res = cn2.correct(y2, row, row @ y2)
+    if not res.success and kind == "BP":
+        # a branch point located to the rounding level is singular on the refined
+        # mesh too: solve a little along the branch, and locate from there
+        h = 1e-6 * max(1.0, abs(pt.lam))
+        res = cn2.correct(y2 + h * t2, row, row @ y2 + h)
     if not res.success:
         # at the rounding level a tighter Newton may stall: the trace's own tolerance
         res = newton_at(cn2, y2, row, tol)
@@ -517,6 +522,8 @@ def refined_errors(cn, pt, kind, far, tol, cache):
     # the refined branch through res.y runs along t2: at the stored lam its Phi(0)
     # is dp - (tp/tl) dl off; at the stored Phi(0) its lam is dl - (tl/tp) dp off
     e_phi = abs(dp - tp / tl * dl) if tl != 0 else math.inf
+    if not np.any(x):
+        e_phi = 0.0     # the straight plate is exact on any mesh
     e_lam = abs(dl - tl / tp * dp) if tp != 0 else math.inf
     tail = _cheap(d2.basis, res.y[:-1], far)
     e_phi = max(SAFETY * e_phi, rnd) + tail
