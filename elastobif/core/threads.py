@@ -1,0 +1,107 @@
+"""BLAS threads: elastobif's dense problems are small, and run on one thread.
+
+The matrices elastobif factors and diagonalises are a few hundred rows at most
+(the plate at N = 114 has 115 unknowns). At that size OpenBLAS's threads cost
+more than they bring: on a 2-core machine the eigenvalue solve at N = 114 ran
+4 to 15 times slower with the default two threads than with one (issue 11),
+and worse when another process holds a core. Every entry point therefore runs
+inside :func:`blas_threads`, which sets the BLAS libraries loaded in the process
+(numpy's and scipy's OpenBLAS, through ``threadpoolctl``) to one thread, and
+puts the user's setting back on the way out, exception or not.
+
+The limit is entered once per call of an entry point (``trace``,
+``continuation``, a scene, an onset or fold curve), not around each LU:
+entering it inspects the loaded libraries and costs about a tenth of a
+millisecond (benchmarks/threads.py measures it), as much as an LU at n = 100.
+
+Opt out, or choose another count, with the environment variable
+``ELASTOBIF_BLAS_THREADS``: ``0`` (or ``off``) leaves the BLAS threads as they
+are; a positive integer ``k`` limits them to ``k``. Unset, the limit is one.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import logging
+import os
+import threading
+
+log = logging.getLogger(__name__)
+
+#: the environment variable that sets the limit (``0``/``off``: leave the threads alone)
+ENV = "ELASTOBIF_BLAS_THREADS"
+
+# nesting: an entry point called from another (a scene's traces, an onset
+# curve's search trace) keeps the outer limit and does not enter again
+_local = threading.local()
+
+
+def blas_limit():
+    """The BLAS thread limit in force for elastobif's entry points.
+
+    Returns
+    -------
+    int or None
+        ``None`` when ``ELASTOBIF_BLAS_THREADS`` is ``0`` or ``off`` (threads
+        left as they are), else the limit (default 1).
+
+    Raises
+    ------
+    ValueError
+        If ``ELASTOBIF_BLAS_THREADS`` is neither an integer >= 0 nor ``off``.
+    """
+    raw = os.environ.get(ENV, "").strip().lower()
+    if raw == "":
+        return 1
+    if raw in ("off", "none", "default"):
+        return None
+    try:
+        k = int(raw)
+    except ValueError:
+        k = -1
+    if k < 0:
+        raise ValueError(f"{ENV} must be a non-negative integer or 'off', got {os.environ[ENV]!r}")
+    return k or None
+
+
+@contextlib.contextmanager
+def blas_threads(limit="env"):
+    """Run the enclosed block with at most ``limit`` BLAS threads, then restore them.
+
+    Parameters
+    ----------
+    limit : int, None or "env"
+        ``"env"`` (default): :func:`blas_limit`. ``None``: leave the threads alone.
+
+    Notes
+    -----
+    Nested uses enter ``threadpoolctl.threadpool_limits`` once, at the outermost
+    level. The limit applies to the BLAS libraries loaded when it is entered;
+    elastobif imports scipy.linalg (which loads scipy's OpenBLAS) at import.
+    """
+    if limit == "env":
+        limit = blas_limit()
+    if limit is None or getattr(_local, "depth", 0) > 0:
+        _local.depth = getattr(_local, "depth", 0) + 1
+        try:
+            yield
+        finally:
+            _local.depth -= 1
+        return
+    from threadpoolctl import threadpool_limits
+    _local.depth = 1
+    try:
+        with threadpool_limits(limits=int(limit), user_api="blas"):
+            yield
+    finally:
+        _local.depth = 0
+
+
+def single_threaded(func):
+    """Decorate an entry point so that it runs inside :func:`blas_threads`."""
+    @functools.wraps(func)
+    def wrapper(*args, **kwargs):
+        with blas_threads():
+            return func(*args, **kwargs)
+    return wrapper
