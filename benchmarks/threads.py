@@ -90,16 +90,6 @@ def entry_cost(reps):
     return float(np.median([_time(once, 50) for _ in range(reps)])) * 1e6
 
 
-def _plate_jacobian(N):
-    plate = eb.Plate(S0=10, theta_e=math.pi / 4)
-    d = eb.trace(plate, "T0", 6, N=N, L=12.0, switch=False, eigen=False, max_steps=30)
-    from elastobif.plate.problem import discretisation
-    b = d.branches[0]
-    disc = discretisation("chebyshev", N, 12.0, "robin", 1e-10, "plate")
-    x = b.profiles[len(b.profiles) // 2] if hasattr(b, "profiles") else None
-    return disc, x, b
-
-
 def elastobif_cases(reps):
     plate = eb.Plate(S0=10, theta_e=0.7853981633974483)
     buck = eb.Plate(T0=0.25, S0=0.0, theta_e=2 * math.pi / 3)
@@ -110,19 +100,19 @@ def elastobif_cases(reps):
     def buckling():
         return eb.trace(buck, "S0", 8.0, switch=True, tol=1e-6, phi0_max=1.2)
 
-    # the dense eigenvalue solve at N = 114 on the plate's own Jacobian
+    # the dense eigenvalue solve at N = 114 on the plate's own Jacobian, mid-branch
     from elastobif.plate.problem import discretisation
     disc = discretisation("chebyshev", 114, 12.0, "robin", 1e-10, "plate")
-    sysm = disc.system
     d = eb.trace(plate, "T0", 6, N=114, L=12.0, switch=False, eigen=False)
-    sp = d.branches[0]
-    x = _transfer_profile(sp, disc)
-    p = np.array([getattr(plate, n) for n in ("T0", "S0", "theta_e", "dtheta")][: sysm.p_size]) \
-        if hasattr(sysm, "p_size") else None
-    Jx = _jacobian(disc, x, plate)
+    br = d.branches[0]
+    i = len(br) // 2
+    x = np.asarray(br.profiles[i], dtype=float)
+    pl = br.plate_at(i)
+    _, Jx, _ = disc.system.eval(x, np.array([getattr(pl, n) for n in ("T0", "S0", "theta_e", "dtheta")]))
+    Jx, mass = np.array(Jx), disc.system.mass
 
     def eig114():
-        return _time(lambda: eigenvalues(Jx, sysm.mass, 6), 10)
+        return _time(lambda: eigenvalues(Jx, mass, 6), 10)
 
     cases = {"default_scene": default_scene, "buckling_scene": buckling}
     for f in cases.values():  # compile once (CasADi), outside the timings
@@ -134,26 +124,16 @@ def elastobif_cases(reps):
                 return _time(f) if f is not eig114 else f()
 
         def after(f=f):
-            return _time(f) if f is not eig114 else f()
-        r = reps if name == "eig_N114_per_point" else reps
-        med, raw = _interleaved({"before": before, "after": after}, r)
+            if f is eig114:  # a core function: the entry point around it holds the limit
+                with blas_threads(1):
+                    return f()
+            return _time(f)
+        med, raw = _interleaved({"before": before, "after": after}, reps)
         res[name] = {"before_ms": med["before"] * 1e3, "after_ms": med["after"] * 1e3,
                      "raw_before_ms": [t * 1e3 for t in raw["before"]], "raw_after_ms": [t * 1e3 for t in raw["after"]]}
         print(f"  {name:20s}: before {med['before'] * 1e3:10.2f} ms, after {med['after'] * 1e3:10.2f} ms "
               f"(x{med['before'] / med['after']:.2f})", flush=True)
     return res
-
-
-def _transfer_profile(branch, disc):
-    from elastobif.trace import _transfer
-    return _transfer(branch.points[len(branch.points) // 2], disc)
-
-
-def _jacobian(disc, x, plate):
-    names = ("T0", "S0", "theta_e", "dtheta")
-    p = np.array([getattr(plate, n) for n in names])
-    _, Jx, _ = disc.system.eval(x, p)
-    return np.array(Jx)
 
 
 def spinner():

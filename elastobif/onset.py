@@ -14,6 +14,7 @@ from .core.codim2 import continue_fold, fold_null_vector, fold_system, trivial_b
 from .core.continuation import ContinuationOptions, Continuation
 from .core.switching import null_vector
 from .core.continuation import ContPoint
+from .core.threads import single_threaded
 from .plate.model import ALL_PARAMS, COORDS, c_range, choose_resolution, coords_of, plate_residual
 from .plate.problem import discretisation
 
@@ -78,6 +79,7 @@ class OnsetCurve:
         return len(self.values)
 
 
+@single_threaded
 def trace_onset(plate, param, along, stop, *, search_param=None, search_stop=None, mode=1,
                 param_range=(0.0, math.inf), tol=1e-10, basis="chebyshev", N=None, L=None,
                 ds_max=None, max_steps=2000):
@@ -172,6 +174,7 @@ def _physical_range(param, plate):
     return (0.0, math.inf)
 
 
+@single_threaded
 def fold_curve(plate, param, along, stop, *, search_param=None, search_stop=None, fold=1, param_range=None,
                at=(), tol=1e-10, basis="chebyshev", N=None, L=None, ds_max=None, max_steps=2000):
     """Continue the ``fold``-th fold of the plate's primary branch in a second parameter.

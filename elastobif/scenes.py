@@ -58,6 +58,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .core.threads import single_threaded
 from .diagram import Diagram
 from .plate.model import ALL_PARAMS, PARAMS, Plate
 
@@ -666,6 +667,7 @@ def _fold_scene(sc):
     return diag
 
 
+@single_threaded
 def run_scene(path, progress=None):
     """Compute a scene into ``<name>.h5`` beside it and draw ``<name>.png``. Returns the Diagram."""
     from .archive import check_writable

@@ -18,6 +18,7 @@ from scipy import special
 from .archive import LiveArchive
 from .core.continuation import ContPoint, ContinuationOptions, Continuation
 from .core.driver import start_points, trace_diagram
+from .core.threads import single_threaded
 from .diagram import Branch, Diagram, DiagramRecorder, StartPoint
 from .plate.model import (ALL_PARAMS, COORDS, Plate, c_coefficient, c_range, choose_resolution, coords_of,
                           X_TAIL_MIN, domain_length, kappa_range, minimal_N, to_plate, torque_slope)
@@ -97,6 +98,7 @@ def _transfer(sp, disc):
     return out
 
 
+@single_threaded
 def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="chebyshev",
           N=None, L=None, far="robin", eigen=True, ds=None, ds_min=1e-9, ds_max=None,
           max_steps=2000, phi0_max=1.5, dphi0_max=0.1, archive=None, progress=None, command=""):

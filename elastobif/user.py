@@ -15,6 +15,7 @@ from .core.continuation import ContPoint, Continuation, ContinuationOptions
 from .core.driver import start_points, trace_diagram
 from .core.newton import newton
 from .core.problem import BVP, discretisation
+from .core.threads import single_threaded
 from .diagram import Branch, Diagram, DiagramRecorder, StartPoint
 
 log = logging.getLogger(__name__)
@@ -180,6 +181,7 @@ def _refiner(prob, basis, tol, N_max):
     return refine
 
 
+@single_threaded
 def continuation(start, param, stop, *, guess=None, params=None, at=(), switch=True, depth=1, tol=1e-10,
                  basis="chebyshev", N=None, N_max=400, eigen=None, ds=None, ds_min=1e-9, ds_max=None,
                  max_steps=2000, monitor_max=None, bounds=None, archive=None, progress=None, problem=None,
@@ -434,6 +436,7 @@ class FoldCurve:
         return d.solution(self.states[j], vals)
 
 
+@single_threaded
 def fold_curve(point, along, stop, *, problem=None, tol=1e-10, ds=None, ds_max=None, ds_min=1e-9, max_steps=2000,
                at=()):
     """Continue the fold ``point`` (``diag.point("LP1")`` of a user problem) in ``along``.
