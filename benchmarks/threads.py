@@ -83,11 +83,19 @@ def kernels(sizes, reps):
 
 
 def entry_cost(reps):
-    def once():
+    """Microseconds to enter and leave ``threadpool_limits`` and elastobif's ``blas_threads``
+    (which keeps its ``ThreadpoolController``)."""
+    def fresh():
         with threadpool_limits(1, user_api="blas"):
             pass
-    once()
-    return float(np.median([_time(once, 50) for _ in range(reps)])) * 1e6
+
+    def kept():
+        with blas_threads(1):
+            pass
+    fresh(), kept()
+    med, _ = _interleaved({"threadpool_limits": lambda: _time(fresh, 50), "blas_threads": lambda: _time(kept, 50)},
+                          reps)
+    return {k: v * 1e6 for k, v in med.items()}
 
 
 def elastobif_cases(reps):
@@ -108,7 +116,7 @@ def elastobif_cases(reps):
     i = len(br) // 2
     x = np.asarray(br.profiles[i], dtype=float)
     pl = br.plate_at(i)
-    _, Jx, _ = disc.system.eval(x, np.array([getattr(pl, n) for n in ("T0", "S0", "theta_e", "dtheta")]))
+    _, Jx, _ = disc.system.compiled.eval(x, np.array([getattr(pl, n) for n in ("T0", "S0", "theta_e", "dtheta")]))
     Jx, mass = np.array(Jx), disc.system.mass
 
     def eig114():
@@ -159,7 +167,8 @@ def main(argv=None):
             print(f"{load} (loadavg {os.getloadavg()[0]:.2f}):", flush=True)
             run = {"loadavg_at_start": list(os.getloadavg())}
             run["threadpool_limits_entry_us"] = entry_cost(args.reps)
-            print(f"  entering threadpool_limits: {run['threadpool_limits_entry_us']:.1f} us", flush=True)
+            print("  entering: " + ", ".join(f"{k} {v:.1f} us" for k, v in run["threadpool_limits_entry_us"].items()),
+                  flush=True)
             if not args.skip_kernels:
                 run["kernels_ms"] = kernels(sizes, args.reps)
             if not args.quick:

@@ -10,9 +10,13 @@ inside :func:`blas_threads`, which sets the BLAS libraries loaded in the process
 puts the user's setting back on the way out, exception or not.
 
 The limit is entered once per call of an entry point (``trace``,
-``continuation``, a scene, an onset or fold curve), not around each LU:
-entering it inspects the loaded libraries and costs about a tenth of a
-millisecond (benchmarks/threads.py measures it), as much as an LU at n = 100.
+``continuation``, a scene, an onset or fold curve), not around each LU. Even
+so, ``threadpoolctl.threadpool_limits`` inspects every loaded library each
+time it is entered: 0.7 to 2.5 ms on the 2-core test machine
+(benchmarks/threads.py), 4 to 10% of the default 25 ms trace. The
+``ThreadpoolController`` that does the inspecting is therefore kept, and built
+again only when a module has been imported since (a new BLAS comes with a new
+extension module); entering its limit costs 10 to 90 us.
 
 Opt out, or choose another count, with the environment variable
 ``ELASTOBIF_BLAS_THREADS``: ``0`` (or ``off``) leaves the BLAS threads as they
@@ -25,6 +29,7 @@ import contextlib
 import functools
 import logging
 import os
+import sys
 import threading
 
 log = logging.getLogger(__name__)
@@ -35,6 +40,19 @@ ENV = "ELASTOBIF_BLAS_THREADS"
 # nesting: an entry point called from another (a scene's traces, an onset
 # curve's search trace) keeps the outer limit and does not enter again
 _local = threading.local()
+_controller = None          # (len(sys.modules) when built, ThreadpoolController)
+_controller_lock = threading.Lock()
+
+
+def _blas_controller():
+    """The kept ``ThreadpoolController``, rebuilt if modules were imported since."""
+    global _controller
+    with _controller_lock:
+        n = len(sys.modules)
+        if _controller is None or _controller[0] != n:
+            from threadpoolctl import ThreadpoolController
+            _controller = (len(sys.modules), ThreadpoolController())
+        return _controller[1]
 
 
 def blas_limit():
@@ -89,10 +107,10 @@ def blas_threads(limit="env"):
         finally:
             _local.depth -= 1
         return
-    from threadpoolctl import threadpool_limits
+    ctl = _blas_controller()
     _local.depth = 1
     try:
-        with threadpool_limits(limits=int(limit), user_api="blas"):
+        with ctl.limit(limits=int(limit), user_api="blas"):
             yield
     finally:
         _local.depth = 0
