@@ -98,7 +98,7 @@ def entry_cost(reps):
     return {k: v * 1e6 for k, v in med.items()}
 
 
-def elastobif_cases(reps):
+def elastobif_cases(reps, buckling_scene=True):
     plate = eb.Plate(S0=10, theta_e=0.7853981633974483)
     buck = eb.Plate(T0=0.25, S0=0.0, theta_e=2 * math.pi / 3)
 
@@ -122,7 +122,9 @@ def elastobif_cases(reps):
     def eig114():
         return _time(lambda: eigenvalues(Jx, mass, 6), 10)
 
-    cases = {"default_scene": default_scene, "buckling_scene": buckling}
+    cases = {"default_scene": default_scene}
+    if buckling_scene:  # 20 to 90 s a run under load with two threads
+        cases["buckling_scene"] = buckling
     for f in cases.values():  # compile once (CasADi), outside the timings
         f()
     res = {}
@@ -153,6 +155,7 @@ def main(argv=None):
     ap.add_argument("--reps", type=int, default=5)
     ap.add_argument("--quick", action="store_true", help="kernels only, smaller sizes")
     ap.add_argument("--skip-kernels", action="store_true")
+    ap.add_argument("--skip-buckling", action="store_true", help="without the buckling scene (slow under load)")
     args = ap.parse_args(argv)
     info = machine_info()
     info["blas"] = [{k: i[k] for k in ("filepath", "internal_api", "num_threads", "version")}
@@ -172,7 +175,7 @@ def main(argv=None):
             if not args.skip_kernels:
                 run["kernels_ms"] = kernels(sizes, args.reps)
             if not args.quick:
-                run["elastobif"] = elastobif_cases(args.reps)
+                run["elastobif"] = elastobif_cases(args.reps, not args.skip_buckling)
             run["loadavg_at_end"] = list(os.getloadavg())
             out["runs"][load] = run
         finally:
