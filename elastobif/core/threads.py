@@ -1,7 +1,7 @@
 """BLAS threads: elastobif's dense problems are small, and run on one thread.
 
-The matrices elastobif factors and diagonalises are a few hundred rows at most
-(the plate at N = 114 has 115 unknowns). At that size OpenBLAS's threads cost
+The matrices elastobif factors and diagonalises have mostly a few hundred rows
+(the plate at N = 114 has 115 unknowns; N is at most 1000). At that size OpenBLAS's threads cost
 more than they bring: on a 2-core machine the eigenvalue solve at N = 114 ran
 4 to 15 times slower with the default two threads than with one (issue 11),
 and worse when another process holds a core. Every entry point therefore runs
@@ -12,8 +12,8 @@ puts the user's setting back on the way out, exception or not.
 The limit is entered once per call of an entry point (``trace``,
 ``continuation``, a scene, an onset or fold curve), not around each LU. Even
 so, ``threadpoolctl.threadpool_limits`` inspects every loaded library each
-time it is entered: 0.7 to 2.5 ms on the 2-core test machine
-(benchmarks/threads.py), 4 to 10% of the default 25 ms trace. The
+time it is entered: 0.7 to 2.6 ms on the 2-core test machine
+(benchmarks/threads.py), 3 to 10% of the default 25 ms trace. The
 ``ThreadpoolController`` that does the inspecting is therefore kept, and built
 again only when a module has been imported since (a new BLAS comes with a new
 extension module); entering its limit costs 10 to 90 us.
