@@ -17,7 +17,10 @@ from dataclasses import dataclass
 from typing import Any, Optional
 
 import numpy as np
+import scipy.sparse as sp
 from scipy.linalg import lapack
+from scipy.sparse import csgraph
+from scipy.sparse import linalg as spla
 
 
 @dataclass
@@ -85,6 +88,74 @@ def lu_logdet(lu):
     return (-1.0 if odd else 1.0), float(np.log(np.abs(d)).sum())
 
 
+def splu_factor(A):
+    """Sparse LU of a square matrix, ``scipy.sparse.linalg.splu`` of its CSC form.
+
+    Returns the ``SuperLU`` object, or ``None`` when SuperLU finds the matrix
+    exactly singular (a zero pivot).
+    """
+    A = sp.csc_matrix(A)
+    try:
+        return spla.splu(A)
+    except RuntimeError:        # "Factor is exactly singular"
+        return None
+
+
+def splu_solve(lu, b):
+    """Solve with a factorisation from :func:`splu_factor`."""
+    return lu.solve(np.asarray(b, dtype=float))
+
+
+def _perm_odd(perm):
+    """Parity of a permutation: ``n - (number of cycles)`` transpositions.
+
+    The cycles are the connected components of the graph ``i -> perm[i]``
+    (O(n), in C): no Python loop over ``n``.
+    """
+    n = perm.size
+    G = sp.csr_matrix((np.ones(n), (np.arange(n), perm)), shape=(n, n))
+    ncyc = csgraph.connected_components(G, directed=True, connection="weak", return_labels=False)
+    return (n - ncyc) % 2
+
+
+def splu_logdet(lu):
+    """Sign and log|det| of a matrix from its :func:`splu_factor` output.
+
+    Notes
+    -----
+    SuperLU factorises ``Pr A Pc = L U`` with ``L`` unit lower triangular and the
+    permutation matrices ``Pr[perm_r[j], j] = 1``, ``Pc[j, perm_c[j]] = 1``. So
+    ``det A = det U / (det Pr det Pc) = prod(diag U) sgn(perm_r) sgn(perm_c)``
+    (a permutation matrix has determinant ``+-1``, equal to its inverse's, the
+    sign of the permutation it carries). The sign is therefore the parity of
+    the negative diagonal entries of ``U`` plus those of both permutations.
+    ``None`` (exactly singular) gives ``(0.0, -inf)``.
+    """
+    if lu is None:
+        return 0.0, -math.inf
+    d = lu.U.diagonal()
+    if not d.all():
+        return 0.0, -math.inf
+    odd = (np.count_nonzero(d < 0) + _perm_odd(lu.perm_r) + _perm_odd(lu.perm_c)) % 2
+    return (-1.0 if odd else 1.0), float(np.log(np.abs(d)).sum())
+
+
+def _sparse_singular(J, lu, rtol=1e-14):
+    """:func:`_singular` for a SuperLU factorisation: each pivot of ``U`` against
+    the largest entry of the row of ``J`` it came from (row ``i`` of ``Pr J`` is
+    row ``j`` of ``J`` where ``perm_r[j] = i``).
+
+    With column pivoting too this is a heuristic, as for the dense LU: a tiny
+    relative pivot flags the matrix, a regular one never shows one that small.
+    """
+    scale = abs(J).max(axis=1).toarray().ravel()
+    src = np.empty_like(lu.perm_r)
+    src[lu.perm_r] = np.arange(lu.perm_r.size)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = np.abs(lu.U.diagonal()) / scale[src]
+    return not bool(np.all(rel >= rtol))
+
+
 def _singular(J, LU, piv, rtol=1e-14):
     """Is ``J`` singular to rounding, judged row by row?
 
@@ -108,7 +179,7 @@ def _singular(J, LU, piv, rtol=1e-14):
     return not bool(np.all(rel >= rtol))
 
 
-def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False):
+def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, sparse=False):
     """Solve ``F(y) = 0`` by Newton's method.
 
     Parameters
@@ -128,7 +199,14 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False):
         than the one before. Newton from a good guess contracts at every
         step; a corrector that wanders off first and converges later has
         usually found another solution (a continuation step jumping branches).
+    sparse : bool
+        ``fun`` returns a ``scipy.sparse`` Jacobian: factorised by
+        :func:`splu_factor`, and the result's ``lu`` is the ``SuperLU`` object
+        (use :func:`splu_solve` and :func:`splu_logdet` on it). The dense path
+        is unchanged.
     """
+    if sparse:
+        return _newton_sparse(fun, y0, tol, max_iter, check, damped, contract)
     y = np.array(y0, dtype=float)
     if not math.isfinite(y.sum()):
         return NewtonResult(y, False, "non-finite values", "non-finite iterate", 0, math.nan)
@@ -164,6 +242,58 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False):
             # quadratic, leaves an error of order step**2 instead of step. The
             # LU stays that of the Jacobian at y, within tol of the returned point.
             return NewtonResult(y - dy, True, "converged", "converged", k, res, (LU, piv))
+        if k == max_iter:
+            break
+        if damped:
+            t = 1.0
+            while t > 1e-3:
+                y_try = y - t * dy
+                if check is None or not check(y_try):
+                    F_try, _ = fun(y_try)
+                    if np.all(np.isfinite(F_try)) and np.max(np.abs(F_try)) < (1 - 0.25 * t) * res + tol:
+                        break
+                t *= 0.5
+            y = y - t * dy
+        else:
+            y = y - dy
+    return NewtonResult(y, False, "no convergence",
+                        f"no convergence in {max_iter} iterations (residual {res:.3g}, step {step_norm:.3g})",
+                        max_iter, res)
+
+
+def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract):
+    """:func:`newton` with a sparse Jacobian: the same criteria, step by step."""
+    y = np.array(y0, dtype=float)
+    if not math.isfinite(y.sum()):
+        return NewtonResult(y, False, "non-finite values", "non-finite iterate", 0, math.nan)
+    step_norm = last_step = math.inf
+    for k in range(max_iter + 1):
+        if check is not None:
+            msg = check(y)
+            if msg:
+                return NewtonResult(y, False, "domain", msg, k, math.nan)
+        F, J = fun(y)
+        J = sp.csc_matrix(J)
+        res = float(np.abs(F).max())
+        if not (math.isfinite(res) and np.all(np.isfinite(J.data))):
+            return NewtonResult(y, False, "non-finite values", "non-finite residual or Jacobian", k, math.nan)
+        lu = splu_factor(J)
+        if lu is None:
+            return NewtonResult(y, False, "singular Jacobian", "singular Jacobian", k, res)
+        udiag = np.abs(lu.U.diagonal())
+        dmin, dmax = float(udiag.min()), float(udiag.max())
+        if dmin == 0.0 or (dmin < 1e-14 * dmax and _sparse_singular(J, lu)):
+            return NewtonResult(y, False, "singular Jacobian", "singular Jacobian", k, res)
+        dy = lu.solve(np.asarray(F, dtype=float))
+        step_norm = float(np.abs(dy).max())
+        if not math.isfinite(step_norm):
+            return NewtonResult(y, False, "non-finite values", "non-finite Newton step", k, res)
+        if contract and step_norm > last_step and step_norm > tol:
+            return NewtonResult(y, False, "no contraction",
+                                f"Newton step grew from {last_step:.3g} to {step_norm:.3g}", k, res)
+        last_step = step_norm
+        if step_norm <= tol and (res <= tol or bool(np.all(np.abs(F) <= tol + _EPS8 * (abs(J) @ np.abs(y))))):
+            return NewtonResult(y - dy, True, "converged", "converged", k, res, lu)
         if k == max_iter:
             break
         if damped:

@@ -1,0 +1,178 @@
+"""Spectral elements (core/elements.py) and the sparse LU (core/newton.py) against exact oracles."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+from scipy.special import airy
+
+from elastobif.core.elements import ElementBasis, wavelength_breaks
+from elastobif.core.newton import newton, splu_factor, splu_logdet, splu_solve
+
+
+def _unit(n, i):
+    e = np.zeros(n)
+    e[i] = 1.0
+    return e
+
+
+def _wave(kind, p, L, h, k=3.0):
+    """u'' = -k**2 u, u(0) = 0, u'(0) = k (both conditions at the left: the phase
+    error accumulates along the domain); exact u = sin(k S)."""
+    K = int(round(L / h))
+    eb = ElementBasis(kind, p, tuple(np.linspace(0.0, L, K + 1)))
+    n = eb.N + 1
+    A = eb.operator(_unit(n, 0), eb.D_first) + k**2 * sp.diags(eb.interior.astype(float))
+    rhs = _unit(n, n - 1) * k
+    u = sla.spsolve(A.tocsc(), rhs)
+    return eb, float(np.abs(u - np.sin(k * eb.S)).max())
+
+
+def _airy(kind, p, L, c, breaks=None):
+    """Phi'' = (S + c) Phi with Dirichlet data from Ai: exact Phi = Ai(S + c)."""
+    if breaks is None:
+        eb = ElementBasis.for_coefficient(kind, p, L, lambda s: s + c)
+    else:
+        eb = ElementBasis(kind, p, tuple(breaks))
+    n = eb.N + 1
+    A = eb.operator(_unit(n, 0), _unit(n, n - 1)) - sp.diags(eb.interior * (eb.S + c))
+    rhs = np.zeros(n)
+    rhs[0], rhs[-1] = airy(c)[0], airy(L + c)[0]
+    u = sla.spsolve(A.tocsc(), rhs)
+    ex = airy(eb.S + c)[0]
+    return eb, u, float(np.abs(u - ex).max() / np.abs(ex).max())
+
+
+def test_nodes_weights_and_derivative_rows():
+    eb = ElementBasis("chebyshev", 10, (0.0, 0.7, 2.0, 3.5))
+    assert eb.K == 3 and eb.N == 30 and eb.S[0] == 0.0 and eb.S[-1] == 3.5
+    assert np.all(np.diff(eb.S) > 0)
+    assert eb.S[10] == 0.7 and eb.S[20] == 2.0
+    # quadrature exact for polynomials of degree p on each element
+    np.testing.assert_allclose(eb.w @ eb.S**5, 3.5**6 / 6, rtol=1e-13)
+    # interior rows: the second derivative of a cubic exactly; interface rows: no jump in its derivative
+    f = eb.S**3 - 2 * eb.S
+    r = eb.D2 @ f
+    np.testing.assert_allclose(r[eb.interior], 6 * eb.S[eb.interior], rtol=1e-10)
+    np.testing.assert_allclose(r[[10, 20]], 0.0, atol=1e-10)
+    np.testing.assert_allclose([eb.D_first @ f, eb.D_last @ f], [-2.0, 3 * 3.5**2 - 2], rtol=1e-11)
+    assert np.all(r[[0, 30]] == 0.0)
+
+
+def test_interpolation_and_tails():
+    eb = ElementBasis("legendre", 12, (0.0, 1.0, 2.5, 4.0))
+    f = np.sin(2 * eb.S)
+    Snew = np.linspace(0.0, 4.0, 57)
+    np.testing.assert_allclose(eb.interpolate(f, Snew), np.sin(2 * Snew), atol=1e-10)
+    np.testing.assert_allclose(eb.interpolate(f, eb.S), f, atol=0)
+    # a piecewise polynomial of degree 5: every tail coefficient (degrees 10..12) is zero
+    assert eb.tail(eb.S**5 - eb.S, k=3) < 1e-13
+    t = eb.tails(np.sin(8 * eb.S))
+    assert t.shape == (3,) and np.all(t > 1e-12)
+
+
+@pytest.mark.parametrize("kind", ["chebyshev", "legendre"])
+def test_wave_spectral_in_p(kind):
+    errs = [_wave(kind, p, 20.0, 2.0)[1] for p in (8, 10, 12, 14, 16)]
+    # geometric convergence: every two degrees at least 10 times smaller, down to 1e-9
+    for a, b in zip(errs, errs[1:]):
+        assert b < a / 10
+    assert errs[-1] < 1e-9
+
+
+@pytest.mark.parametrize("kind", ["chebyshev", "legendre"])
+def test_wave_error_proportional_to_L(kind):
+    # fixed p and element length: the phase error accumulates linearly in L
+    e = {L: _wave(kind, 12, L, 2.0)[1] for L in (10.0, 40.0, 160.0)}
+    per = np.array([e[L] / L for L in e])
+    assert per.max() / per.min() < 2.5
+    assert e[160.0] > 4 * e[10.0]
+
+
+@pytest.mark.parametrize("kind", ["chebyshev", "legendre"])
+def test_airy_long_domain(kind):
+    # 50 units of oscillation (about 55 wavelengths) before the Airy tail
+    c, L = -50.0, 70.0
+    errs = []
+    for p in (10, 14, 18):
+        br = wavelength_breaks(L, lambda s: s + c, 10, ratio=4.0)
+        eb, u, err = _airy(kind, p, L, c, breaks=br)
+        errs.append(err)
+        assert eb.tail(u) < 1e-2
+    assert errs[1] < errs[0] / 100 and errs[2] < errs[1] / 100
+    assert errs[2] < 1e-10
+    # the sizing follows the wavelength: short elements where S + c << 0
+    h = np.diff(br)
+    S_mid = 0.5 * (br[1:] + br[:-1])
+    assert h[S_mid < 10].max() < h[np.abs(S_mid + c) < 3].min()
+
+
+def test_airy_unknowns_linear_in_L():
+    # the number of unknowns grows like the number of wavelengths (~ L**1.5), but for a fixed
+    # coefficient range the element count is linear in the domain length
+    n = []
+    for L in (20.0, 40.0, 80.0):
+        n.append(ElementBasis.for_coefficient("chebyshev", 12, L, lambda s: -25.0).N)
+    assert n[1] == pytest.approx(2 * n[0], rel=0.1) and n[2] == pytest.approx(2 * n[1], rel=0.1)
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="p must"):
+        ElementBasis("chebyshev", 4, (0.0, 1.0))
+    with pytest.raises(ValueError, match="breaks"):
+        ElementBasis("chebyshev", 10, (0.0, 1.0, 1.0))
+    with pytest.raises(ValueError, match="basis"):
+        ElementBasis("fourier", 10, (0.0, 1.0))
+    with pytest.raises(ValueError, match="lie in"):
+        ElementBasis("chebyshev", 10, (0.0, 1.0)).interpolate(np.zeros(11), [1.5])
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_splu_logdet_against_slogdet(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(5, 60))
+    A = sp.random(n, n, density=0.15, random_state=rng, format="csc") + sp.diags(rng.normal(size=n))
+    A = A.tocsc()
+    sgn, ld = splu_logdet(splu_factor(A))
+    s_ref, l_ref = np.linalg.slogdet(A.toarray())
+    assert sgn == s_ref
+    np.testing.assert_allclose(ld, l_ref, rtol=1e-10, atol=1e-10)
+    # swapping two rows flips the sign
+    P = np.arange(n)
+    P[[0, n - 1]] = P[[n - 1, 0]]
+    assert splu_logdet(splu_factor(A[P]))[0] == -s_ref
+
+
+def test_splu_singular_and_solve():
+    A = sp.csc_matrix(np.array([[1.0, 2.0], [2.0, 4.0]]))
+    assert splu_logdet(splu_factor(A)) == (0.0, -np.inf)
+    B = sp.csc_matrix(np.array([[0.0, 2.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -3.0]]))
+    lu = splu_factor(B)
+    np.testing.assert_allclose(splu_solve(lu, [2.0, 1.0, 3.0]), [1.0, 1.0, -1.0], rtol=1e-15)
+    assert splu_logdet(lu)[0] == np.sign(np.linalg.det(B.toarray()))
+
+
+@pytest.mark.parametrize("kind", ["chebyshev", "legendre"])
+def test_sparse_newton_pendulum_on_elements(kind):
+    # u'' = -k**2 sin(u) linearised at small amplitude is the wave problem; here the
+    # nonlinear equation u'' + sin(u) = f with the manufactured solution u = 0.5 sin(S)
+    L = 30.0
+    eb = ElementBasis(kind, 14, tuple(np.linspace(0.0, L, 16)))
+    n = eb.N + 1
+    A = eb.operator(_unit(n, 0), _unit(n, n - 1))
+    m = eb.interior.astype(float)
+    ue = 0.5 * np.sin(eb.S)
+    f = m * (-ue + np.sin(ue))
+    rhs = np.zeros(n)
+    rhs[-1] = ue[-1]
+
+    def fun(u):
+        return A @ u + m * np.sin(u) - f - rhs, A + sp.diags(m * np.cos(u))
+
+    dense = newton(lambda u: (fun(u)[0], np.asfortranarray(fun(u)[1].toarray())), np.zeros(n), 1e-12)
+    res = newton(fun, np.zeros(n), 1e-12, sparse=True)
+    assert res.success and dense.success
+    assert np.abs(res.y - ue).max() < 1e-10
+    np.testing.assert_allclose(res.y, dense.y, atol=1e-12)
+    J = fun(res.y)[1].toarray()
+    assert splu_logdet(res.lu)[0] == np.linalg.slogdet(J)[0]
