@@ -176,3 +176,26 @@ def test_sparse_newton_pendulum_on_elements(kind):
     np.testing.assert_allclose(res.y, dense.y, atol=1e-12)
     J = fun(res.y)[1].toarray()
     assert splu_logdet(res.lu)[0] == np.linalg.slogdet(J)[0]
+
+
+@pytest.mark.parametrize("q0", [3.0, 20.0, 60.0])
+def test_sparse_eigenvalues_count(q0):
+    # J = d2/dS2 + q(S), Dirichlet, q = q0 - S on [0, 12]: self-adjoint, real spectrum,
+    # lambda <= max q = q0 (Rayleigh quotient); the count against the dense solve
+    from elastobif.core.stability import eigenvalues, sparse_eigenvalues
+    L = 12.0
+    eb = ElementBasis.for_coefficient("chebyshev", 12, L, lambda s: q0 - s, ratio=3.0)
+    n = eb.N + 1
+    J = eb.operator(_unit(n, 0), _unit(n, n - 1)) + sp.diags(eb.interior * (q0 - eb.S))
+    mass = eb.interior.astype(float)
+    nu_d, lead_d = eigenvalues(J.toarray(), mass, 4)
+    nu_s, lead_s = sparse_eigenvalues(J, mass, bound=q0, bound_im=0.0, n_keep=4, sigma=-0.5)
+    assert nu_s == nu_d and nu_d > 0
+    np.testing.assert_allclose(lead_s.real, lead_d.real, rtol=1e-8, atol=1e-8)
+    # the exact count: u'' + (q0 - S - lam) u = 0 is solved by Ai, Bi of x = S - q0 + lam, and
+    # lam is an eigenvalue where Ai(x0) Bi(x1) - Ai(x1) Bi(x0) = 0 (x0 = lam - q0, x1 = x0 + L)
+    lam = np.linspace(1e-9, q0, 100001)
+    a0, _, b0, _ = airy(lam - q0)
+    a1, _, b1, _ = airy(lam - q0 + L)
+    f = a0 * b1 - a1 * b0
+    assert nu_s == int(np.count_nonzero(np.sign(f[1:]) != np.sign(f[:-1])))

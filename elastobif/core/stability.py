@@ -25,6 +25,8 @@ threshold on ``|beta|``.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import scipy.linalg
 from scipy.linalg import lapack
@@ -137,6 +139,81 @@ def eigenvalues(J, mass, n_keep=6):
         if info != 0:
             raise RuntimeError(f"eigenvalues did not converge (dgeev info {info})")
         lam = wr + 1j * wi
+    lam = lam[np.argsort(-lam.real)]
+    n_unstable = int(np.count_nonzero(lam.real > 0))
+    lead = np.full(n_keep, np.nan + 0j)
+    lead[: min(n_keep, lam.size)] = lam[:n_keep]
+    return n_unstable, lead
+
+
+def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=0.0, k0=8, seed=0):
+    """The unstable eigenvalues of ``J v = lambda M v`` without a dense solve: shift-invert Arnoldi.
+
+    Parameters
+    ----------
+    J : scipy.sparse matrix, shape (n, n)
+    mass : ndarray, shape (n,)
+        Diagonal of ``M`` (zeros on the algebraic rows: boundaries, element interfaces).
+    bound : float
+        An upper bound on ``Re lambda`` over the finite spectrum, given by the problem
+        (for ``J = d2/dS2 + q(S)`` with conditions that make it self-adjoint, ``max q``;
+        see Notes). Nothing here can check it: a wrong bound is a wrong count.
+    bound_im : float, optional
+        A bound on ``|Im lambda|`` over the unstable eigenvalues; default ``bound``.
+    n_keep : int
+        How many eigenvalues to return, largest real part first.
+    sigma : float
+        The shift; ``J - sigma M`` is factorised once by ``splu``.
+    k0 : int
+        Eigenvalues asked for first.
+
+    Returns
+    -------
+    n_unstable : int
+        Number of eigenvalues with positive real part.
+    leading : ndarray, shape (n_keep,), complex
+        The found eigenvalues of largest real part.
+
+    Notes
+    -----
+    Why the count is certain: every unstable eigenvalue lies in the rectangle
+    ``0 < Re lambda <= bound``, ``|Im lambda| <= bound_im``, so within the disk
+    ``|lambda| <= R = hypot(bound, bound_im)``, and so within ``|lambda - sigma| <=
+    R + |sigma|``. ARPACK in shift-invert mode returns the ``k`` eigenvalues nearest
+    ``sigma`` (the largest ``|nu|`` of ``(J - sigma M)^-1 M``, ``nu = 1 / (lambda -
+    sigma)``; the infinite eigenvalues of the singular ``M`` map to ``nu = 0`` and
+    come last). ``k`` is doubled until the farthest of them lies beyond that disk:
+    then no eigenvalue inside it is missing, unstable ones included. When ``k``
+    would reach the number of finite eigenvalues, the dense solve is used instead.
+    ARPACK's own failure to converge raises (``ArpackNoConvergence``), never a
+    silent short list.
+    """
+    import scipy.sparse as sp
+    from scipy.sparse import linalg as spla
+
+    J = sp.csc_matrix(J)
+    mass = np.asarray(mass, dtype=float)
+    n = J.shape[0]
+    if mass.shape != (n,):
+        raise ValueError(f"mass must have shape ({n},), got {mass.shape}")
+    if not np.isfinite(bound):
+        raise ValueError(f"bound must be finite, got {bound!r}")
+    bound_im = bound if bound_im is None else float(bound_im)
+    R = math.hypot(max(float(bound), 0.0), abs(bound_im)) + abs(sigma)
+    n_fin = int(np.count_nonzero(mass))
+    M = sp.diags(mass).tocsc()
+    lu = spla.splu((J - sigma * M).tocsc())
+    op = spla.LinearOperator((n, n), matvec=lambda v: lu.solve(mass * v), dtype=float)
+    v0 = np.random.default_rng(seed).standard_normal(n) * (mass != 0)
+    k = max(int(k0), n_keep)
+    while True:
+        if k >= n_fin - 2:
+            return eigenvalues(J.toarray(), mass, n_keep)
+        nu = spla.eigs(op, k=k, which="LM", v0=v0, return_eigenvectors=False)
+        lam = sigma + 1.0 / nu
+        if np.abs(lam - sigma).max() > R:
+            break
+        k *= 2
     lam = lam[np.argsort(-lam.real)]
     n_unstable = int(np.count_nonzero(lam.real > 0))
     lead = np.full(n_keep, np.nan + 0j)
