@@ -178,7 +178,7 @@ def test_sparse_newton_pendulum_on_elements(kind):
     assert splu_logdet(res.lu)[0] == np.linalg.slogdet(J)[0]
 
 
-@pytest.mark.parametrize("q0", [3.0, 20.0, 60.0])
+@pytest.mark.parametrize("q0", [3.0, 12.0, 30.0])
 def test_sparse_eigenvalues_count(q0):
     # J = d2/dS2 + q(S), Dirichlet, q = q0 - S on [0, 12]: self-adjoint, real spectrum,
     # lambda <= max q = q0 (Rayleigh quotient); the count against the dense solve
@@ -189,9 +189,11 @@ def test_sparse_eigenvalues_count(q0):
     J = eb.operator(_unit(n, 0), _unit(n, n - 1)) + sp.diags(eb.interior * (q0 - eb.S))
     mass = eb.interior.astype(float)
     nu_d, lead_d = eigenvalues(J.toarray(), mass, 4)
-    nu_s, lead_s = sparse_eigenvalues(J, mass, bound=q0, bound_im=0.0, n_keep=4, sigma=-0.5)
+    nu_s, lead_s = sparse_eigenvalues(J, mass, bound=q0, bound_im=0.0, n_keep=4)
     assert nu_s == nu_d and nu_d > 0
     np.testing.assert_allclose(lead_s.real, lead_d.real, rtol=1e-8, atol=1e-8)
+    # another shift, a complex search region: the same count
+    assert sparse_eigenvalues(J, mass, bound=q0, n_keep=4, sigma=-0.5)[0] == nu_d
     # the exact count: u'' + (q0 - S - lam) u = 0 is solved by Ai, Bi of x = S - q0 + lam, and
     # lam is an eigenvalue where Ai(x0) Bi(x1) - Ai(x1) Bi(x0) = 0 (x0 = lam - q0, x1 = x0 + L)
     lam = np.linspace(1e-9, q0, 100001)

@@ -146,7 +146,7 @@ def eigenvalues(J, mass, n_keep=6):
     return n_unstable, lead
 
 
-def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=0.0, k0=8, seed=0):
+def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8, seed=0):
     """The unstable eigenvalues of ``J v = lambda M v`` without a dense solve: shift-invert Arnoldi.
 
     Parameters
@@ -159,11 +159,15 @@ def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=0.0, k0=8,
         (for ``J = d2/dS2 + q(S)`` with conditions that make it self-adjoint, ``max q``;
         see Notes). Nothing here can check it: a wrong bound is a wrong count.
     bound_im : float, optional
-        A bound on ``|Im lambda|`` over the unstable eigenvalues; default ``bound``.
+        A bound on ``|Im lambda|`` over the unstable eigenvalues; default ``bound``
+        (0 for a real spectrum).
     n_keep : int
         How many eigenvalues to return, largest real part first.
-    sigma : float
-        The shift; ``J - sigma M`` is factorised once by ``splu``.
+    sigma : float, optional
+        The shift; ``J - sigma M`` is factorised once by ``splu``. Default
+        ``bound / 2``, the centre of the region that holds the unstable eigenvalues
+        (for a real spectrum the disk searched is then just ``[0, bound]``, and the
+        dense cluster of a long domain's eigenvalues near zero is not asked for).
     k0 : int
         Eigenvalues asked for first.
 
@@ -178,8 +182,8 @@ def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=0.0, k0=8,
     -----
     Why the count is certain: every unstable eigenvalue lies in the rectangle
     ``0 < Re lambda <= bound``, ``|Im lambda| <= bound_im``, so within the disk
-    ``|lambda| <= R = hypot(bound, bound_im)``, and so within ``|lambda - sigma| <=
-    R + |sigma|``. ARPACK in shift-invert mode returns the ``k`` eigenvalues nearest
+    ``|lambda - sigma| <= R = hypot(max(|sigma|, |bound - sigma|), bound_im)``
+    (the distance from ``sigma`` to the rectangle's farthest corner). ARPACK in shift-invert mode returns the ``k`` eigenvalues nearest
     ``sigma`` (the largest ``|nu|`` of ``(J - sigma M)^-1 M``, ``nu = 1 / (lambda -
     sigma)``; the infinite eigenvalues of the singular ``M`` map to ``nu = 0`` and
     come last). ``k`` is doubled until the farthest of them lies beyond that disk:
@@ -198,8 +202,10 @@ def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=0.0, k0=8,
         raise ValueError(f"mass must have shape ({n},), got {mass.shape}")
     if not np.isfinite(bound):
         raise ValueError(f"bound must be finite, got {bound!r}")
-    bound_im = bound if bound_im is None else float(bound_im)
-    R = math.hypot(max(float(bound), 0.0), abs(bound_im)) + abs(sigma)
+    bound = max(float(bound), 0.0)
+    bound_im = bound if bound_im is None else abs(float(bound_im))
+    sigma = 0.5 * bound if sigma is None else float(sigma)
+    R = math.hypot(max(abs(sigma), abs(bound - sigma)), bound_im)
     n_fin = int(np.count_nonzero(mass))
     M = sp.diags(mass).tocsc()
     lu = spla.splu((J - sigma * M).tocsc())
