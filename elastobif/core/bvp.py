@@ -18,6 +18,7 @@ from typing import Callable, Optional
 
 import casadi as ca
 import numpy as np
+import scipy.sparse as sps
 
 
 class CompiledBVP:
@@ -39,6 +40,10 @@ class CompiledBVP:
         length ``n_r``: a pointwise ``r`` (sparse Jacobian) seen through a dense
         interpolation, such as rectangular collocation's. ``L @ dr/dx`` is formed in
         NumPy from the sparse nonzeros, instead of CasADi differentiating a dense graph.
+        A ``scipy.sparse`` ``linear`` (spectral elements) makes the problem sparse
+        (:attr:`sparse`): :meth:`eval` then returns ``Jx`` as a CSC matrix, and
+        :meth:`bordered_sparse` replaces :meth:`eval_bordered` (``left`` is not
+        supported with it).
 
     Notes
     -----
@@ -48,6 +53,13 @@ class CompiledBVP:
 
     def __init__(self, x, p, r, name="bvp", linear=None, left=None):
         n, m = x.numel(), p.numel()
+        self.sparse = linear is not None and sps.issparse(linear)
+        if self.sparse:
+            if left is not None:
+                raise ValueError("a sparse linear part does not go with left")
+            sparse_linear, linear = sps.csc_matrix(linear, dtype=float), None
+            if sparse_linear.shape != (n, n):
+                raise ValueError(f"linear part has shape {sparse_linear.shape}, expected ({n}, {n})")
         if left is not None:
             left = np.array(left, dtype=float, order="F")
             if left.shape != (n, r.numel()):
@@ -107,6 +119,69 @@ class CompiledBVP:
         self._rbuf.set_arg(0, memoryview(self._rx))
         self._rbuf.set_arg(1, memoryview(self._rp))
         self._rbuf.set_res(0, memoryview(self._rr))
+        if self.sparse:
+            self._setup_sparse(sparse_linear, rows, cols, n)
+
+    def _setup_sparse(self, A, rows, cols, n):
+        """The union pattern of ``A`` and ``dg/dx`` (CSC, sorted), where the entries of
+        ``A`` and CasADi's nonzeros go in its data, and the same in the bordered
+        ``(n + 1) x (n + 1)`` pattern: column ``j < n`` gets one more entry (row
+        ``n``, the arclength row), column ``n`` is dense (``dr/dp_k`` and the corner)."""
+        A = A.copy()
+        A.sum_duplicates()
+        A.sort_indices()
+        G = sps.csc_matrix((np.ones(rows.size), (rows, cols)), shape=(n, n))
+        pat = (abs(A) + G).tocsc()
+        pat.sum_duplicates()
+        pat.sort_indices()
+        colj = np.repeat(np.arange(n), np.diff(pat.indptr))
+        keys = colj.astype(np.int64) * n + pat.indices      # ascending in CSC order
+        Aj = np.repeat(np.arange(n), np.diff(A.indptr))
+        posA = np.searchsorted(keys, Aj.astype(np.int64) * n + A.indices)
+        posG = np.searchsorted(keys, cols.astype(np.int64) * n + rows)
+        base = np.zeros(pat.nnz)
+        base[posA] = A.data
+        self._sp_linear = A
+        self._sp_indices, self._sp_indptr = pat.indices.copy(), pat.indptr.copy()
+        self._sp_base, self._sp_posG = base, posG
+        # bordered: column j holds pat's column j, then row n
+        ip = pat.indptr
+        b_indptr = np.concatenate((ip[:n + 1] + np.arange(n + 1), [ip[n] + n + n + 1]))
+        b_ind = np.empty(b_indptr[-1], dtype=pat.indices.dtype)
+        shift = np.repeat(np.arange(n), np.diff(ip))      # entry e of pat moves by its column index
+        b_ind[np.arange(pat.nnz) + shift] = pat.indices
+        self._b_last_row = ip[1:n + 1] + np.arange(n)     # row n of column j
+        b_ind[self._b_last_row] = n
+        self._b_col_n = np.arange(b_indptr[n], b_indptr[n + 1])
+        b_ind[self._b_col_n] = np.arange(n + 1)
+        self._b_shift = np.arange(pat.nnz) + shift          # where pat's data go
+        self._b_indices, self._b_indptr = b_ind, b_indptr
+        self._b_data = np.zeros(b_indptr[-1])
+
+    def _sparse_jx_data(self):
+        data = self._sp_base.copy()
+        data[self._sp_posG] += self._nz
+        return data
+
+    def bordered_sparse(self, x, p, k, F, row):
+        """The bordered matrix of a continuation step as CSC (sparse problems only).
+
+        Writes ``r`` into ``F[:n]`` and returns ``[[dr/dx, dr/dp_k], [row]]``,
+        shape ``(n + 1, n + 1)``; ``F[n]`` is left to the caller. The matrix shares
+        its data with the next call: factorise (or copy) it before.
+        """
+        n = self.n
+        self._x[:] = x
+        self._p[:] = p
+        self._trigger()
+        F[:n] = self._sp_linear @ self._x
+        F[:n] += self._g
+        d = self._b_data
+        d[self._b_shift] = self._sparse_jx_data()
+        d[self._b_last_row] = row[:n]
+        d[self._b_col_n[:n]] = self._Jp[:, k]
+        d[self._b_col_n[n]] = row[n]
+        return sps.csc_matrix((d, self._b_indices, self._b_indptr), shape=(n + 1, n + 1))
 
     def _setup_left(self, left, rows, cols, n):
         """Where the nonzeros of ``left @ dg/dx`` go: every nonzero ``k`` of ``dg/dx``
@@ -157,7 +232,17 @@ class CompiledBVP:
         J_mem[flat] += self._nz
 
     def eval(self, x, p):
-        """Return ``(r, Jx, Jp)`` at ``(x, p)`` (views of internal buffers)."""
+        """Return ``(r, Jx, Jp)`` at ``(x, p)`` (views of internal buffers; ``Jx`` a new
+        CSC matrix for a sparse problem)."""
+        if self.sparse:
+            self._x[:] = x
+            self._p[:] = p
+            self._trigger()
+            self._r[:] = self._sp_linear @ self._x
+            self._r += self._g
+            Jx = sps.csc_matrix((self._sparse_jx_data(), self._sp_indices, self._sp_indptr),
+                               shape=(self.n, self.n))
+            return self._r, Jx, self._Jp
         self._assemble(x, p, self._r, self._Jx, self._Jx_flat, self._jx_flat)
         if self.left is not None:
             self._Jp[...] = self.left @ self._Jpg
@@ -170,6 +255,8 @@ class CompiledBVP:
         The bordered matrix of a continuation step, assembled in place (no
         intermediate copies on the hot path). Row ``n`` is left to the caller.
         """
+        if self.sparse:
+            raise ValueError("a sparse problem has bordered_sparse, not eval_bordered")
         if not B.flags.f_contiguous:
             raise ValueError("B must be a Fortran-ordered (column-major) array")
         n = self.n
@@ -185,6 +272,8 @@ class CompiledBVP:
         self._rp[:] = p
         self._rtrigger()
         g = self._rr if self.left is None else self.left @ self._rr
+        if self.sparse:
+            return self._sp_linear @ self._rx + g
         if self.linear is None:
             return g.copy()
         return self.linear @ self._rx + g
@@ -221,6 +310,12 @@ class BVPSystem:
     trivial : callable(p) -> bool
         True where ``x = 0`` solves the problem at ``p`` (a symmetric problem's
         trivial branch): a branch that runs into it ends there at a branch point.
+    stability_bound : callable(x, p) -> (float, float), optional
+        For a sparse system: bounds ``(b, b_im)`` with every eigenvalue of
+        ``Jx v = lambda M v`` at ``Re lambda <= b`` and every unstable one at
+        ``|Im lambda| <= b_im``; with them the stability count comes from
+        shift-invert Arnoldi (:func:`~elastobif.core.stability.sparse_eigenvalues`).
+        Without, a sparse system's eigenvalues are a dense solve.
     certify_crossings : bool
         Without eigenvalues, certify from the near-zero spectrum that no step
         hides two real crossings (see :mod:`elastobif.core.continuation`). Off for
@@ -238,7 +333,13 @@ class BVPSystem:
     certify: Optional[Callable] = None
     trivial: Optional[Callable] = None
     certify_crossings: bool = True
+    stability_bound: Optional[Callable] = None
 
     @property
     def n(self):
         return self.compiled.n
+
+    @property
+    def sparse(self):
+        """A sparse discretisation (its Jacobians are ``scipy.sparse``)."""
+        return bool(getattr(self.compiled, "sparse", False))

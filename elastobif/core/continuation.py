@@ -82,8 +82,8 @@ import numpy as np
 from scipy import optimize
 from scipy.linalg import lapack
 
-from .newton import newton, lu_factor, lu_logdet, lu_solve
-from .stability import eigenvalues
+from .newton import newton, lu_factor, lu_logdet, lu_solve, splu_factor, splu_logdet
+from .stability import eigenvalues, sparse_eigenvalues
 
 log = logging.getLogger(__name__)
 
@@ -272,7 +272,10 @@ class Continuation:
         # work arrays of the bordered system (see _bordered)
         self._pw = self.p.copy()
         self._F = np.zeros(self.n + 1)
-        self._B = np.zeros((self.n + 1, self.n + 1), order="F")
+        #: a sparse system (spectral elements): the bordered matrix as CSC, SuperLU
+        #: for the corrector, the tangent and det; no dense n x n array anywhere
+        self.sparse = bool(getattr(system.compiled, "sparse", False))
+        self._B = None if self.sparse else np.zeros((self.n + 1, self.n + 1), order="F")
         #: last subspace of the near-zero spectrum (warm start of add_near)
         self._near_V = None
         self._rng = np.random.default_rng(0)
@@ -299,6 +302,13 @@ class Continuation:
         """``F, B`` of Newton on ``r(x, lam) = 0, row . y = target``, in work arrays."""
         n, k, cb = self.n, self.k, self.system.compiled
         F, B, pw = self._F, self._B, self._pw
+        if self.sparse:
+            def fun_sparse(y):
+                pw[k] = y[n]
+                Bs = cb.bordered_sparse(y[:n], pw, k, F, row)
+                F[n] = row @ y - target
+                return F, Bs
+            return fun_sparse
         B[n] = row
 
         def fun(y):
@@ -315,7 +325,14 @@ class Continuation:
     def correct(self, y_guess, row, target, max_iter=None, contract=False):
         """Newton on ``r = 0, row . y = target``."""
         return newton(self._bordered(row, target), y_guess, self.opts.tol,
-                      max_iter or self.opts.max_newton, check=self._check, contract=contract)
+                      max_iter or self.opts.max_newton, check=self._check, contract=contract,
+                      sparse=self.sparse)
+
+    def _logdet_jx(self, Jx):
+        """Sign and log|det| of ``Jx`` (dense LAPACK LU, or SuperLU for a sparse system)."""
+        if self.sparse:
+            return splu_logdet(splu_factor(Jx))
+        return lu_logdet(lu_factor(np.array(Jx, order="F")))
 
     def finish(self, res, t_ref, eigen=True, near=False):
         """Turn a converged corrector into a :class:`ContPoint` (tangent, det sign, eigenvalues).
@@ -323,8 +340,12 @@ class Continuation:
         Without eigenvalues (``opts.eigen`` False), a point that would get them
         (``eigen``) or asks for it (``near``) gets its near-zero spectrum instead,
         from the LU the corrector already has."""
-        z = lu_solve(res.lu, self._e_lam)
-        sB, lB = lu_logdet(res.lu)
+        if self.sparse:
+            z = res.lu.solve(self._e_lam)
+            sB, lB = splu_logdet(res.lu)
+        else:
+            z = lu_solve(res.lu, self._e_lam)
+            sB, lB = lu_logdet(res.lu)
         zl = z[-1]
         det_sign = sB * math.copysign(1.0, zl) if zl != 0 else 0.0
         logdet = lB + (math.log(abs(zl)) if zl != 0 else -math.inf)
@@ -336,7 +357,7 @@ class Continuation:
         if eigen and self.opts.eigen:
             self.add_eigen(pt)
         elif (eigen or near) and not self.opts.eigen:
-            if self.n <= CERT_N and self.system.certify_crossings:
+            if self.n <= CERT_N and self.system.certify_crossings and not self.sparse:
                 # the dense count waits until a step's chord certificate refuses
                 # (events_between); the corrector's Jx and LU are kept for it
                 pt.cert = [self._B[:self.n, :self.n].copy(), res.lu, None]
@@ -360,12 +381,29 @@ class Continuation:
         if n <= NEAR_DENSE_N:
             # a dense eigenvalue solve costs less than the iteration below
             _, Jx, _ = self.system.compiled.eval(pt.y[:-1], self._params(pt.lam))
+            if self.sparse:
+                Jx = Jx.toarray()
             try:
                 pt.near_unstable, _ = eigenvalues(Jx, self.system.mass, 1)
             except (RuntimeError, np.linalg.LinAlgError):
                 pt.near_unstable = -1
             return
-        if lu is not None and z is not None and z[-1] != 0 and math.isfinite(z[-1]):
+        if self.sparse and lu is not None and z is not None and z[-1] != 0 and math.isfinite(z[-1]):
+            zx = z[:n] / z[-1]
+
+            def solve(W):
+                X = lu.solve(np.asfortranarray(np.vstack([W, np.zeros((1, W.shape[1]))])))
+                return X[:n] - np.outer(zx, X[n])
+        elif self.sparse:
+            _, Jx, _ = self.system.compiled.eval(pt.y[:-1], self._params(pt.lam))
+            f = splu_factor(Jx)
+            if f is None:
+                pt.near = None
+                return
+
+            def solve(W):
+                return f.solve(np.asfortranarray(W))
+        elif lu is not None and z is not None and z[-1] != 0 and math.isfinite(z[-1]):
             zx = z[:n] / z[-1]
 
             def solve(W):
@@ -422,7 +460,15 @@ class Continuation:
     def add_eigen(self, pt):
         p = self._params(pt.lam)
         _, Jx, _ = self.system.compiled.eval(pt.y[:-1], p)
-        pt.n_unstable, pt.eigs = eigenvalues(Jx, self.system.mass, self.opts.n_eigs)
+        bound = self.system.stability_bound
+        if self.sparse and bound is not None:
+            # shift-invert Arnoldi; the count is certain given the problem's bound
+            # (see core.stability.sparse_eigenvalues)
+            b, bi = bound(pt.y[:-1], p)
+            pt.n_unstable, pt.eigs = sparse_eigenvalues(Jx, self.system.mass, b, bi, self.opts.n_eigs)
+        else:
+            pt.n_unstable, pt.eigs = eigenvalues(Jx.toarray() if self.sparse else Jx, self.system.mass,
+                                                 self.opts.n_eigs)
         if self.system.certify is not None:
             pt.stability_note = self.system.certify(pt.y[:-1], p, Jx) or ""
 
@@ -617,7 +663,7 @@ class Continuation:
     def _trivial_det(self, lam, ref):
         """Continuous sign-carrying ``det Jx`` on the trivial solution ``x = 0`` at ``lam``."""
         _, Jx, _ = self.system.compiled.eval(np.zeros(self.n), self._params(lam))
-        sgn, ld = lu_logdet(lu_factor(np.array(Jx, order="F")))
+        sgn, ld = self._logdet_jx(Jx)
         return sgn * math.exp(min(ld - ref, 700.0)) if sgn else 0.0
 
     def _arrival(self, a, b):
@@ -649,7 +695,7 @@ class Continuation:
         guess = a.lam - ma * a.t[-1] / a.t[mon]
         h = max(abs(guess - a.lam), abs(b.lam - a.lam) if b is not None else 0.0, 1e-9 * max(1.0, abs(guess)))
         _, Jx0, _ = sysm.compiled.eval(np.zeros(self.n), self._params(a.lam))
-        _, ref = lu_logdet(lu_factor(np.array(Jx0, order="F")))
+        _, ref = self._logdet_jx(Jx0)
         # a step that slid onto the trivial branch has met it: not locating the branch
         # point there is a failure to report (a step that ends the branch, b None, has
         # its end reason; one that crosses to the mirror half may not have met it)

@@ -251,6 +251,14 @@ class ElementBasis:
             out[m] = self._ref.interpolate(self.element_values(values, e), x)
         return out
 
+    def last_coefficients(self, values, k=3):
+        """The last ``k`` coefficients of every element's interpolant, shape ``(k, K)``
+        (absolute, as :meth:`Basis.last_coefficients`)."""
+        p = self.p
+        V = np.asarray(values, dtype=float)
+        idx = np.arange(self.K)[None, :] * p + np.arange(p + 1)[:, None]
+        return self._ref._to_coef[-k:] @ V[idx]
+
     def tails(self, values, k=3):
         """Per element: the largest of the last ``k`` coefficients of the local
         interpolant, relative to the largest coefficient over all elements.

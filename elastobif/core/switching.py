@@ -31,8 +31,9 @@ def null_vector(cont, bp):
     make sure. A dense SVD would cost ~10 N**3 instead of N**3 / 3 (0.1 s at N = 192).
     """
     _, Jx, _ = cont.system.compiled.eval(bp.y[:-1], cont._params(bp.lam))
-    Jx = np.array(Jx)
-    LU, piv = lu_factor(Jx)
+    # a sparse system (spectral elements) pays one dense LU per branch point here
+    Jx = Jx.toarray() if hasattr(Jx, "toarray") else np.array(Jx)
+    LU, piv = lu_factor(np.asfortranarray(Jx))
     d = LU.diagonal().copy()
     tiny = np.finfo(float).eps * max(float(np.abs(d).max()), np.finfo(float).tiny)
     d[np.abs(d) < tiny] = tiny              # an exactly zero pivot: the iteration still works

@@ -1,15 +1,25 @@
-"""The plate BVP discretised on a basis and compiled: one per (basis, N, L)."""
+"""The plate BVP discretised on a basis and compiled: one per (basis, N, L).
+
+Two discretisations: one global polynomial (:class:`PlateDiscretisation`, dense
+Jacobian) and spectral elements (:class:`PlateElements`, sparse Jacobian, the
+continuation on SuperLU), for long oscillatory stretches where the global degree
+would grow like ``L**1.5``. :func:`choose_discretisation` picks the cheaper.
+"""
 
 from __future__ import annotations
 
 import math
 from functools import lru_cache
 
+import casadi as ca
 import numpy as np
+import scipy.sparse as sp
 
 from ..core.basis import Basis
 from ..core.bvp import BVPSystem, CompiledBVP
-from .model import COORDS, KAPPA_TAIL, X_TAIL_MIN, c_coefficient, plate_residual, to_plate
+from ..core.elements import ElementBasis, wavelength_breaks
+from .model import (COORDS, KAPPA_TAIL, X_TAIL_MIN, airy_ratio_large, c_coefficient, plate_residual, to_plate,
+                    torque_G)
 
 
 def _domain(x):
@@ -64,13 +74,13 @@ def _kappa_resolved(basis):
     return lo
 
 
-def _certify(basis, coords):
+def _certify(basis, coords, d00=None):
     """The count of unstable eigenvalues holds only where the basis resolves the
     boundary layer ``exp(-kappa S)`` of the linearised meniscus condition
     (``kappa = -T0 G'(Phi(0))``, see :func:`elastobif.plate.model.kappa_range`): an
     unresolved layer loses its eigenvalue ``~ kappa**2``, which is positive."""
     limit = []
-    d00 = float(basis.D[0, 0])
+    d00 = float(basis.D[0, 0]) if d00 is None else float(d00)
 
     def certify(x, p, Jx):
         # row 0 of the residual is D[0] x - T0 G(x_0): its diagonal entry in the exact
@@ -115,3 +125,137 @@ class PlateDiscretisation:
 def discretisation(basis, N, L, far="robin", tol=1e-10, coords="plate"):
     """Cached :class:`PlateDiscretisation` (the CasADi graph is built once per key)."""
     return PlateDiscretisation(basis, int(N), float(L), far, tol, coords)
+
+
+# -- spectral elements -------------------------------------------------------
+
+#: degree on every element, and element length over the local scale ``|S + c|**-0.5``
+#: (see :func:`elastobif.core.elements.wavelength_breaks`): measured on the Airy
+#: problem, p = 16 with ratio 3 resolves ``Ai(S + c)`` to ~1e-11 relative
+ELEMENT_P, ELEMENT_RATIO = 16, 3.0
+
+
+def plate_residual_elements(eb, far="robin", coords="plate"):
+    """:func:`elastobif.plate.model.plate_residual` on spectral elements ``eb``.
+
+    Row 0 is ``Phi'(0) - T0 G``, row ``N`` the far-end condition, an interior node
+    of an element ``Phi'' - (S + c) sin Phi``, and an interface node the jump of
+    ``Phi'`` (no pointwise term). ``A`` is sparse (CSC).
+    """
+    n = eb.N + 1
+    x = ca.SX.sym("phi", n)
+    p = ca.SX.sym("p", 4)
+    T0, S0, th, dth = to_plate(p, coords, lib=ca)
+    thL, thR = th - dth / 2, th + dth / 2
+    phi0 = x[0]
+    c = c_coefficient(S0, th, dth, phi0, lib=ca)
+    idx = np.flatnonzero(eb.interior)
+    S = ca.DM(eb.S[idx])
+    g = ca.SX.zeros(n)
+    g[0] = -T0 * torque_G(phi0, thL, thR)
+    g[[int(i) for i in idx]] = -(S + c) * ca.sin(x[[int(i) for i in idx]])
+    last = np.zeros(n)
+    if far == "robin":
+        g[n - 1] = -airy_ratio_large(eb.L + c) * x[n - 1]
+        last = eb.D_last
+    elif far == "dirichlet":
+        g[n - 1] = x[n - 1]
+    else:
+        raise ValueError(f"far must be 'robin' or 'dirichlet', got {far!r}")
+    return x, p, g, eb.operator(eb.D_first, last)
+
+
+def _stability_bound(eb, coords):
+    """A bound on the real parts of the spectrum of the linearisation (see Notes of
+    :class:`PlateElements`)."""
+    S = eb.S[eb.interior]
+    d00 = float(eb.D_first[0])
+
+    def bound(x, p):
+        _, S0, th, dth = to_plate(p, coords)
+        c = c_coefficient(float(S0), float(th), float(dth), float(x[0]), lib=math)
+        q = float(np.max(-(S + c) * np.cos(x[eb.interior])))
+        return max(q, 0.0) + 1.0, 0.0
+    return bound
+
+
+class PlateElements:
+    """The plate on spectral elements of degree ``p`` with break points ``breaks``.
+
+    Parameters
+    ----------
+    basis : {"chebyshev", "legendre"}
+    p : int
+    breaks : tuple of float
+        From 0 to ``L``.
+    far, tol, coords
+        As for :class:`PlateDiscretisation`.
+
+    Notes
+    -----
+    The stability count uses shift-invert Arnoldi with the bound
+    ``b = max(0, max_S -(S + c) cos Phi) + 1`` on ``Re lambda`` and a real
+    unstable spectrum (``b_im = 0``). For the interior operator ``v'' - (S + c) cos Phi v``
+    alone that is the Rayleigh-quotient bound of a self-adjoint problem; the plate's
+    Jacobian adds a rank-one column (``c`` depends on ``Phi(0)``) and the meniscus row,
+    which this bound does not cover: it is a heuristic, checked against the dense
+    count on the buckling branch (benchmarks/elements.py), not a proof.
+    """
+
+    def __init__(self, basis, p, breaks, far="robin", tol=1e-10, coords="plate"):
+        self.basis = ElementBasis(basis, int(p), tuple(breaks))
+        eb = self.basis
+        x, pp, g, A = plate_residual_elements(eb, far, coords)
+        self.coords = coords
+        self.compiled = CompiledBVP(x, pp, g, name=f"plate_{basis}_el{eb.K}x{eb.p}", linear=A)
+        mass = eb.interior.astype(float)
+        self.system = BVPSystem(self.compiled, eb.w, mass, COORDS[coords], check=_domain, monitor=0,
+                                resolved=_resolved_elements(eb, tol, coords),
+                                certify=_certify(eb, coords, d00=eb.D_first[0]), trivial=_straight,
+                                stability_bound=_stability_bound(eb, coords))
+        self.far = far
+
+    @property
+    def N(self):
+        return self.basis.N
+
+    @property
+    def L(self):
+        return self.basis.L
+
+
+def _resolved_elements(eb, tol, coords):
+    """:func:`_resolved` with the tail of every element."""
+    cut = tol ** (1.0 / 3.0)
+
+    def resolved(x, p):
+        _, S0, th, dth = to_plate(p, coords)
+        c = c_coefficient(float(S0), float(th), float(dth), float(x[0]), lib=math)
+        if eb.L + c < X_TAIL_MIN:
+            return f"L + c = {eb.L + c:.3g} < {X_TAIL_MIN:g} (domain too short for c = {c:.4g})"
+        if abs(x[-1]) > cut:
+            return f"|Phi(L)| = {abs(x[-1]):.2e} > tol**(1/3) (domain too short)"
+        t = float(np.abs(eb.last_coefficients(x)).max())
+        if t > tol:
+            return f"element coefficient tail {t:.1e} > tol (elements too long)"
+        return None
+    return resolved
+
+
+def element_breaks(c_min, c_max, L, p=ELEMENT_P, ratio=ELEMENT_RATIO, kappa=0.0):
+    """Break points on ``[0, L]`` for ``c`` in ``[c_min, c_max]``: the element length
+    follows the shortest local scale ``|S + c|**-0.5`` over the range (the linearisation's
+    coefficient is ``(S + c) cos Phi``, no larger), and near ``S = 0`` the boundary
+    layer ``exp(-kappa S)`` of the meniscus condition (a scale ``1 / kappa``)."""
+    def a(S):
+        v = max(abs(S + c_min), abs(S + c_max))
+        if kappa > 0 and S < 8.0 / kappa:
+            v = max(v, kappa**2)
+        return v
+    return tuple(wavelength_breaks(L, a, p, ratio))
+
+
+@lru_cache(maxsize=32)
+def element_discretisation(basis, p, breaks, far="robin", tol=1e-10, coords="plate"):
+    """Cached :class:`PlateElements`."""
+    return PlateElements(basis, int(p), tuple(breaks), far, tol, coords)
