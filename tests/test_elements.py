@@ -201,3 +201,72 @@ def test_sparse_eigenvalues_count(q0):
     a1, _, b1, _ = airy(lam - q0 + L)
     f = a0 * b1 - a1 * b0
     assert nu_s == int(np.count_nonzero(np.sign(f[1:]) != np.sign(f[:-1])))
+
+
+# -- the plate on elements ----------------------------------------------------
+
+def _plate_elements(c_min=-8.0, L=20.0, tol=1e-10):
+    from elastobif.plate.problem import PlateElements, element_breaks
+    return PlateElements("chebyshev", 16, element_breaks(c_min, 0.0, L, kappa=2.0), tol=tol)
+
+
+def test_plate_elements_jacobian_exact():
+    pe = _plate_elements()
+    x = 0.3 * np.exp(-pe.basis.S / 3) * np.cos(pe.basis.S)
+    p = np.array([0.25, 4.0, 2 * np.pi / 3, 0.1])
+    r, J, Jp = pe.compiled.eval(x, p)
+    assert sp.issparse(J) and pe.system.sparse
+    np.testing.assert_allclose(r, pe.compiled.residual(x, p), atol=1e-13)
+    h = 1e-6
+    n = pe.N + 1
+    Jfd = np.column_stack([(pe.compiled.residual(x + h * _unit(n, j), p) - pe.compiled.residual(x - h * _unit(n, j), p))
+                           / (2 * h) for j in range(n)])
+    np.testing.assert_allclose(J.toarray(), Jfd, atol=1e-7 * np.abs(Jfd).max())
+    F, row = np.zeros(n + 1), np.linspace(1.0, 2.0, n + 1)
+    B = pe.compiled.bordered_sparse(x, p, 1, F, row).toarray()
+    np.testing.assert_array_equal(B[:n, :n], J.toarray())
+    np.testing.assert_array_equal(B[:n, n], Jp[:, 1])
+    np.testing.assert_array_equal(B[n], row)
+    np.testing.assert_array_equal(F[:n], r)
+
+
+def test_plate_elements_buckling_thresholds():
+    # the straight plate's branch points in S0 on elements against the exact Airy onset roots
+    from elastobif.core.continuation import Continuation, ContinuationOptions
+    from elastobif.plate.linear import onset_S0
+    T0, th = 0.25, 2 * np.pi / 3
+    pe = _plate_elements()
+    cn = Continuation(pe.system, np.array([T0, 0.0, th, 0.0]), 1, ContinuationOptions(tol=1e-10, eigen=False))
+    n = pe.N + 1
+    t0 = _unit(n + 1, n)
+    res = cn.run(cn.initial_point(np.zeros(n + 1), t0), 0.0, 5.0, 5.0)
+    bps = [res.points[i].lam for i in res.special if res.points[i].kind == "BP"]
+    exact = onset_S0(T0, th, 5.0)
+    assert len(bps) == len(exact) == 3
+    np.testing.assert_allclose(bps, exact, atol=1e-9)
+
+
+def test_plate_elements_sparse_count_matches_dense():
+    # on the bent branch from the second branch point (a boundary-layer eigenvalue ~ kappa**2)
+    from elastobif.core.continuation import Continuation, ContinuationOptions
+    from elastobif.core.stability import eigenvalues
+    from elastobif.core.switching import branch_starts
+    T0, th = 0.25, 2 * np.pi / 3
+    pe = _plate_elements(c_min=-20.0, L=30.0, tol=1e-8)
+    p = np.array([T0, 0.0, th, 0.0])
+    opts = ContinuationOptions(tol=1e-8, eigen=False, phi0_max=1.5, ds_max=0.2)
+    cn = Continuation(pe.system, p, 1, opts)
+    n = pe.N + 1
+    tr = cn.run(cn.initial_point(np.zeros(n + 1), _unit(n + 1, n)), 0.0, 3.5, 3.5)
+    bp = [tr.points[i] for i in tr.special if tr.points[i].kind == "BP"][1]
+    cn2 = Continuation(pe.system, p, 1, opts)
+    b = cn2.run(branch_starts(cn, bp)[0], 0.0, 5.0, 5.0, skip_first=True, ds=1e-3)
+    assert len(b.points) > 10
+    for q in b.points[2::max(1, len(b.points) // 5)]:
+        pp = p.copy()
+        pp[1] = q.lam
+        cn2.add_eigen(q)
+        _, Jx, _ = pe.compiled.eval(q.y[:-1], pp)
+        nd, lead = eigenvalues(Jx.toarray(), pe.system.mass, 2)
+        assert q.n_unstable == nd
+        np.testing.assert_allclose(q.eigs[0].real, lead[0].real, rtol=1e-8)

@@ -19,7 +19,7 @@ from ..core.basis import Basis
 from ..core.bvp import BVPSystem, CompiledBVP
 from ..core.elements import ElementBasis, wavelength_breaks
 from .model import (COORDS, KAPPA_TAIL, X_TAIL_MIN, airy_ratio_large, c_coefficient, plate_residual, to_plate,
-                    torque_G)
+                    torque_G, torque_slope)
 
 
 def _domain(x):
@@ -172,10 +172,11 @@ def _stability_bound(eb, coords):
     d00 = float(eb.D_first[0])
 
     def bound(x, p):
-        _, S0, th, dth = to_plate(p, coords)
+        T0, S0, th, dth = to_plate(p, coords)
         c = c_coefficient(float(S0), float(th), float(dth), float(x[0]), lib=math)
         q = float(np.max(-(S + c) * np.cos(x[eb.interior])))
-        return max(q, 0.0) + 1.0, 0.0
+        kappa = max(0.0, -float(torque_slope(float(T0), float(th), float(dth), float(x[0]))))
+        return max(q, 0.0) + 1.5 * kappa**2 + 1.0, 0.0
     return bound
 
 
@@ -194,12 +195,15 @@ class PlateElements:
     Notes
     -----
     The stability count uses shift-invert Arnoldi with the bound
-    ``b = max(0, max_S -(S + c) cos Phi) + 1`` on ``Re lambda`` and a real
-    unstable spectrum (``b_im = 0``). For the interior operator ``v'' - (S + c) cos Phi v``
-    alone that is the Rayleigh-quotient bound of a self-adjoint problem; the plate's
-    Jacobian adds a rank-one column (``c`` depends on ``Phi(0)``) and the meniscus row,
-    which this bound does not cover: it is a heuristic, checked against the dense
-    count on the buckling branch (benchmarks/elements.py), not a proof.
+    ``b = max(0, max_S -(S + c) cos Phi) + 1.5 kappa**2 + 1`` on ``Re lambda`` and a real
+    unstable spectrum (``b_im = 0``), ``kappa = -T0 G'(Phi(0))``. For the operator
+    ``v'' - (S + c) cos Phi v`` with ``v'(0) = -kappa v(0)`` that is the Rayleigh-quotient
+    bound of a self-adjoint problem (``kappa v(0)**2 <= int v'**2 + kappa**2 int v**2``).
+    The plate's Jacobian adds a rank-one column (``c`` depends on ``Phi(0)``) and the
+    torque row, which that bound does not cover: on the buckling branch the
+    boundary-layer eigenvalue was measured 5-10% above ``max q + kappa**2`` (607 against
+    582 at ``kappa = 24``), so ``kappa**2`` enters with a factor 1.5. A heuristic
+    margin, checked against the dense count (benchmarks/elements.py), not a proof.
     """
 
     def __init__(self, basis, p, breaks, far="robin", tol=1e-10, coords="plate"):
@@ -246,10 +250,11 @@ def element_breaks(c_min, c_max, L, p=ELEMENT_P, ratio=ELEMENT_RATIO, kappa=0.0)
     """Break points on ``[0, L]`` for ``c`` in ``[c_min, c_max]``: the element length
     follows the shortest local scale ``|S + c|**-0.5`` over the range (the linearisation's
     coefficient is ``(S + c) cos Phi``, no larger), and near ``S = 0`` the boundary
-    layer ``exp(-kappa S)`` of the meniscus condition (a scale ``1 / kappa``)."""
+    layer ``exp(-kappa S)`` of the meniscus condition (a scale ``1 / kappa``, over the
+    ``25 / kappa`` where the layer is above ``1e-11`` of its value at 0)."""
     def a(S):
         v = max(abs(S + c_min), abs(S + c_max))
-        if kappa > 0 and S < 8.0 / kappa:
+        if kappa > 0 and S < 25.0 / kappa:
             v = max(v, kappa**2)
         return v
     return tuple(wavelength_breaks(L, a, p, ratio))
@@ -259,3 +264,24 @@ def element_breaks(c_min, c_max, L, p=ELEMENT_P, ratio=ELEMENT_RATIO, kappa=0.0)
 def element_discretisation(basis, p, breaks, far="robin", tol=1e-10, coords="plate"):
     """Cached :class:`PlateElements`."""
     return PlateElements(basis, int(p), tuple(breaks), far, tol, coords)
+
+
+def transfer(disc_from, disc_to, y):
+    """``y = (x, lam)`` of ``disc_from`` interpolated onto the nodes of ``disc_to``
+    (either a global or an element discretisation)."""
+    x = disc_from.basis.interpolate(y[:-1], np.minimum(disc_to.basis.S, disc_from.basis.L))
+    return np.append(x, y[-1])
+
+
+def split_unresolved(disc, x, tol):
+    """Break points of ``disc`` with every element whose coefficient tail exceeds
+    ``tol / 4`` halved (h-refinement where the continuation found the elements too long)."""
+    eb = disc.basis
+    t = np.abs(eb.last_coefficients(x)).max(axis=0)
+    b = list(eb.breaks)
+    out = [b[0]]
+    for e in range(eb.K):
+        if t[e] > 0.25 * tol:
+            out.append(0.5 * (b[e] + b[e + 1]))
+        out.append(b[e + 1])
+    return tuple(out)
