@@ -270,3 +270,13 @@ def test_plate_elements_sparse_count_matches_dense():
         nd, lead = eigenvalues(Jx.toarray(), pe.system.mass, 2)
         assert q.n_unstable == nd
         np.testing.assert_allclose(q.eigs[0].real, lead[0].real, rtol=1e-8)
+
+
+def test_choose_discretisation():
+    from elastobif.plate.problem import ELEMENTS_ABOVE, choose_discretisation
+    # the default scene's window (c small): one global polynomial
+    kind, N, L = choose_discretisation(-1.5, 0.0, 1e-10)
+    assert kind == "global" and N + 1 <= ELEMENTS_ABOVE
+    # a long oscillatory stretch (the bent buckling branch near S0 = 15): elements
+    kind, breaks, L = choose_discretisation(-64.0, 0.0, 1e-10)
+    assert kind == "elements" and breaks[-1] == L and L + (-64.0) >= 6

@@ -285,3 +285,30 @@ def split_unresolved(disc, x, tol):
             out.append(0.5 * (b[e] + b[e + 1]))
         out.append(b[e + 1])
     return tuple(out)
+
+
+#: global against elements: above this many unknowns the sparse LU of the elements
+#: is the cheaper (benchmarks/elements.py, one BLAS thread: dense LU + solve 0.11 ms
+#: against 0.40 ms at n = 129, 0.53 against 0.45 ms at n = 257, 3.4 against 0.66 ms
+#: at n = 513; with eigenvalues the crossover is lower, near n = 100)
+ELEMENTS_ABOVE = 250
+
+
+def choose_discretisation(c_min, c_max, tol, basis="chebyshev", kappa=0.0, N_max=400):
+    """``("global", N, L)`` or ``("elements", breaks, L)``: the cheaper resolving discretisation.
+
+    The global degree is :func:`elastobif.plate.model.choose_resolution`'s; where it
+    would exceed ``ELEMENTS_ABOVE`` unknowns (or ``N_max``, or ``c`` is beyond what a
+    global polynomial affords) the elements of :func:`element_breaks` on the same
+    (or, for ``c_min`` below ``-C_MIN``, a longer) domain are chosen instead.
+    """
+    from .model import choose_resolution, domain_length
+    try:
+        N, L = choose_resolution(c_min, c_max, tol, basis, N_max, kappa)
+        if N + 1 <= ELEMENTS_ABOVE:
+            return "global", N, L
+    except ValueError:
+        L = None
+    if L is None:
+        L = max(domain_length(max(c_min, -199.0), c_max, tol), -c_min + 14.0)
+    return "elements", element_breaks(c_min, c_max, L, kappa=kappa), L
