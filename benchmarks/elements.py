@@ -2,7 +2,7 @@
 
 The linear kernels of a continuation point are timed on the same operator,
 ``J = d2/dS2 + q(S)`` with ``q = 5 - 20 tanh(S / 10)`` (a well near ``S = 0``
-holding two unstable and a dozen stable bound states, as the plate's linearisation
+holding one unstable (both bases count 1) and many stable bound states, as the plate's linearisation
 has a few, then a continuum below ``-15``), Dirichlet ends, on ``[0, L]`` with
 ``L = n / 8`` (the same node density for both bases):
 
