@@ -60,7 +60,7 @@ def test_branch_point_bound_against_exact_onset(N, S0, theta_e):
     """A coarse ``N`` (the error well above the rounding level): the bound on the
     branch point's ``T0`` holds the exact onset, within 10 times its distance."""
     T0c = float(onset_T0(S0, theta_e))
-    d = eb.trace(eb.Plate(T0=0.0, S0=S0, theta_e=theta_e), "T0", 1.5 * T0c + 0.5, tol=1e-10, N=N,
+    d = eb.trace(eb.Plate(T0=0.0, S0=S0, theta_e=theta_e), "T0", 1.5 * T0c + 0.5, tol=1e-10, estimates=True, N=N,
                  switch=False, eigen=False)
     b = d.branches[0]
     bps = [i for i, k in enumerate(b.kinds) if k == "BP"]
@@ -77,7 +77,7 @@ def test_branch_point_at_auto_resolution_is_not_below_truth():
     """At the automatic resolution the onset is found to the rounding level: the
     bound still holds it (no upper ratio at the rounding level)."""
     T0c = float(onset_T0(5.0, 2.0))
-    d = eb.trace(eb.Plate(T0=0.0, S0=5.0, theta_e=2.0), "T0", 1.5 * T0c, tol=1e-10, switch=False, eigen=False)
+    d = eb.trace(eb.Plate(T0=0.0, S0=5.0, theta_e=2.0), "T0", 1.5 * T0c, tol=1e-10, estimates=True, switch=False, eigen=False)
     b = d.branches[0]
     i = b.kinds.index("BP")
     assert abs(b.values[i] - T0c) <= b.error_param[i] <= 1e-10
@@ -86,7 +86,7 @@ def test_branch_point_at_auto_resolution_is_not_below_truth():
 
 @pytest.fixture(scope="module")
 def issue_branch():
-    d = eb.trace(eb.Plate(T0=0.0, **ISSUE), "T0", 10.0, at=(T0_ISSUE,), tol=1e-10, switch=False, eigen=False)
+    d = eb.trace(eb.Plate(T0=0.0, **ISSUE), "T0", 10.0, at=(T0_ISSUE,), tol=1e-10, estimates=True, switch=False, eigen=False)
     return d.branches[0]
 
 
@@ -108,7 +108,7 @@ def test_issue_point(issue_branch):
 def test_bent_branch_bounds(N):
     """Every point of a coarse branch (sampled or interpolated) whose true error is
     well above its truth's uncertainty: bound >= truth, and <= 10 truth at the samples."""
-    d = eb.trace(eb.Plate(T0=0.0, **ISSUE), "T0", 10.0, tol=1e-10, N=N, switch=False, eigen=False)
+    d = eb.trace(eb.Plate(T0=0.0, **ISSUE), "T0", 10.0, tol=1e-10, estimates=True, N=N, switch=False, eigen=False)
     b = d.branches[0]
     compared = 0
     for i in range(len(b)):
@@ -135,7 +135,7 @@ def test_unresolved_flag_follows_the_bound(issue_branch):
 def test_tol_below_double_precision_says_so(caplog):
     """tol = 1e-13: one line on the branch, one warning, not a pretence."""
     with caplog.at_level(logging.WARNING, logger="elastobif.trace"):
-        d = eb.trace(eb.Plate(T0=0.0, **ISSUE), "T0", 2.0, tol=1e-13, switch=False, eigen=False)
+        d = eb.trace(eb.Plate(T0=0.0, **ISSUE), "T0", 2.0, tol=1e-13, estimates=True, switch=False, eigen=False)
     b = d.branches[0]
     lines = [n for n in b.notes if "below what double precision allows" in n]
     assert len(lines) == 1

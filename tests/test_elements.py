@@ -1,0 +1,282 @@
+"""Spectral elements (core/elements.py) and the sparse LU (core/newton.py) against exact oracles."""
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+import scipy.sparse.linalg as sla
+from scipy.special import airy
+
+from elastobif.core.elements import ElementBasis, wavelength_breaks
+from elastobif.core.newton import newton, splu_factor, splu_logdet, splu_solve
+
+
+def _unit(n, i):
+    e = np.zeros(n)
+    e[i] = 1.0
+    return e
+
+
+def _wave(kind, p, L, h, k=3.0):
+    """u'' = -k**2 u, u(0) = 0, u'(0) = k (both conditions at the left: the phase
+    error accumulates along the domain); exact u = sin(k S)."""
+    K = int(round(L / h))
+    eb = ElementBasis(kind, p, tuple(np.linspace(0.0, L, K + 1)))
+    n = eb.N + 1
+    A = eb.operator(_unit(n, 0), eb.D_first) + k**2 * sp.diags(eb.interior.astype(float))
+    rhs = _unit(n, n - 1) * k
+    u = sla.spsolve(A.tocsc(), rhs)
+    return eb, float(np.abs(u - np.sin(k * eb.S)).max())
+
+
+def _airy(kind, p, L, c, breaks=None):
+    """Phi'' = (S + c) Phi with Dirichlet data from Ai: exact Phi = Ai(S + c)."""
+    if breaks is None:
+        eb = ElementBasis.for_coefficient(kind, p, L, lambda s: s + c)
+    else:
+        eb = ElementBasis(kind, p, tuple(breaks))
+    n = eb.N + 1
+    A = eb.operator(_unit(n, 0), _unit(n, n - 1)) - sp.diags(eb.interior * (eb.S + c))
+    rhs = np.zeros(n)
+    rhs[0], rhs[-1] = airy(c)[0], airy(L + c)[0]
+    u = sla.spsolve(A.tocsc(), rhs)
+    ex = airy(eb.S + c)[0]
+    return eb, u, float(np.abs(u - ex).max() / np.abs(ex).max())
+
+
+def test_nodes_weights_and_derivative_rows():
+    eb = ElementBasis("chebyshev", 10, (0.0, 0.7, 2.0, 3.5))
+    assert eb.K == 3 and eb.N == 30 and eb.S[0] == 0.0 and eb.S[-1] == 3.5
+    assert np.all(np.diff(eb.S) > 0)
+    assert eb.S[10] == 0.7 and eb.S[20] == 2.0
+    # quadrature exact for polynomials of degree p on each element
+    np.testing.assert_allclose(eb.w @ eb.S**5, 3.5**6 / 6, rtol=1e-13)
+    # interior rows: the second derivative of a cubic exactly; interface rows: no jump in its derivative
+    f = eb.S**3 - 2 * eb.S
+    r = eb.D2 @ f
+    np.testing.assert_allclose(r[eb.interior], 6 * eb.S[eb.interior], rtol=1e-10)
+    np.testing.assert_allclose(r[[10, 20]], 0.0, atol=1e-10)
+    np.testing.assert_allclose([eb.D_first @ f, eb.D_last @ f], [-2.0, 3 * 3.5**2 - 2], rtol=1e-11)
+    assert np.all(r[[0, 30]] == 0.0)
+
+
+def test_interpolation_and_tails():
+    eb = ElementBasis("legendre", 12, (0.0, 1.0, 2.5, 4.0))
+    f = np.sin(2 * eb.S)
+    Snew = np.linspace(0.0, 4.0, 57)
+    np.testing.assert_allclose(eb.interpolate(f, Snew), np.sin(2 * Snew), atol=1e-10)
+    np.testing.assert_allclose(eb.interpolate(f, eb.S), f, atol=0)
+    # a piecewise polynomial of degree 5: every tail coefficient (degrees 10..12) is zero
+    assert eb.tail(eb.S**5 - eb.S, k=3) < 1e-13
+    t = eb.tails(np.sin(8 * eb.S))
+    assert t.shape == (3,) and np.all(t > 1e-12)
+
+
+@pytest.mark.parametrize("kind", ["chebyshev", "legendre"])
+def test_wave_spectral_in_p(kind):
+    errs = [_wave(kind, p, 20.0, 2.0)[1] for p in (8, 10, 12, 14, 16)]
+    # geometric convergence: every two degrees at least 10 times smaller, down to 1e-9
+    for a, b in zip(errs, errs[1:]):
+        assert b < a / 10
+    assert errs[-1] < 1e-9
+
+
+@pytest.mark.parametrize("kind", ["chebyshev", "legendre"])
+def test_wave_error_proportional_to_L(kind):
+    # fixed p and element length: the phase error accumulates linearly in L
+    e = {L: _wave(kind, 12, L, 2.0)[1] for L in (10.0, 40.0, 160.0)}
+    per = np.array([e[L] / L for L in e])
+    assert per.max() / per.min() < 2.5
+    assert e[160.0] > 4 * e[10.0]
+
+
+@pytest.mark.parametrize("kind", ["chebyshev", "legendre"])
+def test_airy_long_domain(kind):
+    # 50 units of oscillation (about 55 wavelengths) before the Airy tail
+    c, L = -50.0, 70.0
+    errs = []
+    for p in (10, 14, 18):
+        br = wavelength_breaks(L, lambda s: s + c, 10, ratio=4.0)
+        eb, u, err = _airy(kind, p, L, c, breaks=br)
+        errs.append(err)
+        assert eb.tail(u) < 1e-2
+    assert errs[1] < errs[0] / 100 and errs[2] < errs[1] / 100
+    assert errs[2] < 1e-10
+    # the sizing follows the wavelength: short elements where S + c << 0
+    h = np.diff(br)
+    S_mid = 0.5 * (br[1:] + br[:-1])
+    assert h[S_mid < 10].max() < h[np.abs(S_mid + c) < 3].min()
+
+
+def test_airy_unknowns_linear_in_L():
+    # the number of unknowns grows like the number of wavelengths (~ L**1.5), but for a fixed
+    # coefficient range the element count is linear in the domain length
+    n = []
+    for L in (20.0, 40.0, 80.0):
+        n.append(ElementBasis.for_coefficient("chebyshev", 12, L, lambda s: -25.0).N)
+    assert n[1] == pytest.approx(2 * n[0], rel=0.1) and n[2] == pytest.approx(2 * n[1], rel=0.1)
+
+
+def test_bad_input():
+    with pytest.raises(ValueError, match="p must"):
+        ElementBasis("chebyshev", 4, (0.0, 1.0))
+    with pytest.raises(ValueError, match="breaks"):
+        ElementBasis("chebyshev", 10, (0.0, 1.0, 1.0))
+    with pytest.raises(ValueError, match="basis"):
+        ElementBasis("fourier", 10, (0.0, 1.0))
+    with pytest.raises(ValueError, match="lie in"):
+        ElementBasis("chebyshev", 10, (0.0, 1.0)).interpolate(np.zeros(11), [1.5])
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_splu_logdet_against_slogdet(seed):
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(5, 60))
+    A = sp.random(n, n, density=0.15, random_state=rng, format="csc") + sp.diags(rng.normal(size=n))
+    A = A.tocsc()
+    sgn, ld = splu_logdet(splu_factor(A))
+    s_ref, l_ref = np.linalg.slogdet(A.toarray())
+    assert sgn == s_ref
+    np.testing.assert_allclose(ld, l_ref, rtol=1e-10, atol=1e-10)
+    # swapping two rows flips the sign
+    P = np.arange(n)
+    P[[0, n - 1]] = P[[n - 1, 0]]
+    assert splu_logdet(splu_factor(A[P]))[0] == -s_ref
+
+
+def test_splu_singular_and_solve():
+    A = sp.csc_matrix(np.array([[1.0, 2.0], [2.0, 4.0]]))
+    assert splu_logdet(splu_factor(A)) == (0.0, -np.inf)
+    B = sp.csc_matrix(np.array([[0.0, 2.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -3.0]]))
+    lu = splu_factor(B)
+    np.testing.assert_allclose(splu_solve(lu, [2.0, 1.0, 3.0]), [1.0, 1.0, -1.0], rtol=1e-15)
+    assert splu_logdet(lu)[0] == np.sign(np.linalg.det(B.toarray()))
+
+
+@pytest.mark.parametrize("kind", ["chebyshev", "legendre"])
+def test_sparse_newton_pendulum_on_elements(kind):
+    # u'' = -k**2 sin(u) linearised at small amplitude is the wave problem; here the
+    # nonlinear equation u'' + sin(u) = f with the manufactured solution u = 0.5 sin(S)
+    L = 30.0
+    eb = ElementBasis(kind, 14, tuple(np.linspace(0.0, L, 16)))
+    n = eb.N + 1
+    A = eb.operator(_unit(n, 0), _unit(n, n - 1))
+    m = eb.interior.astype(float)
+    ue = 0.5 * np.sin(eb.S)
+    f = m * (-ue + np.sin(ue))
+    rhs = np.zeros(n)
+    rhs[-1] = ue[-1]
+
+    def fun(u):
+        return A @ u + m * np.sin(u) - f - rhs, A + sp.diags(m * np.cos(u))
+
+    dense = newton(lambda u: (fun(u)[0], np.asfortranarray(fun(u)[1].toarray())), np.zeros(n), 1e-12)
+    res = newton(fun, np.zeros(n), 1e-12, sparse=True)
+    assert res.success and dense.success
+    assert np.abs(res.y - ue).max() < 1e-10
+    np.testing.assert_allclose(res.y, dense.y, atol=1e-12)
+    J = fun(res.y)[1].toarray()
+    assert splu_logdet(res.lu)[0] == np.linalg.slogdet(J)[0]
+
+
+@pytest.mark.parametrize("q0", [3.0, 12.0, 30.0])
+def test_sparse_eigenvalues_count(q0):
+    # J = d2/dS2 + q(S), Dirichlet, q = q0 - S on [0, 12]: self-adjoint, real spectrum,
+    # lambda <= max q = q0 (Rayleigh quotient); the count against the dense solve
+    from elastobif.core.stability import eigenvalues, sparse_eigenvalues
+    L = 12.0
+    eb = ElementBasis.for_coefficient("chebyshev", 12, L, lambda s: q0 - s, ratio=3.0)
+    n = eb.N + 1
+    J = eb.operator(_unit(n, 0), _unit(n, n - 1)) + sp.diags(eb.interior * (q0 - eb.S))
+    mass = eb.interior.astype(float)
+    nu_d, lead_d = eigenvalues(J.toarray(), mass, 4)
+    nu_s, lead_s = sparse_eigenvalues(J, mass, bound=q0, bound_im=0.0, n_keep=4)
+    assert nu_s == nu_d and nu_d > 0
+    np.testing.assert_allclose(lead_s.real, lead_d.real, rtol=1e-8, atol=1e-8)
+    # another shift, a complex search region: the same count
+    assert sparse_eigenvalues(J, mass, bound=q0, n_keep=4, sigma=-0.5)[0] == nu_d
+    # the exact count: u'' + (q0 - S - lam) u = 0 is solved by Ai, Bi of x = S - q0 + lam, and
+    # lam is an eigenvalue where Ai(x0) Bi(x1) - Ai(x1) Bi(x0) = 0 (x0 = lam - q0, x1 = x0 + L)
+    lam = np.linspace(1e-9, q0, 100001)
+    a0, _, b0, _ = airy(lam - q0)
+    a1, _, b1, _ = airy(lam - q0 + L)
+    f = a0 * b1 - a1 * b0
+    assert nu_s == int(np.count_nonzero(np.sign(f[1:]) != np.sign(f[:-1])))
+
+
+# -- the plate on elements ----------------------------------------------------
+
+def _plate_elements(c_min=-8.0, L=20.0, tol=1e-10):
+    from elastobif.plate.problem import PlateElements, element_breaks
+    return PlateElements("chebyshev", 16, element_breaks(c_min, 0.0, L, kappa=2.0), tol=tol)
+
+
+def test_plate_elements_jacobian_exact():
+    pe = _plate_elements()
+    x = 0.3 * np.exp(-pe.basis.S / 3) * np.cos(pe.basis.S)
+    p = np.array([0.25, 4.0, 2 * np.pi / 3, 0.1])
+    r, J, Jp = pe.compiled.eval(x, p)
+    assert sp.issparse(J) and pe.system.sparse
+    np.testing.assert_allclose(r, pe.compiled.residual(x, p), atol=1e-13)
+    h = 1e-6
+    n = pe.N + 1
+    Jfd = np.column_stack([(pe.compiled.residual(x + h * _unit(n, j), p) - pe.compiled.residual(x - h * _unit(n, j), p))
+                           / (2 * h) for j in range(n)])
+    np.testing.assert_allclose(J.toarray(), Jfd, atol=1e-7 * np.abs(Jfd).max())
+    F, row = np.zeros(n + 1), np.linspace(1.0, 2.0, n + 1)
+    B = pe.compiled.bordered_sparse(x, p, 1, F, row).toarray()
+    np.testing.assert_array_equal(B[:n, :n], J.toarray())
+    np.testing.assert_array_equal(B[:n, n], Jp[:, 1])
+    np.testing.assert_array_equal(B[n], row)
+    np.testing.assert_array_equal(F[:n], r)
+
+
+def test_plate_elements_buckling_thresholds():
+    # the straight plate's branch points in S0 on elements against the exact Airy onset roots
+    from elastobif.core.continuation import Continuation, ContinuationOptions
+    from elastobif.plate.linear import onset_S0
+    T0, th = 0.25, 2 * np.pi / 3
+    pe = _plate_elements()
+    cn = Continuation(pe.system, np.array([T0, 0.0, th, 0.0]), 1, ContinuationOptions(tol=1e-10, eigen=False))
+    n = pe.N + 1
+    t0 = _unit(n + 1, n)
+    res = cn.run(cn.initial_point(np.zeros(n + 1), t0), 0.0, 5.0, 5.0)
+    bps = [res.points[i].lam for i in res.special if res.points[i].kind == "BP"]
+    exact = onset_S0(T0, th, 5.0)
+    assert len(bps) == len(exact) == 3
+    np.testing.assert_allclose(bps, exact, atol=1e-9)
+
+
+def test_plate_elements_sparse_count_matches_dense():
+    # on the bent branch from the second branch point (a boundary-layer eigenvalue ~ kappa**2)
+    from elastobif.core.continuation import Continuation, ContinuationOptions
+    from elastobif.core.stability import eigenvalues
+    from elastobif.core.switching import branch_starts
+    T0, th = 0.25, 2 * np.pi / 3
+    pe = _plate_elements(c_min=-20.0, L=30.0, tol=1e-8)
+    p = np.array([T0, 0.0, th, 0.0])
+    opts = ContinuationOptions(tol=1e-8, eigen=False, phi0_max=1.5, ds_max=0.2)
+    cn = Continuation(pe.system, p, 1, opts)
+    n = pe.N + 1
+    tr = cn.run(cn.initial_point(np.zeros(n + 1), _unit(n + 1, n)), 0.0, 3.5, 3.5)
+    bp = [tr.points[i] for i in tr.special if tr.points[i].kind == "BP"][1]
+    cn2 = Continuation(pe.system, p, 1, opts)
+    b = cn2.run(branch_starts(cn, bp)[0], 0.0, 5.0, 5.0, skip_first=True, ds=1e-3)
+    assert len(b.points) > 10
+    for q in b.points[2::max(1, len(b.points) // 5)]:
+        pp = p.copy()
+        pp[1] = q.lam
+        cn2.add_eigen(q)
+        _, Jx, _ = pe.compiled.eval(q.y[:-1], pp)
+        nd, lead = eigenvalues(Jx.toarray(), pe.system.mass, 2)
+        assert q.n_unstable == nd
+        np.testing.assert_allclose(q.eigs[0].real, lead[0].real, rtol=1e-8)
+
+
+def test_choose_discretisation():
+    from elastobif.plate.problem import ELEMENTS_ABOVE, choose_discretisation
+    # the default scene's window (c small): one global polynomial
+    kind, N, L = choose_discretisation(-1.5, 0.0, 1e-10)
+    assert kind == "global" and N + 1 <= ELEMENTS_ABOVE
+    # a long oscillatory stretch (the bent buckling branch near S0 = 15): elements
+    kind, breaks, L = choose_discretisation(-64.0, 0.0, 1e-10)
+    assert kind == "elements" and breaks[-1] == L and L + (-64.0) >= 6
