@@ -179,6 +179,28 @@ def _singular(J, LU, piv, rtol=1e-14):
     return not bool(np.all(rel >= rtol))
 
 
+def _next_iterate(fun, y, dy, res, tol, check, damped):
+    """``y - dy``, or with ``damped`` the longest ``y - t dy`` (``t`` halved from 1 to 1e-3)
+    whose residual falls by at least ``t / 4`` of ``res`` (backtracking on the residual)."""
+    if not damped:
+        return y - dy
+    t = 1.0
+    while t > 1e-3:
+        y_try = y - t * dy
+        if check is None or not check(y_try):
+            F_try, _ = fun(y_try)
+            if np.all(np.isfinite(F_try)) and np.max(np.abs(F_try)) < (1 - 0.25 * t) * res + tol:
+                break
+        t *= 0.5
+    return y - t * dy
+
+
+def _no_convergence(y, max_iter, res, step_norm):
+    return NewtonResult(y, False, "no convergence",
+                        f"no convergence in {max_iter} iterations (residual {res:.3g}, step {step_norm:.3g})",
+                        max_iter, res)
+
+
 def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, sparse=False):
     """Solve ``F(y) = 0`` by Newton's method.
 
@@ -244,21 +266,8 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, 
             return NewtonResult(y - dy, True, "converged", "converged", k, res, (LU, piv))
         if k == max_iter:
             break
-        if damped:
-            t = 1.0
-            while t > 1e-3:
-                y_try = y - t * dy
-                if check is None or not check(y_try):
-                    F_try, _ = fun(y_try)
-                    if np.all(np.isfinite(F_try)) and np.max(np.abs(F_try)) < (1 - 0.25 * t) * res + tol:
-                        break
-                t *= 0.5
-            y = y - t * dy
-        else:
-            y = y - dy
-    return NewtonResult(y, False, "no convergence",
-                        f"no convergence in {max_iter} iterations (residual {res:.3g}, step {step_norm:.3g})",
-                        max_iter, res)
+        y = _next_iterate(fun, y, dy, res, tol, check, damped)
+    return _no_convergence(y, max_iter, res, step_norm)
 
 
 def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract):
@@ -296,18 +305,5 @@ def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract):
             return NewtonResult(y - dy, True, "converged", "converged", k, res, lu)
         if k == max_iter:
             break
-        if damped:
-            t = 1.0
-            while t > 1e-3:
-                y_try = y - t * dy
-                if check is None or not check(y_try):
-                    F_try, _ = fun(y_try)
-                    if np.all(np.isfinite(F_try)) and np.max(np.abs(F_try)) < (1 - 0.25 * t) * res + tol:
-                        break
-                t *= 0.5
-            y = y - t * dy
-        else:
-            y = y - dy
-    return NewtonResult(y, False, "no convergence",
-                        f"no convergence in {max_iter} iterations (residual {res:.3g}, step {step_norm:.3g})",
-                        max_iter, res)
+        y = _next_iterate(fun, y, dy, res, tol, check, damped)
+    return _no_convergence(y, max_iter, res, step_norm)
