@@ -281,7 +281,7 @@ def continuation(start, param, stop, *, guess=None, params=None, at=(), switch=T
     N_first = None
     for attempt in range(3):
         diag, N_more = _run(prob, param, v0, stop, vals, x_src, src, kind, guess, basis, N, N_first, N_max, tol,
-                            opts, at, switch, depth, run_lo, run_hi, archive, progress, command)
+                            opts, at, switch, depth, run_lo, run_hi, archive, progress, command, last=attempt == 2)
         if N_more is None:
             break
         log.info("a special point's null vector is not resolved on N = %d: tracing again from N = %d",
@@ -292,7 +292,8 @@ def continuation(start, param, stop, *, guess=None, params=None, at=(), switch=T
 
 def _unresolved_special(traced, tol, N_max):
     """The degree the special points of ``traced`` need (their null vectors resolved to
-    ``tol``, relative), or ``None`` when every one is resolved where it was found.
+    ``tol``, relative), or ``None`` when every one is resolved where it was found; and
+    the unresolved ones as ``(branch, label, relative error, N)``.
 
     A branch point of a trivial branch lies where a mode of the linearisation
     becomes neutral; the solution (zero) says nothing of the mode's resolution, and a
@@ -300,6 +301,7 @@ def _unresolved_special(traced, tol, N_max):
     """
     from .core.switching import null_vector
     need = 0
+    unresolved = []
     for seg in traced:
         d = seg.cont.disc
         for idx in seg.result.special:
@@ -307,18 +309,20 @@ def _unresolved_special(traced, tol, N_max):
             if pt.kind not in ("BP", "LP") or (idx == 0 and seg.parent):
                 continue
             v, _ = null_vector(seg.cont, pt)
-            if d.relative_error(v) > tol:
+            err = d.relative_error(v)
+            if err > tol:
                 top = float(np.abs(d.layout.values(v)).max())
                 need = max(need, d.needed_N(v / top, tol))
-    if need == 0:
-        return None
-    return min(need, N_max)
+                unresolved.append((seg.index, seg.labels.get(idx, pt.kind), err, d.N))
+    return (min(need, N_max) if need else None), unresolved
 
 
 def _run(prob, param, v0, stop, vals, x_src, src, kind, guess, basis, N, N_first, N_max, tol, opts, at, switch,
-         depth, run_lo, run_hi, archive, progress, command):
+         depth, run_lo, run_hi, archive, progress, command, last=False):
     """One pass of :func:`continuation`: ``(diagram, None)``, or ``(diagram, N)`` when its
-    special points need the degree ``N`` to start from."""
+    special points need the degree ``N`` to start from. Where no further pass can
+    resolve them (the user's ``N``, ``N_max``, or the ``last`` pass) each branch says so
+    in a note, which ``Diagram.problems`` reports."""
     disc, x0 = _resolution(prob, basis, N, N_max, tol, guess, vals, x_src, src, N_first, kind in ("LP", "BP"))
     log.info("continuation of %s in %s from %g to %g: basis %s, N = %d", prob.name, param, v0, stop, basis, disc.N)
 
@@ -336,9 +340,14 @@ def _run(prob, param, v0, stop, vals, x_src, src, kind, guess, basis, N, N_first
         firsts = start_points(cont, x0, v0, stop, kind, tol)
         traced = trace_diagram(cont, firsts, run_lo, run_hi, stop, recorder=rec, at=at, switch=switch, depth=depth,
                                refine=_refiner(prob, basis, tol, N_max) if N is None else None, progress=progress)
-        more = _unresolved_special(traced, tol, N_max) if N is None else None
-        if more is not None and more <= disc.N:
+        more, unresolved = _unresolved_special(traced, tol, N_max)
+        if N is not None or last or (more is not None and more <= disc.N):
             more = None
+            for bi, label, err, n_at in unresolved:
+                text = (f"{label}: its null vector is resolved only to {err:.1e} (relative) at N = {n_at}, "
+                        f"so its location is not certified to tol = {tol:g}")
+                if text not in diag.branches[bi].notes:
+                    diag.branches[bi].notes.append(text)
     except BaseException:
         if live is not None:
             live.update(force=True)

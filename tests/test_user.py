@@ -133,3 +133,17 @@ def test_fold_curve_refuses_a_regular_point(diag):
         eb.fold_curve(diag.point("b0:3"), "ell", 2.0)
     with pytest.raises(ValueError, match="fold's own parameter"):
         eb.fold_curve(diag.point("LP1"), "lam", 2.0)
+
+
+def test_a_given_N_that_leaves_a_null_vector_unresolved_says_so():
+    """At N = 16 the elastica's third mode is resolved to ~1e-5 only: its branch point is
+    misplaced by ~3e-8, which the result must say (it used to be silent with a given N)."""
+    prob = eb.BVP(lambda s, y, p: [-p["P"] * ca.sin(y[0])], lambda ya, yb, p: [ya[1], yb[1]], (0.0, 1.0),
+                  {"P": 1.0}, order=2, monitor=(0, 0.0))
+    d = eb.continuation(prob, "P", 100.0, N=16, switch=False)
+    notes = d.branches[0].notes
+    assert any(n.startswith("BP3: its null vector is resolved only to") for n in notes)
+    assert not any(n.startswith("BP1:") for n in notes)
+    assert any("BP3: its null vector" in p for p in d.problems())
+    auto = eb.continuation(prob, "P", 100.0, switch=False)       # automatic N: traced again, resolved
+    assert auto.problems() == [] and abs(auto.special[2].value - 9 * math.pi**2) < 1e-10

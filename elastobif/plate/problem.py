@@ -28,7 +28,7 @@ def _domain(x):
     return None
 
 
-def _resolved(basis, tol, coords):
+def _resolved(basis, tol, coords, short="coefficient tail {t:.1e} > tol (N too small)"):
     """Accept a solution only while the tail condition and the polynomial resolve it.
 
     * ``L + c >= X_TAIL_MIN``: the Airy series of the far-end condition is valid;
@@ -49,7 +49,7 @@ def _resolved(basis, tol, coords):
         # here is never stored with an estimate above tol
         t = float(np.abs(basis.last_coefficients(x)).max())
         if t > tol:
-            return f"coefficient tail {t:.1e} > tol (N too small)"
+            return short.format(t=t)
         return None
     return resolved
 
@@ -230,20 +230,7 @@ class PlateElements:
 
 def _resolved_elements(eb, tol, coords):
     """:func:`_resolved` with the tail of every element."""
-    cut = tol ** (1.0 / 3.0)
-
-    def resolved(x, p):
-        _, S0, th, dth = to_plate(p, coords)
-        c = c_coefficient(float(S0), float(th), float(dth), float(x[0]), lib=math)
-        if eb.L + c < X_TAIL_MIN:
-            return f"L + c = {eb.L + c:.3g} < {X_TAIL_MIN:g} (domain too short for c = {c:.4g})"
-        if abs(x[-1]) > cut:
-            return f"|Phi(L)| = {abs(x[-1]):.2e} > tol**(1/3) (domain too short)"
-        t = float(np.abs(eb.last_coefficients(x)).max())
-        if t > tol:
-            return f"element coefficient tail {t:.1e} > tol (elements too long)"
-        return None
-    return resolved
+    return _resolved(eb, tol, coords, short="element coefficient tail {t:.1e} > tol (elements too long)")
 
 
 def element_breaks(c_min, c_max, L, p=ELEMENT_P, ratio=ELEMENT_RATIO, kappa=0.0):
