@@ -114,6 +114,8 @@ def _write(diag, f):
         if b.problem:
             _write_problem(b, h, where, attr)
         data(h, where, "S", np.asarray(b.S))
+        if len(b.breaks):
+            data(h, where, "breaks", np.asarray(b.breaks, dtype=float))
         for key, arr in b.freeze().items():
             data(h, where, key, arr)
         data(h, where, "kinds", np.array(b.kinds, dtype="S2"))
@@ -171,7 +173,7 @@ BRANCH_ATTRS = ("param", "basis", "end_reason", "parent", "coords", "group", "N"
 #: a user problem's branch also has these, and ``fixed_<name>`` (a plate's has neither)
 PROBLEM_ATTRS = ("problem", "components", "domain", "free", "monitor")
 BRANCH_DATA = ("S", "values", "phi0", "profiles", "n_unstable", "eigenvalues", "errors", "kinds", "flags",
-               "notes", "error_phi0", "error_param", "estimated")
+               "notes", "error_phi0", "error_param", "estimated", "breaks")
 CURVE_ATTRS = ("param", "along", "basis", "end_reason", "coords", "kind", "label", "N", "L", "tol")
 CURVE_DATA = ("S", "values", "along_values", "modes")
 SPECIAL_DATA = ("kind", "branch", "index", "value", "phi0", "label")
@@ -473,6 +475,10 @@ def load(path, verify=True):
                            S=h["S"][()], end_reason=_s(a["end_reason"]), parent=_s(a["parent"]),
                            error_truncation=float(a.get("error_truncation", 0.0)),
                            error_discretisation=float(a.get("error_discretisation", 0.0)), **user)
+                if "breaks" in h:
+                    b.breaks = tuple(float(v) for v in h["breaks"][()])
+                    if len(b.breaks) < 2 or b.N % (len(b.breaks) - 1):
+                        raise ArchiveError(f"{path!r}: branch {name} has {len(b.breaks)} element ends for N = {b.N}")
                 b.values = list(h["values"][()])
                 b.phi0 = list(h["phi0"][()])
                 b.profiles = list(h["profiles"][()])

@@ -120,6 +120,9 @@ class Branch:
     free: tuple = ()
     #: what ``phi0`` measures: ``"phi0"`` for the plate, e.g. ``"u(0.5)"`` for a user problem
     monitor: str = "phi0"
+    #: spectral elements: the element ends from 0 to ``L`` (degree ``N / K`` on each of
+    #: the ``K = len(breaks) - 1``); empty for one polynomial of degree ``N``
+    breaks: tuple = ()
 
     def append(self, value, profile, n_unstable, eigs, kind="", error=0.0, flags=""):
         self.values.append(float(value))
@@ -183,11 +186,11 @@ class Branch:
     def solution(self, i):
         """The solution at point ``i``: ``sol(s)`` is ``y`` at ``s``, shape ``(n, len(s))``
         (for the plate, ``n = 1``: ``Phi``), as ``scipy.integrate.solve_bvp``'s ``sol``."""
-        from .core.basis import cached_basis
+        from .core.elements import basis_for
         from .core.problem import Solution
         i = range(len(self))[i]
         a = self.domain[0] if self.problem else 0.0
-        basis = cached_basis(self.basis, int(self.N), float(self.L))
+        basis = basis_for(self.basis, int(self.N), float(self.L), self.breaks)
         x = np.asarray(self.profiles[i], dtype=float)
         if not self.problem:
             x = np.append(x, x[0])          # the plate's monitor, Phi(0), as the last entry
@@ -222,6 +225,13 @@ class StartPoint:
     problem_name: str = ""
     #: the parameter its branch was continued in
     param: str = ""
+    #: element ends of the profile's basis (see :attr:`Branch.breaks`)
+    breaks: tuple = ()
+
+
+def _basis_label(b):
+    """``chebyshev`` for one polynomial, ``cheb/K`` on ``K`` elements."""
+    return b.basis if not b.breaks else f"{b.basis[:4]}/{len(b.breaks) - 1}"
 
 
 @dataclass
@@ -301,8 +311,9 @@ class Diagram:
         if br.problem:
             return StartPoint(None, np.asarray(br.profiles[i]), br.basis, br.N, br.L, label, kind,
                               params=br.params_at(i), problem=self.problem, problem_name=br.problem,
-                              param=br.param)
-        return StartPoint(br.plate_at(i), np.asarray(br.profiles[i]), br.basis, br.N, br.L, label, kind)
+                              param=br.param, breaks=br.breaks)
+        return StartPoint(br.plate_at(i), np.asarray(br.profiles[i]), br.basis, br.N, br.L, label, kind,
+                          breaks=br.breaks)
 
     def summary(self):
         """The diagram without its profiles, as plain Python data (what ``elastobif info
@@ -320,6 +331,7 @@ class Diagram:
                 "problem": b.problem, "components": list(b.components), "domain": [num(v) for v in b.domain],
                 "free": list(b.free), "monitor": b.monitor,
                 "basis": b.basis, "N": int(b.N), "L": num(b.L), "tol": num(b.tol),
+                "elements": max(len(b.breaks) - 1, 0),
                 "fixed": {k: num(v) for k, v in b.fixed.items()},
                 "end_reason": b.end_reason, "ended_early": bool(b.ended_early),
                 "n_flagged": len(b.flagged),
@@ -383,7 +395,7 @@ class Diagram:
             ph = np.asarray(b.phi0)
             if len(v):
                 lines.append(f"{j:>6} {b.param:>8} {len(v):>6} {v[0]:>10.6g} {v[-1]:>10.6g} "
-                             f"{ph.min():>10.4g} .. {ph.max():<9.4g} {b.basis:>9} {b.N:>4} {b.L:>6.3g} "
+                             f"{ph.min():>10.4g} .. {ph.max():<9.4g} {_basis_label(b):>9} {b.N:>4} {b.L:>6.3g} "
                              f"{_err_est(b):>8.1e} "
                              f"{'EARLY' if b.ended_early else '-':>5} {len(b.flagged) or '-':>7}  "
                              f"{b.parent or '-':>6}  {b.end_reason or ('' if self.complete else 'interrupted')}")

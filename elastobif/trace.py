@@ -22,7 +22,8 @@ from .core.threads import single_threaded
 from .diagram import Branch, Diagram, DiagramRecorder, StartPoint, point_flags
 from .plate.model import (ALL_PARAMS, COORDS, Plate, c_coefficient, c_range, choose_resolution, coords_of,
                           X_TAIL_MIN, domain_length, kappa_range, minimal_N, to_plate, torque_slope)
-from .plate.problem import discretisation
+from .plate.problem import (ELEMENT_P, ELEMENTS_ABOVE, choose_discretisation, discretisation, element_breaks,
+                            element_discretisation, split_unresolved)
 
 log = logging.getLogger(__name__)
 
@@ -52,6 +53,36 @@ def resolution(plate, param, lo, hi, tol, basis="chebyshev", phi0=0.0, L=None):
     return choose_resolution(c_min, c_max, tol, basis, kappa=kappa, L=L)
 
 
+#: the most unknowns a branch may use on spectral elements (a sparse LU of that
+#: size costs ~20 ms, its memory a few MB)
+ELEMENTS_N_MAX = 40000
+
+
+def _make_disc(choice, basis, far, tol, coords):
+    """The discretisation of a :func:`elastobif.plate.problem.choose_discretisation` result."""
+    kind, a, L = choice
+    if kind == "global":
+        return discretisation(basis, int(a), float(L), far, tol, coords)
+    if ELEMENT_P * (len(a) - 1) > ELEMENTS_N_MAX:
+        raise ValueError(f"no affordable discretisation: {len(a) - 1} elements of degree {ELEMENT_P} "
+                         f"exceed {ELEMENTS_N_MAX} unknowns")
+    return element_discretisation(basis, ELEMENT_P, tuple(a), far, tol, coords)
+
+
+def _automatic(plate, param, lo, hi, tol, basis, phi0, x_start, far, coords):
+    """The cheaper resolving discretisation for the window (one polynomial or spectral
+    elements, :func:`elastobif.plate.problem.choose_discretisation`), never coarser
+    than the start's."""
+    c_min, c_max, kappa = _window_scales(plate, param, lo, hi, phi0)
+    choice = choose_discretisation(c_min, c_max, tol, basis, kappa=kappa)
+    if x_start is not None and x_start.basis == basis:
+        if choice[0] == "global" and not x_start.breaks:
+            choice = ("global", max(choice[1], x_start.N), max(choice[2], x_start.L))
+        elif x_start.breaks and (choice[0] == "global" or x_start.N > ELEMENT_P * (len(choice[1]) - 1)):
+            choice = ("elements", tuple(x_start.breaks), x_start.L)
+    return _make_disc(choice, basis, far, tol, coords)
+
+
 def _shortfall(plate, param, lo, hi, tol, basis, phi0, N, L, far):
     """Why a user's ``(N, L)`` cannot resolve the window to ``tol`` ("" if it can)."""
     c_min, c_max, kappa = _window_scales(plate, param, lo, hi, phi0)
@@ -79,12 +110,18 @@ def _round_kappa(kappa):
     return math.ceil(kappa / e) * e
 
 
+def _breaks(disc):
+    """The element ends of ``disc`` (``()`` for one global polynomial)."""
+    return tuple(getattr(disc.basis, "breaks", ()))
+
+
 def _transfer(sp, disc):
     """Profile of the StartPoint ``sp`` on the nodes of ``disc`` (interpolated, Airy tail beyond L)."""
-    if sp.basis == disc.basis.kind and sp.N == disc.N and sp.L == disc.L:
+    if (sp.basis == disc.basis.kind and sp.N == disc.N and sp.L == disc.L
+            and tuple(sp.breaks) == _breaks(disc)):
         return np.asarray(sp.profile, dtype=float).copy()
-    from .core.basis import cached_basis
-    old = cached_basis(sp.basis, sp.N, sp.L)
+    from .core.elements import basis_for
+    old = basis_for(sp.basis, sp.N, sp.L, sp.breaks)
     S = disc.basis.S
     inside = S <= sp.L
     out = np.zeros_like(S)
@@ -195,9 +232,12 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
             raise ValueError(f"L must be positive, got {L!r}")
     user_resolution = N is not None or L is not None
     phi_s = float(x_start.profile[0]) if x_start is not None else 0.0
-    if N is None or L is None:
+    disc = None
+    if not user_resolution:
+        disc = _automatic(plate, param, lo, hi, tol, basis, phi_s, x_start, far, coords)
+    elif N is None or L is None:
         N_auto, L_auto = resolution(plate, param, lo, hi, tol, basis, phi_s, L=L)
-        if x_start is not None and x_start.basis == basis:
+        if x_start is not None and x_start.basis == basis and not x_start.breaks:
             N_auto = max(N_auto, x_start.N)
             L_auto = L_auto if L is not None else max(L_auto, x_start.L)
         N = N if N is not None else N_auto
@@ -207,8 +247,10 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     shortfall = _shortfall(plate, param, lo, hi, tol, basis, phi_s, int(N), float(L), far) if user_resolution else ""
     if shortfall:
         log.warning("%s: every point is flagged unresolved", shortfall)
-    disc = discretisation(basis, int(N), float(L), far, tol, coords)
-    log.info("trace %s from %g to %g: basis %s, N = %d, L = %g", param, v0, stop, basis, disc.N, disc.L)
+    if disc is None:
+        disc = discretisation(basis, int(N), float(L), far, tol, coords)
+    log.info("trace %s from %g to %g: basis %s, N = %d, L = %g%s", param, v0, stop, basis, disc.N, disc.L,
+             f", {len(_breaks(disc)) - 1} elements" if _breaks(disc) else "")
 
     k = names.index(param)
     pvec = np.array([getattr(plate, name) for name in names])
@@ -260,7 +302,8 @@ class _PlateRecorder(DiagramRecorder):
     def new_branch(self, parent, cont, first_value):
         d = cont.disc
         b = Branch(param=self.param, basis=self.basis, N=d.N, L=d.L, tol=self.tol,
-                   fixed=self.plate.coords(self.coords), S=d.basis.S.copy(), parent=parent, coords=self.coords)
+                   fixed=self.plate.coords(self.coords), S=d.basis.S.copy(), parent=parent, coords=self.coords,
+                   breaks=_breaks(d))
         b.fixed[self.param] = first_value
         self.conts.append(cont)
         self.cpts.append([])
@@ -325,7 +368,7 @@ class _PlateRecorder(DiagramRecorder):
         return _note_errors(b, disc.basis, x, self.far)
 
     def set_resolution(self, b, disc):
-        b.N, b.L, b.S = disc.N, disc.L, disc.basis.S.copy()
+        b.N, b.L, b.S, b.breaks = disc.N, disc.L, disc.basis.S.copy(), _breaks(disc)
 
 
 def _back_edge(plate, param, v0, stop):
@@ -386,25 +429,42 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
     # a look ahead towards pi/2 would multiply N for nothing (points whose layer
     # outgrows N are flagged "stability", see elastobif.plate.problem)
     kappa = max(0.0, max(-float(torque_slope(T0, th, dth, v)) for v in (0.0, ph)))
+    elements = bool(_breaks(d))
+    if elements and "elements too long" in why:
+        # h-refinement: halve the elements whose tail is large (the mesh is right elsewhere)
+        choice = ("elements", split_unresolved(d, last.y[:-1], tol), d.L)
+    else:
+        choice = choose_discretisation(min(cs), max(cs), tol, basis, kappa=_round_kappa(kappa))
+        if choice[0] == "global" and not elements:
+            N_new = choice[1]
+            if "N too small" in why:
+                N_new = max(N_new, int(math.ceil(d.N * 1.5 / 2) * 2))
+            choice = ("global", max(N_new, d.N), max(choice[2], d.L))
+            if choice[1] + 1 > ELEMENTS_ABOVE:
+                choice = ("elements", element_breaks(min(cs), max(cs), choice[2], kappa=_round_kappa(kappa)),
+                          choice[2])
+        elif choice[0] == "global" or choice[2] < d.L:
+            # never back from elements to one polynomial, nor to a shorter domain, along a branch
+            c_lo, c_hi = min(cs), max(cs)
+            if choice[0] == "elements":
+                c_lo = min(c_lo, -choice[2])
+            choice = ("elements", element_breaks(c_lo, c_hi, max(choice[2], d.L), kappa=_round_kappa(kappa)),
+                      max(choice[2], d.L))
     try:
-        N_new, L_new = choose_resolution(min(cs), max(cs), tol, basis, kappa=_round_kappa(kappa))
+        disc = _make_disc(choice, basis, far, tol, coords)
     except ValueError as exc:
         return None, None, str(exc)
-    if "N too small" in why:
-        N_new = max(N_new, int(math.ceil(d.N * 1.5 / 2) * 2))
-    N_new = max(N_new, d.N)
-    L_new = max(L_new, d.L)
-    if N_new > 400:
-        return None, None, f"N would exceed 400 (N = {N_new})"
-    disc = discretisation(basis, N_new, L_new, far, tol, coords)
-    log.info("re-discretising at %s = %.6g: N %d -> %d, L %g -> %g", param, last.lam, d.N, disc.N, d.L, disc.L)
+    if disc.N == d.N and _breaks(disc) == _breaks(d) and disc.L == d.L:
+        return None, None, f"no finer discretisation found ({why})"
+    log.info("re-discretising at %s = %.6g: N %d -> %d, L %g -> %g%s", param, last.lam, d.N, disc.N, d.L, disc.L,
+             f" ({len(_breaks(disc)) - 1} elements)" if _breaks(disc) else "")
     cn2 = Continuation(disc.system, cn.p, cn.k, cn.opts)
     cn2.disc, cn2.refine = disc, cn.refine
     moved = []
     for pt in points:
         pl = plate.with_param(param, pt.lam)
-        x = _transfer(StartPoint(pl, pt.y[:-1], basis, d.N, d.L), disc)
-        tx = _transfer(StartPoint(pl, pt.t[:-1], basis, d.N, d.L), disc)
+        x = _transfer(StartPoint(pl, pt.y[:-1], basis, d.N, d.L, breaks=_breaks(d)), disc)
+        tx = _transfer(StartPoint(pl, pt.t[:-1], basis, d.N, d.L, breaks=_breaks(d)), disc)
         y = np.append(x, pt.lam)
         t = np.append(tx, pt.t[-1])
         t /= math.sqrt(cn2.dot(t, t))

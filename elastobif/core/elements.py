@@ -28,11 +28,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from functools import lru_cache
 
 import numpy as np
 import scipy.sparse as sp
 
-from .basis import BASES, Basis
+from .basis import BASES, Basis, cached_basis
 
 
 def wavelength_breaks(L, a, p, ratio=None, h_max=None, slope=1.0):
@@ -127,6 +128,10 @@ class ElementBasis:
     D_first, D_last : ndarray, shape (N+1,)
         The first derivative at ``S = 0`` and at ``S = L`` as dense rows (only
         the first and the last ``p + 1`` entries are nonzero).
+    D : scipy.sparse.csr_matrix, shape (N+1, N+1)
+        Nodal first derivative, each element's own inside it and the mean of the
+        two one-sided ones at an interface (they agree on a collocated solution,
+        whose ``u'`` is continuous there).
     """
 
     kind: str
@@ -141,6 +146,7 @@ class ElementBasis:
     D2: sp.csr_matrix = field(init=False, repr=False, compare=False)
     D_first: np.ndarray = field(init=False, repr=False, compare=False)
     D_last: np.ndarray = field(init=False, repr=False, compare=False)
+    D: sp.csr_matrix = field(init=False, repr=False, compare=False)
     _ref: Basis = field(init=False, repr=False, compare=False)
     _h: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -183,6 +189,17 @@ class ElementBasis:
                 cols.append(np.concatenate(((e - 1) * p + loc, e * p + loc)))
                 vals.append(np.concatenate((sl * ref.D[p], -scale * ref.D[0])))
         D2 = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+        # first derivative: element e's rows 0..p; an interface row gets half of each side
+        r1, c1, v1 = [], [], []
+        for e in range(K):
+            De = (2.0 / h[e]) * ref.D
+            wt = np.ones(p + 1)
+            wt[0] = 0.5 if e > 0 else 1.0
+            wt[p] = 0.5 if e < K - 1 else 1.0
+            r1.append(e * p + np.repeat(loc, p + 1))
+            c1.append(e * p + np.tile(loc, p + 1))
+            v1.append((wt[:, None] * De).ravel())
+        D1 = sp.csr_matrix((np.concatenate(v1), (np.concatenate(r1), np.concatenate(c1))), shape=(n, n))
         D_first = np.zeros(n)
         D_first[:p + 1] = (2.0 / h[0]) * ref.D[0]
         D_last = np.zeros(n)
@@ -196,6 +213,7 @@ class ElementBasis:
         set_(self, "D2", D2)
         set_(self, "D_first", D_first)
         set_(self, "D_last", D_last)
+        set_(self, "D", D1)
         set_(self, "_ref", ref)
         set_(self, "_h", h)
 
@@ -240,10 +258,12 @@ class ElementBasis:
         return np.asarray(values)[e * p:e * p + p + 1]
 
     def interpolate(self, values, S_new):
-        """Evaluate the piecewise interpolant of nodal ``values`` at ``S_new``."""
+        """Evaluate the piecewise interpolant of nodal ``values`` (shape ``(N+1,)`` or
+        ``(N+1, m)``) at ``S_new``."""
         S_new = np.atleast_1d(np.asarray(S_new, dtype=float))
+        values = np.asarray(values)
         el = self.element_of(S_new)
-        out = np.empty(S_new.shape)
+        out = np.empty(S_new.shape + values.shape[1:])
         b = self.breaks
         for e in np.unique(el):
             m = el == e
@@ -280,3 +300,20 @@ class ElementBasis:
     def tail(self, values, k=3):
         """Largest of :meth:`tails` (a scalar error indicator)."""
         return float(self.tails(values, k).max())
+
+
+@lru_cache(maxsize=32)
+def cached_element_basis(kind, p, breaks):
+    """A shared :class:`ElementBasis` per ``(kind, p, breaks)``."""
+    return ElementBasis(kind, int(p), tuple(float(v) for v in breaks))
+
+
+def basis_for(kind, N, L, breaks=()):
+    """The basis a stored profile lives on: one polynomial of degree ``N`` on
+    ``[0, L]``, or, with ``breaks``, elements of degree ``N / K`` (``K = len(breaks) - 1``)."""
+    if not len(breaks):
+        return cached_basis(kind, int(N), float(L))
+    K = len(breaks) - 1
+    if int(N) % K:
+        raise ValueError(f"N = {N} is not a multiple of the {K} elements")
+    return cached_element_basis(kind, int(N) // K, tuple(float(v) for v in breaks))
