@@ -23,7 +23,7 @@ from .diagram import Branch, Diagram, DiagramRecorder, StartPoint, point_flags
 from .plate.model import (ALL_PARAMS, COORDS, Plate, c_coefficient, c_range, choose_resolution, coords_of,
                           X_TAIL_MIN, domain_length, kappa_range, minimal_N, to_plate, torque_slope)
 from .plate.problem import (ELEMENT_P, ELEMENTS_ABOVE, choose_discretisation, discretisation, element_breaks,
-                            element_discretisation, split_unresolved)
+                            element_discretisation, split_breaks, split_unresolved)
 
 log = logging.getLogger(__name__)
 
@@ -139,7 +139,7 @@ def _transfer(sp, disc):
 def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="chebyshev",
           N=None, L=None, far="robin", eigen=True, ds=None, ds_min=1e-9, ds_max=None,
           max_steps=2000, phi0_max=1.5, dphi0_max=0.1, archive=None, progress=None, command="",
-          estimates=False):
+          estimates=False, mirror=True):
     """Trace the branches of the plate through ``param`` from its start value to ``stop``.
 
     Parameters
@@ -177,6 +177,10 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         Off by default: the bounds are not yet within 10 times the true error
         everywhere, a branch point exact to rounding can get an infinite bound, and
         a cold run pays for compiling the finer meshes (work in progress, issue 11).
+    mirror : bool
+        Where ``dtheta = 0``, the second half of a pitchfork of the straight plate is
+        the mirror image ``Phi -> -Phi`` of the first (exact in the model): it is
+        stored as that, not traced again. ``False`` traces both halves.
 
     Returns
     -------
@@ -271,7 +275,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         return _refine(cn, points, plate, param, tol, basis, far, opts, why, coords)
 
     trace_diagram(cont, firsts, run_lo, run_hi, stop, recorder=rec, at=at, switch=switch, depth=depth,
-                  refine=refine, first_ds=opts.ds_max / 10, progress=progress)
+                  refine=refine, first_ds=opts.ds_max / 10, progress=progress, mirror=mirror)
     diag.complete = True
     if rec.estimate_solves:
         log.info("error bounds: %d refined solves, %.3g s", rec.estimate_solves, rec.estimate_seconds)
@@ -409,6 +413,26 @@ def _note_errors(branch, basis, x, far):
 
 
 
+#: a new element mesh is split until the branch's last profile, interpolated onto it,
+#: has every element's tail below ``SETTLE * tol`` (a margin for the branch ahead)
+SETTLE = 1e-2
+
+
+def _settled_breaks(breaks, basis, sp, tol, rounds=4):
+    """``breaks`` with the elements that would not resolve the profile of ``sp`` halved
+    (the wavelength sizing does not see a nonlinear boundary layer or a sharp bend)."""
+    from .core.elements import basis_for
+    old = basis_for(sp.basis, sp.N, sp.L, sp.breaks)
+    for _ in range(rounds):
+        eb = basis_for(basis, ELEMENT_P * (len(breaks) - 1), breaks[-1], breaks)
+        x = old.interpolate(sp.profile, np.minimum(eb.S, sp.L))
+        new = split_breaks(eb, x, SETTLE * tol)
+        if len(new) == len(breaks):
+            break
+        breaks = new
+    return tuple(breaks)
+
+
 def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"):
     """A finer discretisation for the end of a branch, and the branch's points solved on
     it: ``(continuation, points, "")``, or ``(None, None, reason)`` when there is none.
@@ -432,7 +456,7 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
     elements = bool(_breaks(d))
     if elements and "elements too long" in why:
         # h-refinement: halve the elements whose tail is large (the mesh is right elsewhere)
-        choice = ("elements", split_unresolved(d, last.y[:-1], tol), d.L)
+        choice = ("elements", split_unresolved(d, last.y[:-1], tol, frac=SETTLE), d.L)
     else:
         choice = choose_discretisation(min(cs), max(cs), tol, basis, kappa=_round_kappa(kappa))
         if choice[0] == "global" and not elements:
@@ -450,6 +474,9 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
                 c_lo = min(c_lo, -choice[2])
             choice = ("elements", element_breaks(c_lo, c_hi, max(choice[2], d.L), kappa=_round_kappa(kappa)),
                       max(choice[2], d.L))
+    if choice[0] == "elements":
+        choice = ("elements", _settled_breaks(choice[1], basis, StartPoint(None, last.y[:-1], basis, d.N, d.L,
+                                                                        breaks=_breaks(d)), tol), choice[2])
     try:
         disc = _make_disc(choice, basis, far, tol, coords)
     except ValueError as exc:

@@ -13,12 +13,21 @@ from numpy.testing import assert_allclose
 import elastobif as eb
 from elastobif.plate.problem import discretisation
 
-from _scenes import DEFAULT_PLATE, DEFAULT_STOP, children
+from _scenes import DEFAULT_PLATE, DEFAULT_STOP, buckling_scene, children, default_scene
 
 
-@pytest.mark.parametrize("scene", ["default_diagram", "buckling_diagram"])
-def test_branches_from_bp1_are_mirror_images(scene, request):
-    diag = request.getfixturevalue(scene)
+@pytest.fixture(scope="module", params=["default", "buckling"])
+def traced_both(request):
+    """A scene with both halves of every pitchfork traced (``mirror=False``), and the
+    same scene with the second half taken as the mirror image of the first."""
+    scene = default_scene if request.param == "default" else buckling_scene
+    return scene(mirror=False), scene()
+
+
+def test_branches_from_bp1_are_mirror_images(traced_both):
+    """Traced independently, the two halves agree with Phi -> -Phi to 1e-10: what
+    makes the mirror shortcut (mirror=True) exact."""
+    diag = traced_both[0]
     kids = children(diag, "BP1")
     assert len(kids) == 2
     a, b = (diag.branches[i] for i in kids)
@@ -31,6 +40,19 @@ def test_branches_from_bp1_are_mirror_images(scene, request):
     assert_allclose(a.phi0, -np.asarray(b.phi0), rtol=0, atol=1e-10)
     assert_allclose(np.asarray(a.profiles), -np.asarray(b.profiles), rtol=0, atol=1e-10)
     assert a.n_unstable == b.n_unstable
+
+
+def test_mirror_shortcut_equals_the_traced_diagram(traced_both):
+    """The diagram with mirrored halves is the traced one: branches, labels, kinds,
+    stability, and values and profiles to 1e-10."""
+    full, short = traced_both
+    assert len(full.branches) == len(short.branches)
+    assert [(s.label, s.branch, s.index) for s in full.special] == [(s.label, s.branch, s.index) for s in short.special]
+    for p, q in zip(full.branches, short.branches):
+        assert (len(p), p.parent, p.end_reason, p.N, p.L) == (len(q), q.parent, q.end_reason, q.N, q.L)
+        assert p.kinds == q.kinds and p.n_unstable == q.n_unstable
+        assert_allclose(p.values, q.values, rtol=0, atol=1e-10)
+        assert_allclose(np.asarray(p.profiles), np.asarray(q.profiles), rtol=0, atol=1e-10)
 
 
 def test_mirror_special_points(default_diagram):

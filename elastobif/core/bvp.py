@@ -321,6 +321,11 @@ class BVPSystem:
         hides two real crossings (see :mod:`elastobif.core.continuation`). Off for
         augmented systems (codimension two), whose Jacobian repeats the original
         spectrum: there only the sign of ``det`` is watched.
+    odd : bool
+        The residual is odd in ``x`` wherever ``trivial(p)`` holds, ``F(-x) = -F(x)``:
+        ``-x`` is a solution with the same spectrum (``Jx(-x) = Jx(x)``). The
+        driver then takes the second half of a pitchfork from the trivial branch as
+        the mirror image of the first instead of computing it.
     """
 
     compiled: CompiledBVP
@@ -334,6 +339,7 @@ class BVPSystem:
     trivial: Optional[Callable] = None
     certify_crossings: bool = True
     stability_bound: Optional[Callable] = None
+    odd: bool = False
 
     @property
     def n(self):

@@ -82,6 +82,8 @@ import numpy as np
 from scipy import optimize
 from scipy.linalg import lapack
 
+from scipy.sparse.linalg import ArpackNoConvergence
+
 from .newton import newton, lu_factor, lu_logdet, lu_solve, splu_factor, splu_logdet
 from .stability import eigenvalues, sparse_eigenvalues
 
@@ -188,6 +190,12 @@ class ContinuationOptions:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"{name} must be a positive integer, got {v!r}")
+
+
+#: a sparse system whose shift-invert Arnoldi fails falls back on a dense eigenvalue
+#: solve up to this many unknowns (~3 s at 3000, one thread); above, its point's
+#: stability is left undecided (``n_unstable = -1``, with a note)
+DENSE_FALLBACK_N = 3000
 
 
 @dataclass
@@ -465,7 +473,15 @@ class Continuation:
             # shift-invert Arnoldi; the count is certain given the problem's bound
             # (see core.stability.sparse_eigenvalues)
             b, bi = bound(pt.y[:-1], p)
-            pt.n_unstable, pt.eigs = sparse_eigenvalues(Jx, self.system.mass, b, bi, self.opts.n_eigs)
+            try:
+                pt.n_unstable, pt.eigs = sparse_eigenvalues(Jx, self.system.mass, b, bi, self.opts.n_eigs)
+            except (ArpackNoConvergence, RuntimeError) as exc:
+                if self.n > DENSE_FALLBACK_N:
+                    pt.n_unstable, pt.eigs = -1, None
+                    pt.stability_note = f"stability not decided: shift-invert Arnoldi failed ({exc})"
+                    return
+                log.debug("shift-invert Arnoldi failed (%s): a dense solve instead", exc)
+                pt.n_unstable, pt.eigs = eigenvalues(Jx.toarray(), self.system.mass, self.opts.n_eigs)
         else:
             pt.n_unstable, pt.eigs = eigenvalues(Jx.toarray() if self.sparse else Jx, self.system.mass,
                                                  self.opts.n_eigs)

@@ -28,6 +28,8 @@ from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
 import numpy as np
+import scipy.sparse as sps
+import scipy.sparse.linalg as spla
 
 from .continuation import BranchResult, ContPoint, Continuation
 from .newton import newton
@@ -151,7 +153,8 @@ def start_points(cont, x0, v0, stop, kind="", tol=None):
     sysm = cont.system
     cb = sysm.compiled
     p = cont._params(v0)
-    res = newton(lambda x: cb.eval(x, p)[:2], x0, tol, max_iter=60, check=sysm.check, damped=True)
+    res = newton(lambda x: cb.eval(x, p)[:2], x0, tol, max_iter=60, check=sysm.check, damped=True,
+                 sparse=sysm.sparse)
     if res.success and kind not in ("BP", "LP"):
         t0 = np.zeros(cont.n + 1)
         t0[-1] = math.copysign(1.0, stop - v0)
@@ -172,16 +175,24 @@ def start_points(cont, x0, v0, stop, kind="", tol=None):
     probe = ContPoint(y, np.zeros(cont.n + 1), 0.0, 0.0)
     v, _ = null_vector(cont, probe)
     _, Jx, Jp = cb.eval(x, p)
-    Jx, Jp = np.array(Jx), Jp[:, cont.k].copy()
+    Jp = np.asarray(Jp[:, cont.k].toarray()).ravel() if hasattr(Jp, "toarray") else Jp[:, cont.k].copy()
     # [Jx v; v' 0] is regular at a simple singular point: solve Jx w + mu v = -Jp, v.w = 0
     n = cont.n
-    A = np.zeros((n + 1, n + 1))
-    A[:n, :n], A[:n, n], A[n, :n] = Jx, v, v
-    sol = np.linalg.solve(A, np.append(-Jp, 0.0))
+    if sysm.sparse:
+        A = sps.bmat([[sps.csc_matrix(Jx), sps.csc_matrix(v[:, None])], [sps.csc_matrix(v[None, :]), None]],
+                     format="csc")
+        sol = spla.spsolve(A, np.append(-Jp, 0.0))
+        Jx_w = Jx @ sol[:n]
+    else:
+        Jx = np.array(Jx)
+        A = np.zeros((n + 1, n + 1))
+        A[:n, :n], A[:n, n], A[n, :n] = Jx, v, v
+        sol = np.linalg.solve(A, np.append(-Jp, 0.0))
+        Jx_w = Jx @ sol[:n]
     w, mu = sol[:n], sol[n]
     # mu = 0 exactly when Jp lies in the range of Jx (a branch point); compare it with
     # what a fold would give, |Jp| / |Jx| (both scale alike with the rows)
-    is_bp = abs(mu) <= 1e-6 * float(np.abs(Jp).max() + np.abs(Jx @ w).max() + 1e-300) or not np.any(Jp)
+    is_bp = abs(mu) <= 1e-6 * float(np.abs(Jp).max() + np.abs(Jx_w).max() + 1e-300) or not np.any(Jp)
     sign = math.copysign(1.0, stop - v0)
     if is_bp:
         t = np.append(w, 1.0) * sign
@@ -245,6 +256,35 @@ def leaving_points(cont, result, idx, stop):
     return [triv] + mirror
 
 
+def _mirror(pt):
+    """The mirror image ``x -> -x`` of a point of an odd system (see ``BVPSystem.odd``)."""
+    y, t = pt.y.copy(), pt.t.copy()
+    y[:-1] *= -1.0
+    t[:-1] *= -1.0
+    out = ContPoint(y, t, pt.det_sign, pt.logdet, pt.n_unstable,
+                    None if pt.eigs is None else pt.eigs.copy(), pt.kind, pt.iterations)
+    out.note, out.stability_note = pt.note, pt.stability_note
+    out.near, out.near_unstable = pt.near, pt.near_unstable
+    out.near_vectors = None if pt.near_vectors is None else -pt.near_vectors
+    return out
+
+
+def _mirror_pair(cont, starts):
+    """True when ``starts`` are the two halves of a pitchfork of an odd system at a
+    trivial point: the second is the mirror image of the first (then the second half
+    is the first's mirror image, computed for nothing)."""
+    sysm = cont.system
+    if not sysm.odd or sysm.trivial is None or len(starts) != 2:
+        return False
+    a, b = starts
+    if a.lam != b.lam or not sysm.trivial(cont._params(a.lam)):
+        return False
+    scale = max(float(np.abs(a.y[:-1]).max(initial=0.0)), 1.0)
+    return (float(np.abs(a.y[:-1] + b.y[:-1]).max(initial=0.0)) <= 1e-14 * scale
+            and float(np.abs(a.t[:-1] + b.t[:-1]).max(initial=0.0)) <= 1e-12
+            and abs(a.t[-1] - b.t[-1]) <= 1e-12)
+
+
 class _Driver:
     """The state of one :func:`trace_diagram`: labels, points per branch, known
     branch points (in label order)."""
@@ -275,6 +315,21 @@ class _Driver:
         if self.progress is not None:
             self.progress({"branch": bi, "points": len(pts), "value": pt.lam, "param": self.name})
         self.recorder.update()
+
+    def mirror_branch(self, seg, parent):
+        """The mirror image of the traced branch ``seg`` (``x -> -x``), stored as a new
+        branch from ``parent``: its points, kinds, stability and end as ``seg``'s."""
+        res = seg.result
+        bi = self.recorder.new_branch(parent, seg.cont, res.points[0].lam)
+        self.points.append([])
+        self.labels.append({})
+        for i, pt in enumerate(res.points):
+            self.store(bi, _mirror(pt), label_it=i > 0)
+        log.info("branch %d: the mirror image of branch %d (x -> -x, an odd problem)", bi, seg.index)
+        self.recorder.end_branch(bi, res.end_reason, list(res.notes))
+        self.recorder.update()
+        return TracedBranch(bi, parent, BranchResult(list(self.points[bi]), res.end_reason, list(res.special),
+                                                     list(res.notes)), seg.cont, dict(self.labels[bi]))
 
     def known(self, cont):
         """Every branch point labelled so far, as :meth:`Continuation.run` takes them."""
@@ -322,7 +377,7 @@ class _Driver:
 
 
 def trace_diagram(cont, firsts, lo, hi, stop, *, recorder, at=(), switch=True, depth=1, refine=None,
-                  first_ds=None, max_refinements=8, progress=None):
+                  first_ds=None, max_refinements=8, progress=None, mirror=True):
     """Trace a bifurcation diagram: the primary branch and, to ``depth`` levels,
     the branches that leave its branch points.
 
@@ -361,6 +416,10 @@ def trace_diagram(cont, firsts, lo, hi, stop, *, recorder, at=(), switch=True, d
     progress : callable(dict), optional
         Called after every stored point with ``branch``, ``points`` (the branch's
         count so far), ``value`` and ``param`` (the continued parameter's name).
+    mirror : bool
+        For an odd system (``BVPSystem.odd``), take the second half of a pitchfork
+        of the trivial branch as the mirror image of the first (``x -> -x``)
+        instead of tracing it; ``False`` traces both.
 
     Returns
     -------
@@ -407,9 +466,14 @@ def trace_diagram(cont, firsts, lo, hi, stop, *, recorder, at=(), switch=True, d
                     if pt.kind != "BP" or (idx == 0 and seg.parent):
                         continue
                     label = seg.labels[idx]
-                    for start_pt in leaving_points(seg.cont, seg.result, idx, stop):
-                        new = drv.run_branch(seg.cont, start_pt, label, True, drv.known(seg.cont),
-                                             first_ds=first_ds)
+                    starts = leaving_points(seg.cont, seg.result, idx, stop)
+                    mirrored = mirror and _mirror_pair(seg.cont, starts)
+                    for j, start_pt in enumerate(starts):
+                        if j == 1 and mirrored:
+                            new = drv.mirror_branch(out[-1], label)
+                        else:
+                            new = drv.run_branch(seg.cont, start_pt, label, True, drv.known(seg.cont),
+                                                 first_ds=first_ds)
                         out.append(new)
                         if level < depth:
                             queue.append(([new], level + 1))

@@ -17,9 +17,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import scipy.sparse as sps
+import scipy.sparse.linalg  # noqa: F401  (sps.linalg.norm)
 
 from .continuation import ContPoint
-from .newton import lu_factor, lu_solve
+from .newton import lu_factor, lu_solve, splu_factor
 
 
 def null_vector(cont, bp):
@@ -31,15 +33,26 @@ def null_vector(cont, bp):
     make sure. A dense SVD would cost ~10 N**3 instead of N**3 / 3 (0.1 s at N = 192).
     """
     _, Jx, _ = cont.system.compiled.eval(bp.y[:-1], cont._params(bp.lam))
-    # a sparse system (spectral elements) pays one dense LU per branch point here
-    Jx = Jx.toarray() if hasattr(Jx, "toarray") else np.array(Jx)
+    n = Jx.shape[0]
+    v = np.cos(np.arange(n) + 0.5)          # fixed start: deterministic, not orthogonal to smooth modes
+    if hasattr(Jx, "toarray"):
+        # a sparse system (spectral elements): SuperLU, shifted by rounding if
+        # the located point is singular to the last bit
+        Jx = sps.csc_matrix(Jx)
+        f = splu_factor(Jx)
+        if f is None:
+            scale = float(abs(Jx).max())
+            f = splu_factor((Jx + np.finfo(float).eps * scale * sps.identity(n, format="csc")).tocsc())
+        for _ in range(3):
+            v = f.solve(v)
+            v /= np.linalg.norm(v)
+        return v, float(np.linalg.norm(Jx @ v) / sps.linalg.norm(Jx))
+    Jx = np.array(Jx)
     LU, piv = lu_factor(np.asfortranarray(Jx))
     d = LU.diagonal().copy()
     tiny = np.finfo(float).eps * max(float(np.abs(d).max()), np.finfo(float).tiny)
     d[np.abs(d) < tiny] = tiny              # an exactly zero pivot: the iteration still works
     np.fill_diagonal(LU, d)
-    n = Jx.shape[0]
-    v = np.cos(np.arange(n) + 0.5)          # fixed start: deterministic, not orthogonal to smooth modes
     for _ in range(3):
         v = lu_solve((LU, piv), v)
         v /= np.linalg.norm(v)

@@ -109,7 +109,7 @@ class PlateDiscretisation:
         mass[[0, N]] = 0.0
         self.system = BVPSystem(self.compiled, self.basis.w, mass, COORDS[coords], check=_domain, monitor=0,
                                 resolved=_resolved(self.basis, tol, coords), certify=_certify(self.basis, coords),
-                                trivial=_straight)
+                                trivial=_straight, odd=True)
         self.far = far
 
     @property
@@ -215,7 +215,7 @@ class PlateElements:
         mass = eb.interior.astype(float)
         self.system = BVPSystem(self.compiled, eb.w, mass, COORDS[coords], check=_domain, monitor=0,
                                 resolved=_resolved_elements(eb, tol, coords),
-                                certify=_certify(eb, coords, d00=eb.D_first[0]), trivial=_straight,
+                                certify=_certify(eb, coords, d00=eb.D_first[0]), trivial=_straight, odd=True,
                                 stability_bound=_stability_bound(eb, coords))
         self.far = far
 
@@ -260,25 +260,34 @@ def transfer(disc_from, disc_to, y):
     return np.append(x, y[-1])
 
 
-def split_unresolved(disc, x, tol):
+def split_unresolved(disc, x, tol, frac=0.25):
     """Break points of ``disc`` with every element whose coefficient tail exceeds
-    ``tol / 4`` halved (h-refinement where the continuation found the elements too long)."""
-    eb = disc.basis
+    ``frac * tol`` halved (h-refinement where the continuation found the elements too long)."""
+    return split_breaks(disc.basis, x, frac * tol)
+
+
+def split_breaks(eb, x, limit):
+    """The break points of the element basis ``eb`` with every element on which the
+    nodal values ``x`` have a coefficient tail above ``limit`` halved."""
     t = np.abs(eb.last_coefficients(x)).max(axis=0)
     b = list(eb.breaks)
     out = [b[0]]
     for e in range(eb.K):
-        if t[e] > 0.25 * tol:
+        if t[e] > limit:
             out.append(0.5 * (b[e] + b[e + 1]))
         out.append(b[e + 1])
     return tuple(out)
 
 
-#: global against elements: above this many unknowns the sparse LU of the elements
-#: is the cheaper (benchmarks/elements.py, one BLAS thread: dense LU + solve 0.11 ms
-#: against 0.40 ms at n = 129, 0.53 against 0.45 ms at n = 257, 3.4 against 0.66 ms
-#: at n = 513; with eigenvalues the crossover is lower, near n = 100)
-ELEMENTS_ABOVE = 250
+#: global against elements: the elements are chosen only where one polynomial would
+#: need more than this many unknowns (N > 400). The sparse LU alone wins from n ~ 250
+#: (benchmarks/elements.py, one BLAS thread: dense LU + solve 0.53 against 0.45 ms at
+#: n = 257, 3.4 against 0.66 ms at n = 513), but the stability count does not: where
+#: the meniscus layer is thin (large T0 G'), the bound on the spectrum that the
+#: shift-invert count needs is ~kappa**2 and Arnoldi must find every eigenvalue below
+#: it: T0 from 0 to 1000 at theta_e = pi/2 took 1.7 s per point on 16 elements
+#: (n = 257) against ~0.03 s for the dense count of one polynomial
+ELEMENTS_ABOVE = 401
 
 
 def choose_discretisation(c_min, c_max, tol, basis="chebyshev", kappa=0.0, N_max=400):
