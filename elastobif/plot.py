@@ -66,9 +66,9 @@ def branch_y(b, y="phi0"):
     if y == "n_unstable":
         nu = np.asarray(b.n_unstable, dtype=float)
         return np.where(nu < 0, np.nan, nu)
-    from .core.basis import cached_basis
+    from .core.elements import basis_for
     P = np.asarray(b.profiles, dtype=float).reshape(len(b), b.N + 1)
-    basis = cached_basis(b.basis, b.N, b.L)
+    basis = basis_for(b.basis, b.N, b.L, b.breaks)
     if y == "x_end":
         return np.sin(P) @ basis.w
     grid = np.linspace(0.0, b.L, 401)
@@ -274,13 +274,13 @@ def plot_shapes(ax, diag, labels, name=None):
     """Plate shapes ``x(z)`` (docs/model.md) of the stored points ``labels`` of ``diag``
     (``diag.point`` labels: ``BP1``, ``b1:-1``...); a user problem's solutions against
     ``s`` (:func:`plot_solutions`). Returns the lines drawn."""
-    from .core.basis import cached_basis
+    from .core.elements import basis_for
     if diag.branches and diag.branches[0].problem:
         return plot_solutions(ax, diag, labels, name)
     lines = []
     for lab in labels:
         pt = diag.point(lab)
-        basis = cached_basis(pt.basis, pt.N, pt.L)
+        basis = basis_for(pt.basis, pt.N, pt.L, pt.breaks)
         x, z = shape(basis, pt.profile)
         b = diag.branches[_branch_of(diag, lab)]
         pv = getattr(pt.plate, b.param)
@@ -549,7 +549,7 @@ def shape(basis, phi, n=400):
 
 
 def _shapes_axes(sc, diag):
-    from .core.basis import cached_basis
+    from .core.elements import basis_for
     from .core.continuation import Continuation, ContinuationOptions, ContPoint
     from .core.switching import null_vector
     from .plate.problem import discretisation
@@ -589,7 +589,7 @@ def _shapes_axes(sc, diag):
             pt = diag.point(lab)
         except KeyError:
             continue
-        basis = cached_basis(pt.basis, pt.N, pt.L)
+        basis = basis_for(pt.basis, pt.N, pt.L, pt.breaks)
         x, z = shape(basis, pt.profile)
         ax.plot(x, z, "-", lw=1.3, label=f"{lab}: S0 = {pt.plate.S0:.3f}, $\\Phi(0)$ = {pt.profile[0]:.3f}")
     ax.set_xlabel(r"$x/\ell_\chi$")

@@ -22,7 +22,7 @@ from .core.threads import single_threaded
 from .diagram import Branch, Diagram, DiagramRecorder, StartPoint, point_flags
 from .plate.model import (ALL_PARAMS, COORDS, Plate, c_coefficient, c_range, choose_resolution, coords_of,
                           X_TAIL_MIN, domain_length, kappa_range, minimal_N, to_plate, torque_slope)
-from .plate.problem import (ELEMENT_P, ELEMENTS_ABOVE, choose_discretisation, discretisation, element_breaks,
+from .plate.problem import (ELEMENT_P, ELEMENTS_ABOVE, ELEMENTS_N_MAX, choose_discretisation, discretisation, element_breaks,
                             element_discretisation, split_breaks, split_unresolved)
 
 log = logging.getLogger(__name__)
@@ -51,11 +51,6 @@ def resolution(plate, param, lo, hi, tol, basis="chebyshev", phi0=0.0, L=None):
     """
     c_min, c_max, kappa = _window_scales(plate, param, lo, hi, phi0)
     return choose_resolution(c_min, c_max, tol, basis, kappa=kappa, L=L)
-
-
-#: the most unknowns a branch may use on spectral elements (a sparse LU of that
-#: size costs ~20 ms, its memory a few MB)
-ELEMENTS_N_MAX = 40000
 
 
 def _make_disc(choice, basis, far, tol, coords):
@@ -323,7 +318,10 @@ class _PlateRecorder(DiagramRecorder):
         super().rewrite(branch, cont, points)
 
     def end_branch(self, branch, end_reason, notes):
-        if self.estimates and len(self.cpts[branch]):
+        if self.estimates and len(self.cpts[branch]) and _breaks(self.conts[branch].disc):
+            notes = list(notes) + ["no error bounds on spectral elements (estimates=True covers one polynomial "
+                                   "only): the errors are the tail estimates"]
+        elif self.estimates and len(self.cpts[branch]):
             notes = list(notes) + self.bound_errors(branch)
         super().end_branch(branch, end_reason, notes)
 
@@ -454,29 +452,29 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
     # outgrows N are flagged "stability", see elastobif.plate.problem)
     kappa = max(0.0, max(-float(torque_slope(T0, th, dth, v)) for v in (0.0, ph)))
     elements = bool(_breaks(d))
-    if elements and "elements too long" in why:
-        # h-refinement: halve the elements whose tail is large (the mesh is right elsewhere)
-        choice = ("elements", split_unresolved(d, last.y[:-1], tol, frac=SETTLE), d.L)
-    else:
-        choice = choose_discretisation(min(cs), max(cs), tol, basis, kappa=_round_kappa(kappa))
-        if choice[0] == "global" and not elements:
-            N_new = choice[1]
-            if "N too small" in why:
-                N_new = max(N_new, int(math.ceil(d.N * 1.5 / 2) * 2))
-            choice = ("global", max(N_new, d.N), max(choice[2], d.L))
-            if choice[1] + 1 > ELEMENTS_ABOVE:
-                choice = ("elements", element_breaks(min(cs), max(cs), choice[2], kappa=_round_kappa(kappa)),
-                          choice[2])
-        elif choice[0] == "global" or choice[2] < d.L:
-            # never back from elements to one polynomial, nor to a shorter domain, along a branch
-            c_lo, c_hi = min(cs), max(cs)
-            if choice[0] == "elements":
-                c_lo = min(c_lo, -choice[2])
-            choice = ("elements", element_breaks(c_lo, c_hi, max(choice[2], d.L), kappa=_round_kappa(kappa)),
-                      max(choice[2], d.L))
-    if choice[0] == "elements":
-        choice = ("elements", _settled_breaks(choice[1], basis, StartPoint(None, last.y[:-1], basis, d.N, d.L,
-                                                                        breaks=_breaks(d)), tol), choice[2])
+    try:
+        if elements and "elements too long" in why:
+            # h-refinement: halve the elements whose tail is large (the mesh is right elsewhere)
+            choice = ("elements", split_unresolved(d, last.y[:-1], tol, frac=SETTLE), d.L)
+        else:
+            choice = choose_discretisation(min(cs), max(cs), tol, basis, kappa=_round_kappa(kappa))
+            if choice[0] == "global" and not elements:
+                N_new = choice[1]
+                if "N too small" in why:
+                    N_new = max(N_new, int(math.ceil(d.N * 1.5 / 2) * 2))
+                choice = ("global", max(N_new, d.N), max(choice[2], d.L))
+                if choice[1] + 1 > ELEMENTS_ABOVE:
+                    choice = ("elements", element_breaks(min(cs), max(cs), choice[2], kappa=_round_kappa(kappa)),
+                              choice[2])
+            elif choice[0] == "global" or choice[2] < d.L:
+                # never back from elements to one polynomial, nor to a shorter domain, along a branch
+                choice = ("elements", element_breaks(min(cs), max(cs), max(choice[2], d.L),
+                                                     kappa=_round_kappa(kappa)), max(choice[2], d.L))
+        if choice[0] == "elements":
+            choice = ("elements", _settled_breaks(choice[1], basis, StartPoint(None, last.y[:-1], basis, d.N, d.L,
+                                                                            breaks=_breaks(d)), tol), choice[2])
+    except ValueError as exc:
+        return None, None, str(exc)
     try:
         disc = _make_disc(choice, basis, far, tol, coords)
     except ValueError as exc:

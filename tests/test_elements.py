@@ -277,6 +277,51 @@ def test_choose_discretisation():
     # the default scene's window (c small): one global polynomial
     kind, N, L = choose_discretisation(-1.5, 0.0, 1e-10)
     assert kind == "global" and N + 1 <= ELEMENTS_ABOVE
-    # a long oscillatory stretch (the bent buckling branch near S0 = 15): elements
-    kind, breaks, L = choose_discretisation(-64.0, 0.0, 1e-10)
+    # a long oscillatory stretch (the bent buckling branch near S0 = 40): elements
+    kind, breaks, L = choose_discretisation(-120.0, 0.0, 1e-10)
     assert kind == "elements" and breaks[-1] == L and L + (-64.0) >= 6
+
+
+def test_trace_beyond_one_polynomial_buckling_thresholds(tmp_path):
+    """Pure buckling (T0 = 0) at theta_e = 3pi/4 and S0 near 71 (c = 2 S0 cos theta_e
+    near -100, beyond N = 400 of one polynomial): trace goes onto spectral elements by
+    itself, finds the branch points where 2 S0 cos theta_e = a'_n (the zeros of Ai'),
+    within 1e-9, and the archive keeps the elements (the profile read back evaluates
+    as stored). Without eigenvalues: the straight plate has ~400 unstable modes here,
+    and the shift-invert count must find them all (~2.6 s a point; see the README).
+    The unstable count on elements is checked in test_plate_elements_sparse_count_matches_dense."""
+    import math
+
+    from scipy.special import ai_zeros
+
+    import elastobif as eb
+    th = 0.75 * math.pi
+    k = -2 * math.cos(th)
+    lo, hi = 70.5, 71.0
+    diag = eb.trace(eb.Plate(T0=0.0, S0=lo, theta_e=th), "S0", hi, switch=False, eigen=False)
+    b = diag.branches[0]
+    assert b.end_reason == "stop" and len(b.breaks) > 2 and b.N > 400
+    ap = ai_zeros(400)[1]                         # a'_n, descending
+    expect = sorted(-ap[(-ap > k * lo) & (-ap < k * hi)] / k)
+    found = sorted(s.value for s in diag.special if s.kind == "BP")
+    assert len(expect) >= 2 and len(found) == len(expect)
+    np.testing.assert_allclose(found, expect, rtol=0, atol=1e-9)
+    path = tmp_path / "el.h5"
+    diag.save(path)
+    back = eb.load(path)
+    bb = back.branches[0]
+    assert bb.breaks == b.breaks and bb.N == b.N
+    sp_ = back.point("b0:-1")
+    assert sp_.breaks == b.breaks
+    s_ = np.linspace(0, b.L, 7)
+    np.testing.assert_array_equal(bb.solution(-1)(s_), b.solution(-1)(s_))
+
+
+def test_trace_refuses_beyond_the_elements():
+    """Where even spectral elements would need more than ELEMENTS_N_MAX unknowns: one
+    clear refusal, not a wrong answer."""
+    import math
+
+    import elastobif as eb
+    with pytest.raises(ValueError, match="no affordable discretisation"):
+        eb.trace(eb.Plate(T0=0.0, S0=2e4, theta_e=0.75 * math.pi), "T0", 1.0, switch=False)

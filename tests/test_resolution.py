@@ -163,9 +163,19 @@ def test_error_estimate_above_tol_is_flagged():
     assert any("flagged (unresolved)" in p for p in r.problems())
 
 
-def test_refused_beyond_affordable():
-    """Beyond the largest affordable S0: a clear refusal, not a wrong answer."""
+def test_beyond_one_polynomial_goes_onto_elements():
+    """Beyond the largest S0 one polynomial affords (N <= 400): not a refusal, the trace
+    goes onto spectral elements, and its branch point in T0 is the exact onset
+    ``T0 = -(Ai'/Ai)(c) / kappa_of(1, theta_e)`` (the refusal beyond the elements:
+    tests/test_elements.py)."""
     th = 135 * DEG
     S0 = largest_S0(th, 1e-8) / 0.99 * 1.05
-    with pytest.raises(ValueError, match="no N up to 400"):
-        eb.trace(eb.Plate(S0=S0, theta_e=th), "T0", 1000.0, switch=False, tol=1e-8)
+    c = 2 * S0 * math.cos(th)
+    ai, aip, _, _ = special.airy(c)
+    T0c = -(aip / ai) / kappa_of(1.0, th)
+    stop = 2 * T0c if T0c > 0 else 1.0
+    diag = eb.trace(eb.Plate(S0=S0, theta_e=th), "T0", stop, switch=False, tol=1e-8, eigen=False)
+    b = diag.branches[0]
+    assert b.end_reason == "stop" and len(b.breaks) > 2
+    bps = [s.value for s in diag.special if s.kind == "BP"]
+    assert bps == ([pytest.approx(T0c, abs=1e-7)] if T0c > 0 else [])

@@ -36,7 +36,7 @@ import scipy.sparse as sp
 from .basis import BASES, Basis, cached_basis
 
 
-def wavelength_breaks(L, a, p, ratio=None, h_max=None, slope=1.0):
+def wavelength_breaks(L, a, p, ratio=None, h_max=None, slope=1.0, max_elements=None):
     """Element break points on ``[0, L]`` from a local length scale.
 
     Parameters
@@ -58,6 +58,8 @@ def wavelength_breaks(L, a, p, ratio=None, h_max=None, slope=1.0):
         Longest element; default ``L`` (no cap).
     slope : float
         ``|a'|`` near a turning point (1 for the plate's ``S + c``).
+    max_elements : int, optional
+        Give up (``ValueError``) as soon as the mesh would have more elements.
 
     Returns
     -------
@@ -89,6 +91,9 @@ def wavelength_breaks(L, a, p, ratio=None, h_max=None, slope=1.0):
             # no sliver at the end: the last element takes the remainder
             break
         out.append(S)
+        if max_elements is not None and len(out) > max_elements:
+            raise ValueError(f"no affordable discretisation: more than {max_elements} elements of degree {p} "
+                             f"(the local scale on [0, {L:g}] is too short)")
     out.append(float(L))
     return np.asarray(out)
 

@@ -233,6 +233,11 @@ def _resolved_elements(eb, tol, coords):
     return _resolved(eb, tol, coords, short="element coefficient tail {t:.1e} > tol (elements too long)")
 
 
+#: the most unknowns of one branch on spectral elements (a sparse LU of that size
+#: costs ~20 ms, its memory a few MB); a finer mesh is refused
+ELEMENTS_N_MAX = 40000
+
+
 def element_breaks(c_min, c_max, L, p=ELEMENT_P, ratio=ELEMENT_RATIO, kappa=0.0):
     """Break points on ``[0, L]`` for ``c`` in ``[c_min, c_max]``: the element length
     follows the shortest local scale ``|S + c|**-0.5`` over the range (the linearisation's
@@ -244,7 +249,7 @@ def element_breaks(c_min, c_max, L, p=ELEMENT_P, ratio=ELEMENT_RATIO, kappa=0.0)
         if kappa > 0 and S < 25.0 / kappa:
             v = max(v, kappa**2)
         return v
-    return tuple(wavelength_breaks(L, a, p, ratio))
+    return tuple(wavelength_breaks(L, a, p, ratio, max_elements=ELEMENTS_N_MAX // p))
 
 
 @lru_cache(maxsize=32)
