@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import logging
 import math
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Callable, Protocol
 
@@ -257,16 +258,21 @@ def leaving_points(cont, result, idx, stop):
 
 
 def _mirror(pt):
-    """The mirror image ``x -> -x`` of a point of an odd system (see ``BVPSystem.odd``)."""
+    """The mirror image ``x -> -x`` of a point of an odd system (see ``BVPSystem.odd``):
+    the same parameter, spectrum and test functions; state, tangent and eigenvectors
+    negated; nothing that belongs to the continuation that computed ``pt``."""
     y, t = pt.y.copy(), pt.t.copy()
     y[:-1] *= -1.0
     t[:-1] *= -1.0
-    out = ContPoint(y, t, pt.det_sign, pt.logdet, pt.n_unstable,
-                    None if pt.eigs is None else pt.eigs.copy(), pt.kind, pt.iterations)
-    out.note, out.stability_note = pt.note, pt.stability_note
-    out.near, out.near_unstable = pt.near, pt.near_unstable
-    out.near_vectors = None if pt.near_vectors is None else -pt.near_vectors
-    return out
+    changes = {"y": y, "t": t, "cert": None}
+    if pt.eigs is not None:
+        changes["eigs"] = pt.eigs.copy()
+    if pt.near_vectors is not None:
+        changes["near_vectors"] = -pt.near_vectors
+    for name in ("track",):             # data in the coordinates of a continuation's own basis
+        if hasattr(pt, name):
+            changes[name] = None
+    return dataclasses.replace(pt, **changes)
 
 
 def _mirror_pair(cont, starts):

@@ -146,7 +146,8 @@ def eigenvalues(J, mass, n_keep=6):
     return n_unstable, lead
 
 
-def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8, seed=0):
+def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8, seed=0, k_max=256,
+                       dense_max=3000):
     """The unstable eigenvalues of ``J v = lambda M v`` without a dense solve: shift-invert Arnoldi.
 
     Parameters
@@ -170,6 +171,10 @@ def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8
         dense cluster of a long domain's eigenvalues near zero is not asked for).
     k0 : int
         Eigenvalues asked for first.
+    k_max, dense_max : int
+        Give up (``RuntimeError``) when the disk holds more than ``k_max`` eigenvalues,
+        and when the dense solve it would come to has more than ``dense_max`` unknowns
+        (its memory grows as ``n**2``): a count that is not affordable is not made.
 
     Returns
     -------
@@ -214,7 +219,11 @@ def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8
     k = max(int(k0), n_keep)
     while True:
         if k >= n_fin - 2:
+            if n > dense_max:
+                raise RuntimeError(f"the count needs every eigenvalue of n = {n} unknowns (dense above {dense_max})")
             return eigenvalues(J.toarray(), mass, n_keep)
+        if k > k_max:
+            raise RuntimeError(f"more than {k_max} eigenvalues lie within the bound {bound:.3g} of the spectrum")
         nu = spla.eigs(op, k=k, which="LM", v0=v0, return_eigenvectors=False)
         lam = sigma + 1.0 / nu
         if np.abs(lam - sigma).max() > R:
