@@ -36,7 +36,7 @@ import numpy as np
 from scipy import optimize, special
 from scipy.integrate import solve_ivp
 
-RTOL = 1e-13
+RTOL = 3e-14
 ATOL = 1e-60
 DECAY = 30.0
 
@@ -156,6 +156,14 @@ class Shooter:
         Fq = np.array([y[6], y[7] - (G(p, self.th, self.dth) if self.q == "T0" else 0.0)])
         return F, Fa, Fp, Fq
 
+    def amplitude_from_tail(self, S_t, phi_t, p):
+        """``a`` such that ``a A(S_t + c(p)) = phi_t``: the amplitude of a solution known
+        (e.g. stored by another solver) to be ``phi_t`` at ``S_t`` on its linear tail."""
+        if self.S_far is None:
+            self.set_far(p)
+        A, _ = self._tail(S_t + self.c(p))
+        return phi_t / A
+
     def amplitude_guess(self, p, a_guess=None):
         """``a`` with ``Phi(0) = p`` (Newton in ``a`` alone, from the linear tail's
         estimate or ``a_guess``, each step kept within a factor 3 of ``a``)."""
@@ -214,11 +222,21 @@ def _newton(fun, z, tol=4e-15, max_iter=40, damp=True):
     raise ArithmeticError(f"Newton: no convergence in {max_iter} iterations (|F| = {nf:.3g})")
 
 
-def solve_phi0(T0, S0, theta_e, dtheta, p_guess, q="S0", rtol=RTOL, decay=DECAY, a_guess=None):
-    """The true ``Phi(0)`` at the given parameters, from ``p_guess``; returns ``(p, a, shooter)``."""
+def _start_amplitude(sh, p, a_guess, tail):
+    if a_guess is not None:
+        return a_guess
+    if tail is not None:
+        return sh.amplitude_from_tail(tail[0], tail[1], p)
+    return sh.amplitude_guess(p)
+
+
+def solve_phi0(T0, S0, theta_e, dtheta, p_guess, q="S0", rtol=RTOL, decay=DECAY, a_guess=None, tail=None):
+    """The true ``Phi(0)`` at the given parameters, from ``p_guess``; the amplitude from
+    ``a_guess``, else from a point ``tail = (S, Phi(S))`` of the linear tail, else by
+    :meth:`Shooter.amplitude_guess`. Returns ``(p, a, shooter)``."""
     sh = Shooter(T0, S0, theta_e, dtheta, q, rtol, decay)
     sh.set_far(p_guess)
-    a0 = sh.amplitude_guess(p_guess, a_guess)
+    a0 = _start_amplitude(sh, p_guess, a_guess, tail)
 
     def fun(z):
         F, Fa, Fp, _ = sh.residual(z[0], z[1])
@@ -227,7 +245,7 @@ def solve_phi0(T0, S0, theta_e, dtheta, p_guess, q="S0", rtol=RTOL, decay=DECAY,
     return float(p), float(a), sh
 
 
-def solve_param(T0, S0, theta_e, dtheta, p, q, q_guess=None, rtol=RTOL, decay=DECAY, a_guess=None):
+def solve_param(T0, S0, theta_e, dtheta, p, q, q_guess=None, rtol=RTOL, decay=DECAY, a_guess=None, tail=None):
     """The true parameter ``q`` (``"S0"`` or ``"T0"``) at fixed ``Phi(0) = p``; the
     other parameters fixed, ``q``'s start from the passed value (or ``q_guess``).
     Returns ``(q, a, shooter)``."""
@@ -236,7 +254,7 @@ def solve_param(T0, S0, theta_e, dtheta, p, q, q_guess=None, rtol=RTOL, decay=DE
         sh.with_q(q_guess)
         sh.C = ccoef(sh.S0, sh.th, sh.dth)
     sh.set_far(p)
-    a0 = sh.amplitude_guess(p, a_guess)
+    a0 = _start_amplitude(sh, p, a_guess, tail)
 
     def fun(z):
         sh.with_q(z[1])
@@ -254,16 +272,16 @@ def dq_dp(sh, a, p):
     return float(np.linalg.solve(J, -Fp)[1])
 
 
-def fold_param(T0, S0, theta_e, dtheta, p_guess, q, rtol=RTOL, decay=DECAY):
+def fold_param(T0, S0, theta_e, dtheta, p_guess, q, rtol=RTOL, decay=DECAY, tail=None):
     """The fold nearest ``p_guess``: the extremum of the true ``q`` along ``p``.
     Returns ``(q_fold, p_fold)``."""
     base = Shooter(T0, S0, theta_e, dtheta, q, rtol, decay)
     q0 = getattr(base, q)
-    state = {"a": None, "q": q0}
+    state = {"a": None, "q": q0, "tail": tail}
 
     def g(p):
         v, a, sh = solve_param(T0, S0, theta_e, dtheta, p, q, q_guess=state["q"], rtol=rtol, decay=decay,
-                               a_guess=state["a"])
+                               a_guess=state["a"], tail=state["tail"])
         state.update(a=a, q=v)
         return dq_dp(sh, a, p), v
     h = 1e-4 * max(abs(p_guess), 1e-3)
@@ -316,21 +334,24 @@ def onset_root(T0, S0, theta_e, q, guess):
 
 # -- the truth and its uncertainty ------------------------------------------------
 
-def truth(kind, plate, q, value, phi0, variants=((RTOL, DECAY), (RTOL, DECAY + 15.0), (3e-13, DECAY))):
+def truth(kind, plate, q, value, phi0, tail=None,
+          variants=((RTOL, DECAY), (RTOL, DECAY + 15.0), (1e-13, DECAY))):
     """The true value of one stored point, three times (the variants of ``(rtol, decay)``):
     ``kind`` is ``"phi0"`` (true ``Phi(0)`` at the stored parameter ``value``), ``"param"``
     (true parameter at the stored ``phi0``) or ``"fold"`` (the fold's parameter value).
-    ``plate`` is ``(T0, S0, theta_e, dtheta)`` with ``q`` set to ``value``.
+    ``plate`` is ``(T0, S0, theta_e, dtheta)`` with ``q`` set to ``value``; ``tail``
+    ``(S, Phi(S))`` a point of the stored solution on its linear tail (the start of
+    the amplitude; without it, :meth:`Shooter.amplitude_guess`).
     Returns ``(truth, uncertainty)``: the first variant and the largest spread."""
     T0, S0, th, dth = plate
     out = []
     for rtol, decay in variants:
         if kind == "phi0":
-            v = solve_phi0(T0, S0, th, dth, phi0, q, rtol, decay)[0]
+            v = solve_phi0(T0, S0, th, dth, phi0, q, rtol, decay, tail=tail)[0]
         elif kind == "param":
-            v = solve_param(T0, S0, th, dth, phi0, q, rtol=rtol, decay=decay)[0]
+            v = solve_param(T0, S0, th, dth, phi0, q, rtol=rtol, decay=decay, tail=tail)[0]
         elif kind == "fold":
-            v = fold_param(T0, S0, th, dth, phi0, q, rtol, decay)[0]
+            v = fold_param(T0, S0, th, dth, phi0, q, rtol, decay, tail=tail)[0]
         else:
             raise ValueError(kind)
         out.append(v)
