@@ -39,6 +39,7 @@ from scipy.integrate import solve_ivp
 RTOL = 3e-14
 ATOL = 1e-60
 DECAY = 30.0
+_DEBUG = False
 
 
 # -- the meniscus, written out from MODEL.md ------------------------------------
@@ -190,16 +191,19 @@ class Shooter:
         return a
 
 
-def _newton(fun, z, tol=4e-15, max_iter=40, damp=True):
-    """Newton on ``fun(z) -> (F, J)`` with a backtracking line search; converged when
-    every step is below ``tol`` relative to its own component (the amplitude ``a`` and
-    ``p`` can be tiny: no absolute floor), or when the steps stop shrinking (rounding)."""
+def _newton(fun, z, tol=4e-15, max_iter=40):
+    """Newton on ``fun(z) -> (F, J)`` with a backtracking line search while the steps
+    are large; converged when a step is below ``tol`` relative to its own component
+    (the amplitude ``a`` and ``p`` can be tiny: no absolute floor). Within the last
+    digits (steps below 1e-9) ``F`` is rounding noise: the iterate of smallest
+    ``|F|`` is returned once a step no longer lowers it."""
     F, J = fun(z)
     nf = float(np.linalg.norm(F))
-    prev = math.inf
+    best = (nf, z)
     for it in range(max_iter):
         dz = np.linalg.solve(J, -F)
         lam = 1.0
+        small = float(np.max(np.abs(dz) / np.maximum(np.abs(z), 1e-300))) < 1e-9
         while True:
             zn = z + lam * dz
             try:
@@ -207,18 +211,21 @@ def _newton(fun, z, tol=4e-15, max_iter=40, damp=True):
                 nn = float(np.linalg.norm(Fn))
             except (ArithmeticError, ValueError, FloatingPointError, TypeError):
                 nn = math.inf
-            if nn < nf or not damp or lam < 1e-4 or nn == 0.0 or (lam == 1.0 and it > 2 and nn < 4 * nf):
+            if nn < nf or small or lam < 1e-4 or nn == 0.0:
                 break
             lam *= 0.5
         if not math.isfinite(nn):
             raise ArithmeticError("Newton: the shooting failed along the step")
         rel = float(np.max(np.abs(lam * dz) / np.maximum(np.abs(zn), 1e-300)))
+        if _DEBUG:
+            print("newton", it, lam, rel, nn)
         z, F, J, nf = zn, Fn, Jn, nn
         if rel <= tol or nf == 0.0:
             return z
-        if it > 3 and rel > 0.5 * prev and rel < 1e-10:
-            return z        # stalled at the rounding level
-        prev = rel
+        if small and nf >= best[0]:
+            return best[1]
+        if nf < best[0]:
+            best = (nf, z)
     raise ArithmeticError(f"Newton: no convergence in {max_iter} iterations (|F| = {nf:.3g})")
 
 

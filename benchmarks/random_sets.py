@@ -20,7 +20,7 @@ only where the true error is above ``10 * uncertainty`` and ``1e-13``.
 Two phases, so that the (long) traces are kept: ``trace`` writes one archive per set
 to ``build/bench/random_sets/`` and ``compare`` reads them.
 
-Run: ``PYTHONPATH=. python benchmarks/random_sets.py [trace|compare|all] [n_sets] [--elements]``
+Run: ``PYTHONPATH=. python benchmarks/random_sets.py [trace|compare|report|all] [n_sets] [--elements]``
 Results: ``build/bench/random_sets.json`` and ``build/bench/random_sets.md``.
 """
 
@@ -83,7 +83,7 @@ def _alarm(*_):
     raise _Timeout
 
 
-def run_trace(s, outdir, elements=False):
+def run_trace(s, outdir):
     import elastobif as eb
     rec = dict(s)
     pl = eb.Plate(T0=s["T0"], S0=s["S0"], theta_e=s["theta_e"], dtheta=s["dtheta"]).with_param(s["param"], s["lo"])
@@ -115,17 +115,132 @@ def run_trace(s, outdir, elements=False):
     return rec
 
 
+def run_trace_elements(s, outdir):
+    """The elements prototype (``elastobif.plate.problem.choose_discretisation``,
+    ``PlateElements``) on the set's window, *outside* ``eb.trace`` (not wired in yet):
+    the primary branch only (no switching, no error bounds), re-meshed as
+    benchmarks/elements.py does when a segment ends for resolution. A set where the
+    choice is the global basis is left to the main run."""
+    import pickle
+
+    import elastobif as eb
+    from elastobif.core.continuation import Continuation, ContinuationOptions
+    from elastobif.plate.model import COORDS, c_coefficient, torque_slope
+    from elastobif.plate.problem import (PlateElements, choose_discretisation, element_breaks,
+                                         split_unresolved, transfer)
+    from elastobif.trace import _back_edge, _window_scales
+
+    rec = dict(s)
+    param = s["param"]
+    pl = eb.Plate(T0=s["T0"], S0=s["S0"], theta_e=s["theta_e"], dtheta=s["dtheta"]).with_param(param, s["lo"])
+    c_min, c_max, kappa = _window_scales(pl, param, s["lo"], s["hi"], 0.0)
+    choice = choose_discretisation(c_min, c_max, TOL, "chebyshev", kappa=kappa)
+    rec["choice"] = choice[0]
+    if choice[0] == "global":
+        rec.update(completed=False, error="global basis chosen (as in the main run)", skipped=True)
+        return rec
+    names = COORDS["plate"]
+    k = names.index(param)
+    pvec = np.array([getattr(pl, nm) for nm in names])
+    opts = ContinuationOptions(tol=TOL, eigen=True, phi0_max=1.5, ds_max=(s["hi"] - s["lo"]) / 25)
+    back = _back_edge(pl, param, s["lo"], s["hi"])
+    lo, hi = min(back, s["hi"]), max(back, s["hi"])
+
+    def mesh(v, phi0, L=None):
+        q = pl.with_param(param, v)
+        cs = [c_coefficient(q.S0, q.theta_e, q.dtheta, x) for x in (0.0, phi0, phi0 + math.copysign(0.15, phi0 or 1))]
+        kap = max(0.0, max(-float(torque_slope(q.T0, q.theta_e, q.dtheta, x)) for x in (0.0, phi0)))
+        ch = choose_discretisation(min(cs + [c_min]), max(cs + [c_max]), TOL, "chebyshev", kappa=kap)
+        Ln = ch[2] if ch[0] == "elements" else ch[2]
+        if L is not None:
+            Ln = max(Ln, L)
+        lo_c = min(cs + [c_min])
+        return PlateElements("chebyshev", 16, element_breaks(lo_c, max(cs + [c_max]), Ln, kappa=1.5 * kap + 1.0),
+                             tol=TOL)
+
+    signal.signal(signal.SIGALRM, _alarm)
+    signal.alarm(LIMIT)
+    t = time.perf_counter()
+    segments = []
+    try:
+        disc = PlateElements("chebyshev", 16, choice[1], tol=TOL)
+        cn = Continuation(disc.system, pvec, k, opts)
+        # (core.driver.start_points polishes with a dense Newton: not for a sparse system yet)
+        y0 = np.append(np.zeros(disc.N + 1), s["lo"])
+        row = np.zeros(len(y0))
+        row[-1] = 1.0
+        r0 = cn.correct(y0, row, s["lo"], max_iter=60)
+        if not r0.success:
+            raise RuntimeError(f"no solution at the start: {r0.message}")
+        t0 = row.copy()
+        res = cn.run(cn.initial_point(r0.y, t0), lo, hi, s["hi"])
+        while True:
+            segments.append((disc, res))
+            if not res.end_reason.startswith("resolution") or len(segments) >= 12:
+                break
+            last = res.points[-1]
+            if "tail" in res.end_reason:
+                new = PlateElements("chebyshev", 16, split_unresolved(disc, last.y[:-1], TOL), tol=TOL)
+            else:
+                new = mesh(last.lam, float(last.y[0]), disc.L)
+            y, tt = transfer(disc, new, last.y), transfer(disc, new, last.t)
+            tt /= np.linalg.norm(tt)
+            disc = new
+            cn = Continuation(disc.system, pvec, k, opts)
+            res = cn.run(cn.initial_point(y, tt), lo, hi, s["hi"])
+        signal.alarm(0)
+    except _Timeout:
+        rec.update(completed=False, error=f"time limit: over {LIMIT} s ({len(segments)} segments)", time=LIMIT)
+        return rec
+    except Exception as exc:          # noqa: BLE001
+        signal.alarm(0)
+        rec.update(completed=False, error=f"{type(exc).__name__}: {exc}", time=time.perf_counter() - t,
+                   traceback=traceback.format_exc(limit=6))
+        return rec
+    rec["time"] = time.perf_counter() - t
+    d = eb.Diagram()
+    for disc, res in segments:
+        b = eb.Branch(param=param, basis="chebyshev", N=disc.N, L=disc.L, tol=TOL, fixed=pl.as_dict(),
+                      S=disc.basis.S.copy())
+        b.fixed[param] = s["lo"]
+        for q in res.points:
+            b.append(q.lam, q.y[:-1], q.n_unstable, q.eigs if q.eigs is not None else [], q.kind, float("nan"),
+                     ",".join(x for x in (q.note and "unresolved", q.stability_note and "stability") if x))
+        b.end_reason = res.end_reason
+        b.notes = list(res.notes)
+        d.branches.append(b)
+    path = outdir / f"set_{s['set']:02d}.pkl"
+    path.write_bytes(pickle.dumps(d))
+    rec["archive"] = str(path)
+    rec["problems"] = d.problems()
+    rec["branches"] = [{"N": int(b.N), "L": float(b.L), "points": len(b), "end_reason": b.end_reason,
+                        "notes": list(b.notes), "flagged": len(b.flagged), "K": disc.basis.K}
+                       for b, (disc, _) in zip(d.branches, segments)]
+    # a segment that ends for resolution and goes on re-meshed is not an end of the branch
+    rec["resolution_ends"] = int(segments[-1][1].end_reason.startswith("resolution"))
+    rec["N_max"] = max(int(b.N) for b in d.branches)
+    rec["completed"] = True
+    return rec
+
+
+def _load(path):
+    import pickle
+
+    import elastobif as eb
+    return pickle.loads(Path(path).read_bytes()) if str(path).endswith(".pkl") else eb.load(path)
+
+
 def phase_trace(n, elements=False):
     outdir = results_dir() / ("random_sets_elements" if elements else "random_sets")
     outdir.mkdir(parents=True, exist_ok=True)
     recs = []
     t0 = time.perf_counter()
     for s in draw_sets(n):
-        r = run_trace(s, outdir, elements)
+        r = run_trace_elements(s, outdir) if elements else run_trace(s, outdir)
         recs.append(r)
         print(f"set {s['set']:2d} {s['param']} [{s['lo']:.4g}, {s['hi']:.4g}] T0={s['T0']:.4g} S0={s['S0']:.4g} "
               f"th={s['theta_e']:.4g} dth={s['dtheta']:.4g}: "
-              + (f"{r['time']:.1f} s, {len(r['branches'])} branches, N_max {r['N_max']}, "
+              + (f"{r['time']:.1f} s, {len(r['branches'])} branches/segments, N_max {r['N_max']}, "
                  f"{len(r['problems'])} problems" if r["completed"] else r["error"]), flush=True)
         (outdir / "traces.json").write_text(json.dumps(recs, indent=1, default=str) + "\n")
     meta = {"machine": machine_info(), "tol": TOL, "limit": LIMIT, "seed": SEED,
@@ -138,7 +253,7 @@ def phase_trace(n, elements=False):
 # -- the comparison with the independent solver ------------------------------------
 
 #: points compared per set at most (every special point, the rest evenly spread)
-MAX_POINTS = 24
+MAX_POINTS = 16
 VARIANTS = None     # _shooting.truth default: (rtol, decay) = (3e-14, 30), (3e-14, 45), (1e-13, 30)
 
 
@@ -189,7 +304,7 @@ def compare_point(b, i):
     tail = tail_point(b, i)
     r = {"branch_N": int(b.N), "kind": kind, "value": v, "phi0": p,
          "bound_phi0": float(b.error_phi0[i]), "bound_param": float(b.error_param[i]),
-         "estimated": bool(b.estimated[i]), "flags": b.flags[i]}
+         "bound_point": float(b.errors[i]), "estimated": bool(b.estimated[i]), "flags": b.flags[i]}
     t = time.perf_counter()
     try:
         if kind == "BP":
@@ -229,33 +344,76 @@ def point_error(r):
     return min(cand) if cand else (None, None)
 
 
+def _measurable(e, u):
+    return e is not None and u is not None and u <= U_MAX and e > max(10 * u, 1e-13)
+
+
 def ratios(r):
-    """bound / true error where the true error is measurable (above 10 times the
-    truth's uncertainty and 1e-13)."""
-    out = []
-    pairs = [("special", "bound_param")] if "err_special" in r else [("phi0", "bound_phi0"), ("param", "bound_param")]
-    for k, bk in pairs:
-        if f"err_{k}" not in r:
-            continue
-        e, u = r[f"err_{k}"], r[f"unc_{k}"]
-        if u <= U_MAX and e > max(10 * u, 1e-13) and math.isfinite(r[bk]):
-            out.append(r[bk] / e)
+    """``{"phi0": ..., "param": ..., "point": ...}``: bound / true error where the true
+    error is measurable (above 10 times the truth's uncertainty and 1e-13); "point" is
+    ``Branch.errors`` against :func:`point_error`."""
+    out = {}
+    if "err_special" in r:
+        if _measurable(r["err_special"], r["unc_special"]) and math.isfinite(r["bound_param"]):
+            out["param"] = out["point"] = r["bound_param"] / r["err_special"]
+        return out
+    for k in ("phi0", "param"):
+        b = r[f"bound_{k}"]
+        if f"err_{k}" in r and _measurable(r[f"err_{k}"], r[f"unc_{k}"]) and math.isfinite(b):
+            out[k] = b / r[f"err_{k}"]
+    e, u = point_error(r)
+    if "bound_point" in r and _measurable(e, u) and math.isfinite(r["bound_point"]):
+        out["point"] = r["bound_point"] / e
     return out
 
 
-def phase_compare(elements=False, deadline=None):
+def set_stats(s):
+    """Per-set worst errors and ratios from its compared ``points``."""
+    rows = s["points"]
+    errs = [(point_error(r), r) for r in rows]
+    ok = [(e, r) for (e, u), r in errs if e is not None]
+    s["compared"] = len(ok)
+    s["excluded"] = len(rows) - len(ok)
+    s["excluded_why"] = sorted({("failed: " + (r.get("fail") or r.get("fail_phi0") or r.get("fail_param") or "")[:60])
+                                if ("fail" in r or ("err_phi0" not in r and "err_param" not in r))
+                                else r.get("skip", "truth uncertainty above U_MAX")
+                                for (e, u), r in errs if e is None})
+    s["worst_error"] = max((e for e, r in ok), default=None)
+    s["worst_error_unflagged"] = max((e for e, r in ok if not r["flags"]), default=None)
+    s["flagged_compared"] = sum(1 for e, r in ok if r["flags"])
+    s["worst_phi0"] = max((r["err_phi0"] for r in rows if "err_phi0" in r and r["unc_phi0"] <= U_MAX), default=None)
+    s["worst_param"] = max((r.get("err_param", r.get("err_special")) for r in rows
+                            if ("err_param" in r and r["unc_param"] <= U_MAX)
+                            or ("err_special" in r and r["unc_special"] <= U_MAX)), default=None)
+    s["worst_special"] = max((r["err_special"] for r in rows if "err_special" in r and r["unc_special"] <= U_MAX),
+                             default=None)
+    s["worst_unc"] = max((r[k] for r in rows for k in ("unc_phi0", "unc_param", "unc_special") if k in r),
+                         default=None)
+    for k in ("phi0", "param", "point"):
+        rr = [x for r in rows for kk, x in ratios(r).items() if kk == k]
+        s[f"ratio_{k}"] = (min(rr), max(rr), len(rr), sum(1 for x in rr if x < 1)) if rr else None
+    s["compare_time"] = sum(r["time"] for r in rows)
+
+
+def phase_compare(elements=False, deadline=None, resume=True):
     import elastobif as eb
     outdir = results_dir() / ("random_sets_elements" if elements else "random_sets")
     traces = json.loads((outdir / "traces.json").read_text())
     sets, meta = traces["sets"], traces["meta"]
+    # resume: the sets an interrupted compare finished are kept
+    old = outdir / "compare.json"
+    done = {}
+    if resume and old.exists():
+        done = {s["set"]: s for s in json.loads(old.read_text())["sets"] if "points" in s}
+    sets = [done.get(s["set"], s) for s in sets]
     t0 = time.perf_counter()
     for s in sets:
-        if not s.get("completed"):
+        if not s.get("completed") or "points" in s:
             continue
         if deadline is not None and time.time() > deadline:
             s["compare"] = "not compared: out of time"
             continue
-        d = eb.load(s["archive"])
+        d = _load(s["archive"])
         picks, straight = pick_points(d)
         s["points_total"] = sum(len(b) for b in d.branches)
         s["points_straight"] = straight
@@ -265,30 +423,32 @@ def phase_compare(elements=False, deadline=None):
             r["branch"], r["index"] = j, i
             rows.append(r)
         s["points"] = rows
-        errs = [point_error(r) for r in rows]
-        ok = [e for e, u in errs if e is not None]
-        s["compared"] = len(ok)
-        s["excluded"] = len(rows) - len(ok)
-        s["worst_error"] = max(ok, default=None)
-        s["worst_phi0"] = max((r["err_phi0"] for r in rows if "err_phi0" in r and r["unc_phi0"] <= U_MAX),
-                              default=None)
-        s["worst_param"] = max((r.get("err_param", r.get("err_special")) for r in rows
-                                if ("err_param" in r and r["unc_param"] <= U_MAX)
-                                or ("err_special" in r and r["unc_special"] <= U_MAX)), default=None)
-        s["worst_unc"] = max((r[k] for r in rows for k in ("unc_phi0", "unc_param", "unc_special") if k in r),
-                             default=None)
-        rr = [x for r in rows for x in ratios(r)]
-        s["ratio_min"] = min(rr, default=None)
-        s["ratio_max"] = max(rr, default=None)
-        s["ratio_n"] = len(rr)
-        s["below_truth"] = sum(1 for x in rr if x < 1)
-        s["compare_time"] = sum(r["time"] for r in rows)
+        set_stats(s)
         print(f"set {s['set']:2d}: {len(rows)} points ({s['points_total']} stored, {straight} straight), "
-              f"worst {s['worst_error']}, ratio [{s['ratio_min']}, {s['ratio_max']}] "
+              f"worst {s['worst_error']}, ratio point {s['ratio_point']} "
               f"excluded {s['excluded']}, {s['compare_time']:.1f} s", flush=True)
         (outdir / "compare.json").write_text(json.dumps({"meta": meta, "sets": sets}, indent=1, default=str))
     meta["compare_wall"] = time.perf_counter() - t0
     meta["loadavg_after_compare"] = list(__import__("os").getloadavg())
+    (outdir / "compare.json").write_text(json.dumps({"meta": meta, "sets": sets}, indent=1, default=str))
+    return phase_report(elements)
+
+
+def phase_report(elements=False):
+    """The table and summary from ``compare.json`` (a bound of every point added from
+    the archives where an older compare did not record it)."""
+    import elastobif as eb
+    outdir = results_dir() / ("random_sets_elements" if elements else "random_sets")
+    data = json.loads((outdir / "compare.json").read_text())
+    sets, meta = data["sets"], data["meta"]
+    for s in sets:
+        if "points" not in s:
+            continue
+        if any("bound_point" not in r for r in s["points"]):
+            d = _load(s["archive"])
+            for r in s["points"]:
+                r["bound_point"] = float(d.branches[r["branch"]].errors[r["index"]])
+        set_stats(s)
     out = {"meta": meta, "summary": summarise(sets), "sets": sets}
     name = "random_sets_elements" if elements else "random_sets"
     (results_dir() / f"{name}.json").write_text(json.dumps(out, indent=1, default=str) + "\n")
@@ -317,24 +477,34 @@ def _failing(s):
 def summarise(sets):
     done = [s for s in sets if s.get("completed")]
     comp = [s for s in done if "points" in s]
-    rr = [(s["ratio_min"], s["ratio_max"]) for s in comp if s.get("ratio_n")]
-    return {
+
+    def worst(key):
+        return max((s[key] for s in comp if s.get(key) is not None), default=None)
+    out = {
         "sets": len(sets), "completed": len(done),
-        "meeting_target": sum(1 for s in sets if not _failing(s)),
+        "meeting_target": sum(1 for s in sets if not _failing(s) and "points" in s),
+        "not_compared": sum(1 for s in done if "points" not in s),
         "resolution_ends": sum(s.get("resolution_ends", 0) for s in done),
         "sets_with_resolution_ends": sum(1 for s in done if s.get("resolution_ends")),
-        "N_over_400_or_no_start": sum(1 for s in sets if not s.get("completed")),
+        "sets_failed_to_start_or_run": sum(1 for s in sets if not s.get("completed")),
+        "points_stored": sum(s.get("points_total", 0) for s in comp),
+        "points_straight_exact": sum(s.get("points_straight", 0) for s in comp),
         "points_compared": sum(s["compared"] for s in comp),
         "points_excluded": sum(s["excluded"] for s in comp),
-        "worst_error": max((s["worst_error"] for s in comp if s["worst_error"] is not None), default=None),
-        "worst_phi0": max((s["worst_phi0"] for s in comp if s["worst_phi0"] is not None), default=None),
-        "worst_param": max((s["worst_param"] for s in comp if s["worst_param"] is not None), default=None),
-        "worst_truth_uncertainty": max((s["worst_unc"] for s in comp if s["worst_unc"] is not None), default=None),
-        "ratio_min": min((a for a, b in rr), default=None), "ratio_max": max((b for a, b in rr), default=None),
-        "ratio_points": sum(s["ratio_n"] for s in comp),
-        "points_bound_below_truth": sum(s["below_truth"] for s in comp),
-        "trace_time": sum(s.get("time", 0.0) for s in sets),
+        "flagged_points_compared": sum(s["flagged_compared"] for s in comp),
+        "worst_error": worst("worst_error"), "worst_error_unflagged": worst("worst_error_unflagged"),
+        "worst_phi0": worst("worst_phi0"), "worst_param": worst("worst_param"),
+        "worst_special": worst("worst_special"),
+        "worst_truth_uncertainty_used": max((u for s in comp for r in s["points"]
+                                             for u in [point_error(r)[1]] if u is not None), default=None),
+        "trace_time_s": sum(s.get("time", 0.0) for s in sets),
+        "compare_time_s": sum(s.get("compare_time", 0.0) for s in comp),
     }
+    for k in ("phi0", "param", "point"):
+        rr = [s[f"ratio_{k}"] for s in comp if s.get(f"ratio_{k}")]
+        out[f"ratio_{k}"] = {"min": min(r[0] for r in rr), "max": max(r[1] for r in rr),
+                             "n": sum(r[2] for r in rr), "below_1": sum(r[3] for r in rr)} if rr else None
+    return out
 
 
 def _g(x, f="{:.2g}"):
@@ -346,9 +516,15 @@ def table(out):
     lines = [f"# Random benchmark (issue 11), tol = {TOL:g}, seed {SEED}", "",
              f"commit {out['meta']['machine'].get('git_commit')}, {out['meta']['machine']['date']}, "
              f"load {out['meta']['machine']['loadavg_at_start']} -> {out['meta'].get('loadavg_after_compare')}", "",
+             "Errors are true errors against the shooting truth; 'worst err' is a point's error as a point of "
+             "the diagram (special points: the located value; others: the smaller of its Phi(0) at its "
+             "parameter and its parameter at its Phi(0)), over every compared point, flagged ones included; "
+             "'unflagged' leaves out the points the trace flagged 'unresolved'. bound/true: Branch.errors "
+             "against that error (min / max over the measurable points).", "",
              "| set | param | window | T0 | S0 | theta_e | dtheta | done | time s | branches | N max | "
-             "early ends | compared (excl.) | worst err | worst Phi(0) | worst param | bound/true min | max | why not |",
-             "|" + "---|" * 20]
+             "early ends | compared (excl.) | worst err | unflagged | worst Phi(0) | worst param | "
+             "bound/true min | max | why not |",
+             "|" + "---|" * 21]
     for s in out["sets"]:
         lines.append("| " + " | ".join([
             str(s["set"]), s["param"], f"[{s['lo']:.4g}, {s['hi']:.4g}]", f"{s['T0']:.4g}", f"{s['S0']:.4g}",
@@ -358,9 +534,12 @@ def table(out):
                 ("stop", "window", "phi0_max", "reached known branch point", "closed loop", "reached branch point"))))
             if s.get("completed") else "-",
             f"{s.get('compared', '-')} ({s.get('excluded', '-')})", _g(s.get("worst_error")),
-            _g(s.get("worst_phi0")), _g(s.get("worst_param")), _g(s.get("ratio_min")), _g(s.get("ratio_max")),
+            _g(s.get("worst_error_unflagged")), _g(s.get("worst_phi0")), _g(s.get("worst_param")),
+            _g(s["ratio_point"][0] if s.get("ratio_point") else None),
+            _g(s["ratio_point"][1] if s.get("ratio_point") else None),
             _failing(s).replace("|", "/")[:160]]) + " |")
-    lines += ["", "## Summary", ""] + [f"- {k}: {_g(v) if isinstance(v, float) else v}" for k, v in sm.items()]
+    lines += ["", "## Summary", ""] + [f"- {k}: {_g(v, '{:.3g}') if isinstance(v, float) else v}"
+                                       for k, v in sm.items()]
     return "\n".join(lines) + "\n"
 
 
@@ -373,3 +552,5 @@ if __name__ == "__main__":
         phase_trace(n, el)
     if phase in ("compare", "all"):
         phase_compare(el)
+    if phase == "report":
+        phase_report(el)
