@@ -41,6 +41,7 @@ from _machine import machine_info, results_dir  # noqa: E402
 
 TOL = 1e-10
 LIMIT = 60            # seconds per set (trace)
+LIMIT_ELEMENTS = 120  # the same for the elements prototype (no stability there)
 SEED = 11011
 N_SETS = 50
 #: the truth is used only where its own uncertainty is below this
@@ -142,7 +143,9 @@ def run_trace_elements(s, outdir):
     names = COORDS["plate"]
     k = names.index(param)
     pvec = np.array([getattr(pl, nm) for nm in names])
-    opts = ContinuationOptions(tol=TOL, eigen=True, phi0_max=1.5, ds_max=(s["hi"] - s["lo"]) / 25)
+    # without stability: the truth compared is the solution's (and the elements' count is
+    # benchmarks/elements.py's subject)
+    opts = ContinuationOptions(tol=TOL, eigen=False, phi0_max=1.5, ds_max=(s["hi"] - s["lo"]) / 25)
     back = _back_edge(pl, param, s["lo"], s["hi"])
     lo, hi = min(back, s["hi"]), max(back, s["hi"])
 
@@ -159,17 +162,27 @@ def run_trace_elements(s, outdir):
                              tol=TOL)
 
     signal.signal(signal.SIGALRM, _alarm)
-    signal.alarm(LIMIT)
+    signal.alarm(LIMIT_ELEMENTS)
     t = time.perf_counter()
     segments = []
     try:
         disc = PlateElements("chebyshev", 16, choice[1], tol=TOL)
         cn = Continuation(disc.system, pvec, k, opts)
-        # (core.driver.start_points polishes with a dense Newton: not for a sparse system yet)
-        y0 = np.append(np.zeros(disc.N + 1), s["lo"])
+        # (core.driver.start_points polishes with a dense Newton: not for a sparse system
+        # yet). The guess: the main run's first point where it has one, else Phi = 0
+        x0 = np.zeros(disc.N + 1)
+        main = results_dir() / "random_sets" / f"set_{s['set']:02d}.h5"
+        if main.exists():
+            from elastobif.core.basis import cached_basis
+            b0 = eb.load(main).branches[0]
+            x0 = cached_basis(b0.basis, int(b0.N), float(b0.L)).interpolate(
+                b0.profiles[0], np.minimum(disc.basis.S, b0.L))
+            rec["start_guess"] = "main run's first point"
+        y0 = np.append(x0, s["lo"])
         row = np.zeros(len(y0))
         row[-1] = 1.0
-        r0 = cn.correct(y0, row, s["lo"], max_iter=60)
+        from elastobif.core.newton import newton
+        r0 = newton(cn._bordered(row, s["lo"]), y0, TOL, 60, check=cn._check, damped=True, sparse=True)
         if not r0.success:
             raise RuntimeError(f"no solution at the start: {r0.message}")
         t0 = row.copy()
@@ -190,7 +203,8 @@ def run_trace_elements(s, outdir):
             res = cn.run(cn.initial_point(y, tt), lo, hi, s["hi"])
         signal.alarm(0)
     except _Timeout:
-        rec.update(completed=False, error=f"time limit: over {LIMIT} s ({len(segments)} segments)", time=LIMIT)
+        rec.update(completed=False, error=f"time limit: over {LIMIT_ELEMENTS} s ({len(segments)} segments)",
+                   time=LIMIT_ELEMENTS)
         return rec
     except Exception as exc:          # noqa: BLE001
         signal.alarm(0)
@@ -393,6 +407,14 @@ def set_stats(s):
         rr = [x for r in rows for kk, x in ratios(r).items() if kk == k]
         s[f"ratio_{k}"] = (min(rr), max(rr), len(rr), sum(1 for x in rr if x < 1)) if rr else None
     s["compare_time"] = sum(r["time"] for r in rows)
+    # a bound that is certainly below the true error (by more than the truth's
+    # uncertainty), over every compared point, measurable ratio or not
+    s["bounds_below_truth"] = sum(1 for r in rows for k, bk in (("phi0", "bound_phi0"), ("param", "bound_param"),
+                                                                ("special", "bound_param"))
+                                  if f"err_{k}" in r and r[f"unc_{k}"] <= U_MAX
+                                  and r[f"err_{k}"] - r[f"unc_{k}"] > r[bk])
+    s["bounds_checked"] = sum(1 for r in rows for k in ("phi0", "param", "special")
+                              if f"err_{k}" in r and r[f"unc_{k}"] <= U_MAX)
 
 
 def phase_compare(elements=False, deadline=None, resume=True):
@@ -469,6 +491,9 @@ def _failing(s):
         and not b["end_reason"].startswith("resolution")]
     if early:
         why.append(f"{len(early)} branch(es) ended early: {early[0]}")
+    flagged = sum(b["flagged"] for b in s["branches"])
+    if flagged:
+        why.append(f"{flagged} of {sum(b['points'] for b in s['branches'])} points flagged")
     if s.get("worst_error") is not None and s["worst_error"] > TOL:
         why.append(f"true error {s['worst_error']:.2g} > {TOL:g}")
     return "; ".join(why)
@@ -499,6 +524,8 @@ def summarise(sets):
                                              for u in [point_error(r)[1]] if u is not None), default=None),
         "trace_time_s": sum(s.get("time", 0.0) for s in sets),
         "compare_time_s": sum(s.get("compare_time", 0.0) for s in comp),
+        "bounds_checked": sum(s["bounds_checked"] for s in comp),
+        "bounds_below_truth": sum(s["bounds_below_truth"] for s in comp),
     }
     for k in ("phi0", "param", "point"):
         rr = [s[f"ratio_{k}"] for s in comp if s.get(f"ratio_{k}")]
@@ -523,8 +550,8 @@ def table(out):
              "against that error (min / max over the measurable points).", "",
              "| set | param | window | T0 | S0 | theta_e | dtheta | done | time s | branches | N max | "
              "early ends | compared (excl.) | worst err | unflagged | worst Phi(0) | worst param | "
-             "bound/true min | max | why not |",
-             "|" + "---|" * 21]
+             "bound/true min | max | bounds below truth | why not |",
+             "|" + "---|" * 22]
     for s in out["sets"]:
         lines.append("| " + " | ".join([
             str(s["set"]), s["param"], f"[{s['lo']:.4g}, {s['hi']:.4g}]", f"{s['T0']:.4g}", f"{s['S0']:.4g}",
@@ -537,6 +564,7 @@ def table(out):
             _g(s.get("worst_error_unflagged")), _g(s.get("worst_phi0")), _g(s.get("worst_param")),
             _g(s["ratio_point"][0] if s.get("ratio_point") else None),
             _g(s["ratio_point"][1] if s.get("ratio_point") else None),
+            f"{s['bounds_below_truth']}/{s['bounds_checked']}" if "bounds_checked" in s else "-",
             _failing(s).replace("|", "/")[:160]]) + " |")
     lines += ["", "## Summary", ""] + [f"- {k}: {_g(v, '{:.3g}') if isinstance(v, float) else v}"
                                        for k, v in sm.items()]
