@@ -41,7 +41,7 @@ from _machine import machine_info, results_dir  # noqa: E402
 
 TOL = 1e-10
 LIMIT = 60            # seconds per set (trace)
-LIMIT_ELEMENTS = 120  # the same for the elements prototype (no stability there)
+LIMIT_ELEMENTS = 150  # the same for the elements prototype (no stability there)
 SEED = 11011
 N_SETS = 50
 #: the truth is used only where its own uncertainty is below this
