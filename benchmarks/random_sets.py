@@ -267,7 +267,7 @@ def phase_trace(n, elements=False):
 # -- the comparison with the independent solver ------------------------------------
 
 #: points compared per set at most (every special point, the rest evenly spread)
-MAX_POINTS = 16
+MAX_POINTS = int(__import__("os").environ.get("RANDOM_SETS_MAX_POINTS", 16))
 VARIANTS = None     # _shooting.truth default: (rtol, decay) = (3e-14, 30), (3e-14, 45), (1e-13, 30)
 
 
@@ -421,6 +421,8 @@ def phase_compare(elements=False, deadline=None, resume=True):
     import elastobif as eb
     outdir = results_dir() / ("random_sets_elements" if elements else "random_sets")
     traces = json.loads((outdir / "traces.json").read_text())
+    if isinstance(traces, list):        # a trace phase still running: the sets so far
+        traces = {"sets": traces, "meta": {"machine": machine_info(), "note": "trace phase unfinished"}}
     sets, meta = traces["sets"], traces["meta"]
     # resume: the sets an interrupted compare finished are kept
     old = outdir / "compare.json"
@@ -436,7 +438,7 @@ def phase_compare(elements=False, deadline=None, resume=True):
             s["compare"] = "not compared: out of time"
             continue
         d = _load(s["archive"])
-        picks, straight = pick_points(d)
+        picks, straight = pick_points(d, MAX_POINTS)
         s["points_total"] = sum(len(b) for b in d.branches)
         s["points_straight"] = straight
         rows = []
