@@ -1,7 +1,9 @@
 """Issue 11's random benchmark, checked against an independent solver.
 
-A seeded set of parameter sets (``S0`` in [0, 60], ``theta_e`` in (0.05, pi - 0.05),
-``T0`` in [0, 10], ``dtheta`` in [-0.4, 0.4]); each is traced over a window in one
+A seeded set of 50 parameter sets (``S0`` in [0, 60], ``theta_e`` in (0.05, pi - 0.05),
+``T0`` in [0, 10], ``dtheta`` in [-0.4, 0.4]), and 10 more with ``dtheta = 0`` (a
+uniform ``dtheta`` is never 0: no branch point, no switching, would be tested
+without them); each is traced over a window in one
 parameter (``S0`` or ``T0``, alternately) with branch switching (``depth = 1``) at
 ``tol = 1e-10`` and ``estimates=True``, under a per-set time limit. Every stored
 point is then compared with the truth of :mod:`_shooting` (shooting with DOP853 from
@@ -17,8 +19,13 @@ Each truth is computed twice more (a farther start of the tail, a different DOP8
 uncertainty is below ``U_MAX`` (the others are counted); the ratio bound / true error
 only where the true error is above ``10 * uncertainty`` and ``1e-13``.
 
-Two phases, so that the (long) traces are kept: ``trace`` writes one archive per set
-to ``build/bench/random_sets/`` and ``compare`` reads them.
+Phases: ``trace`` writes one archive per set to ``build/bench/random_sets/``,
+``compare`` reads them (resuming an interrupted compare; ``RANDOM_SETS_MAX_POINTS``
+points per set at most, default 16), ``report`` writes the table again. With
+``--elements`` the sets whose window ``choose_discretisation`` gives to spectral
+elements are traced on ``PlateElements`` by a loop of this file (primary branch,
+no switching, no bounds, no stability: the elements are not in ``eb.trace`` yet),
+to ``build/bench/random_sets_elements*``.
 
 Run: ``PYTHONPATH=. python benchmarks/random_sets.py [trace|compare|report|all] [n_sets] [--elements]``
 Results: ``build/bench/random_sets.json`` and ``build/bench/random_sets.md``.
