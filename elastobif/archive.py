@@ -20,7 +20,7 @@ Layout (schema 1)::
                                        at the nodes, the free parameters, the monitor)
         n_unstable         (n,)        eigenvalues with positive real part (-1: not computed)
         eigenvalues        (n, k)      leading eigenvalues, complex
-        kinds              (n,)        "", "BP", "LP" or "AT"
+        kinds              (n,)        "", "BP", "LP", "HB" or "AT"
         errors             (n,)        per-point error bound (compare with tol)
         error_phi0         (n,)        per point: bound on the error of Phi(0) at its parameter value
         error_param        (n,)        per point: bound on the error of the parameter at its Phi(0)
@@ -32,7 +32,9 @@ Layout (schema 1)::
     /curves/<NNN>/         onset curves: attrs param, along, kind ("numeric" or "exact"), label,
                                   basis, N, L, tol, coords, end_reason, fixed_<name>;
                                   values (n,), along_values (n,), modes (n, N+1) (numeric), S
-    /special/              kind, branch, index, value, phi0, label: one row per special point
+    /special/              kind, branch, index, value, phi0, label: one row per special point;
+                                  omega (a Hopf point's frequency, 0 for the others; written
+                                  only where the diagram has a Hopf point)
 
 Writing is atomic: a file is written beside the target and renamed over it, so
 a reader (or a run killed at any moment) only ever sees a whole archive. The
@@ -144,6 +146,9 @@ def _write(diag, f):
     data(s, "special", "value", np.array([p.value for p in sp], dtype=float))
     data(s, "special", "phi0", np.array([p.phi0 for p in sp], dtype=float))
     data(s, "special", "label", np.array([p.label for p in sp], dtype="S32"))
+    if any(p.kind == "HB" for p in sp):
+        # only then: an archive without Hopf points is byte for byte what it was
+        data(s, "special", "omega", np.array([p.omega for p in sp], dtype=float))
     return dig.hexdigest()
 
 
@@ -174,7 +179,7 @@ BRANCH_DATA = ("S", "values", "phi0", "profiles", "n_unstable", "eigenvalues", "
                "notes", "error_phi0", "error_param", "estimated")
 CURVE_ATTRS = ("param", "along", "basis", "end_reason", "coords", "kind", "label", "N", "L", "tol")
 CURVE_DATA = ("S", "values", "along_values", "modes")
-SPECIAL_DATA = ("kind", "branch", "index", "value", "phi0", "label")
+SPECIAL_DATA = ("kind", "branch", "index", "value", "phi0", "label", "omega")
 
 
 class _Digest:
@@ -510,8 +515,10 @@ def load(path, verify=True):
                     diag.curves.append(cv)
             s = f["special"]
             cols = [s[k][()] for k in ("kind", "branch", "index", "value", "phi0", "label")]
-            for kind, br, idx, val, ph, lab in zip(*cols):
-                diag.special.append(SpecialPoint(_s(kind), int(br), int(idx), float(val), float(ph), _s(lab)))
+            omegas = s["omega"][()] if "omega" in s else np.zeros(len(cols[0]))
+            for kind, br, idx, val, ph, lab, om in zip(*cols, omegas):
+                diag.special.append(SpecialPoint(_s(kind), int(br), int(idx), float(val), float(ph), _s(lab),
+                                                 float(om)))
             if expected is not None:
                 _judge(diag, path, f, *expected, verify)
             return diag

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -14,10 +15,14 @@ _log = logging.getLogger(__name__)
 
 @dataclass
 class SpecialPoint:
-    """A branch point (``"BP"``), fold (``"LP"``) or requested value (``"AT"``).
+    """A branch point (``"BP"``), fold (``"LP"``), Hopf point (``"HB"``) or requested
+    value (``"AT"``).
 
     ``branch`` and ``index`` locate it in ``Diagram.branches[branch]``;
     ``label`` names it for a restart (``diag.point(label)``, CLI ``--from FILE:LABEL``).
+    ``omega`` is the frequency of the crossing: at a Hopf point the eigenvalues
+    ``+- i omega`` on the imaginary axis; 0 for the other kinds (a real eigenvalue
+    crosses zero at a branch point or fold; nothing crosses at a requested value).
     """
 
     kind: str
@@ -26,6 +31,7 @@ class SpecialPoint:
     value: float
     phi0: float
     label: str
+    omega: float = 0.0
 
 
 #: end reasons of a branch that got where it was meant to go: the stop value, the
@@ -54,7 +60,7 @@ class Branch:
     fixed : dict
         All four parameters (of ``coords``); the continued one holds the branch's first value.
     kinds : list of str
-        Per point: ``""``, ``"BP"``, ``"LP"`` or ``"AT"``.
+        Per point: ``""``, ``"BP"``, ``"LP"``, ``"HB"`` or ``"AT"``.
     errors : list of float
         Per point: its error bound as a point of the diagram, to compare with
         ``tol``: for a branch point or fold, the error of its located parameter
@@ -248,7 +254,8 @@ class Diagram:
             self.branches.append(b)
         for s in other.special:
             label = f"{group}/{s.label}" if group else s.label
-            self.special.append(SpecialPoint(s.kind, s.branch + offset, s.index, s.value, s.phi0, label))
+            self.special.append(SpecialPoint(s.kind, s.branch + offset, s.index, s.value, s.phi0, label,
+                                             s.omega))
         self.curves.extend(other.curves)
 
     def problems(self):
@@ -335,7 +342,7 @@ class Diagram:
             br = self.branches[s.branch]
             special.append({"label": s.label, "kind": s.kind, "branch": int(s.branch), "index": int(s.index),
                             "param": br.param, "value": num(s.value), "phi0": num(s.phi0),
-                            "n_unstable": int(br.n_unstable[s.index]),
+                            "n_unstable": int(br.n_unstable[s.index]), "omega": num(s.omega),
                             "error": num(br.errors[s.index]) if s.index < len(br.errors) else None,
                             "error_param": num(br.error_param[s.index]) if s.index < len(br.error_param) else None,
                             "flags": br.flags[s.index] if s.index < len(br.flags) else ""})
@@ -395,6 +402,8 @@ class Diagram:
                 br = self.branches[s.branch]
                 nu = br.n_unstable[s.index]
                 flags = br.flags[s.index] if s.index < len(br.flags) else ""
+                if s.kind == "HB":
+                    flags = f"omega={s.omega:.10g}" + (f",{flags}" if flags else "")
                 lines.append(f"{s.label:>6} {s.kind:>4} {s.branch:>6} {s.index:>5} "
                              f"{br.param + '=' + format(s.value, '.12g'):>20} {s.phi0:>12.4g} {nu:>10} "
                              f"{br.errors[s.index] if s.index < len(br.errors) else float('nan'):>8.1e}  {flags or '-'}")
@@ -419,6 +428,12 @@ def point_flags(err, tol, note="", stability_note=""):
     if stability_note:
         out.append("stability")
     return ",".join(out)
+
+
+def _omega(point):
+    """A stored point's crossing frequency: a Hopf point's ``omega``, 0 for the others."""
+    om = float(getattr(point, "omega", math.nan))
+    return om if point.kind == "HB" and math.isfinite(om) else 0.0
 
 
 class DiagramRecorder:
@@ -460,7 +475,8 @@ class DiagramRecorder:
         kind = point.kind if label else ""
         self._append(b, self.discs[branch], point, kind)
         if label:
-            self.diag.special.append(SpecialPoint(kind, branch, len(b) - 1, point.lam, b.phi0[-1], label))
+            self.diag.special.append(SpecialPoint(kind, branch, len(b) - 1, point.lam, b.phi0[-1], label,
+                                                  _omega(point)))
 
     def rewrite(self, branch, cont, points):
         """Replace the stored points of ``branch`` by ``points`` on ``cont``'s discretisation."""
@@ -476,6 +492,8 @@ class DiagramRecorder:
         for sp in self.diag.special:
             if sp.branch == branch:
                 sp.value, sp.phi0 = b.values[sp.index], b.phi0[sp.index]
+                if sp.kind == "HB" and math.isfinite(getattr(points[sp.index], "omega", math.nan)):
+                    sp.omega = _omega(points[sp.index])
 
     def end_branch(self, branch, end_reason, notes):
         b = self.diag.branches[branch]

@@ -33,7 +33,7 @@ def y_label(diag, y="phi0"):
 
 
 #: styles of the markers of special points
-MARKERS = {"BP": ("o", "C0"), "LP": ("s", "C2"), "AT": ("^", "0.5")}
+MARKERS = {"BP": ("o", "C0"), "LP": ("s", "C2"), "HB": ("D", "C1"), "AT": ("^", "0.5")}
 
 
 def _runs(mask):
@@ -407,6 +407,8 @@ def _diagram_panels(sc, diag, fig_axes=None):
             ax.plot(s.value, s.phi0, "o", color="C0", ms=5)
         elif s.kind == "LP":
             ax.plot(s.value, s.phi0, "s", color="C2", ms=5, mfc="none")
+        elif s.kind == "HB":
+            ax.plot(s.value, s.phi0, "D", color="C1", ms=5)
     p = sc.plot
     for k, ax in enumerate(axes):
         param = diag.branches[0].param if diag.branches else "T0"
@@ -424,6 +426,8 @@ def _diagram_panels(sc, diag, fig_axes=None):
         ax.plot([], [], "o", color="C0", ms=5, label="branch point")
         if any(s.kind == "LP" for s in diag.special):
             ax.plot([], [], "s", color="C2", mfc="none", ms=5, label="fold")
+        if any(s.kind == "HB" for s in diag.special):
+            ax.plot([], [], "D", color="C1", ms=5, label="Hopf point")
         _problem_legend(ax)
         ax.legend(fontsize=7, loc="best")
     return fig, axes

@@ -150,26 +150,36 @@ def test_branch_turning_back_past_its_start_goes_on(param, stop):
     assert not d.problems()
 
 
-def test_unstable_count_changing_without_a_crossing_is_on_the_result(default, tmp_path):
-    """From AT2 (a bent point at T0 = 4) down in theta_e, the mirror bent half passes
+def test_complex_pair_crossing_is_a_hopf_point(default, tmp_path):
+    """From AT4 (a bent point at T0 = 4) down in theta_e, the mirror bent half passes
     a complex pair across the imaginary axis near theta_e = 0.9166 and back near
     0.9182: det Jx keeps its sign, so no BP or LP explains the change of n_unstable.
-    It used to be a log line only; it is now a note on the branch, in problems()
-    and in the archive."""
+    It used to be a note on the branch (issue 12: Hopf points); it is now two Hopf
+    points, HB1 and HB2, with two unstable eigenvalues between them (a complex pair)
+    and a pair +- i omega on the axis at each, and nothing left to note."""
     d = eb.trace(default.point("AT4"), "theta_e", 0.1)
-    noted = [(j, n) for j, b in enumerate(d.branches) for n in b.notes]
-    assert noted, "the change of n_unstable is reported"
-    j = noted[0][0]
+    assert d.problems() == []
+    hbs = [s for s in d.special if s.kind == "HB"]
+    assert [s.label for s in hbs] == ["HB1", "HB2"]
+    j = hbs[0].branch
+    assert hbs[1].branch == j
     b = d.branches[j]
+    assert 0.9160 < hbs[0].value < hbs[1].value < 0.9190
     nu = np.asarray(b.n_unstable)
-    i = int(np.flatnonzero(nu == 2)[0])
-    lead = np.asarray(b.eigenvalues[i][:2])
-    # the two unstable eigenvalues are a complex-conjugate pair: a Hopf-type crossing
-    assert np.all(lead.real > 0) and abs(lead[0].imag) > 1.0
-    assert_allclose(lead[0], np.conj(lead[1]), rtol=1e-8)
-    assert any(f"branch {j}:" in p and "n_unstable changes" in p for p in d.problems())
+    i0, i1 = hbs[0].index, hbs[1].index
+    assert np.all(nu[i0 + 1:i1] == 2) and nu[i0 - 1] == 0 and nu[i1 + 1] == 0
+    for i in range(i0 + 1, i1):
+        lead = np.asarray(b.eigenvalues[i][:2])
+        assert np.all(lead.real > 0) and abs(lead[0].imag) > 1.0
+        assert_allclose(lead[0], np.conj(lead[1]), rtol=1e-8)
+    for s in hbs:
+        lead = np.asarray(b.eigenvalues[s.index])
+        k = int(np.argmin(np.abs(lead - 1j * s.omega)))
+        assert abs(lead[k].real) <= 1e-6 * s.omega and s.omega > 1.0
+        assert_allclose(lead[k].imag, s.omega, rtol=1e-6)
     d.save(tmp_path / "n.h5")
-    assert eb.load(tmp_path / "n.h5").branches[j].notes == b.notes
+    back = eb.load(tmp_path / "n.h5")
+    assert [(s.label, s.omega) for s in back.special if s.kind == "HB"] == [(s.label, s.omega) for s in hbs]
 
 
 def test_branch_point_restarted_in_a_symmetry_breaking_parameter(default):

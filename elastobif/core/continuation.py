@@ -83,7 +83,7 @@ from scipy import optimize
 from scipy.linalg import lapack
 
 from .newton import newton, lu_factor, lu_logdet, lu_solve, splu_factor, splu_logdet
-from .stability import eigenvalues, sparse_eigenvalues
+from .stability import eigenvalues, leading, refine_eigenvalue, sparse_eigenvalues, spectrum
 
 log = logging.getLogger(__name__)
 
@@ -219,6 +219,12 @@ class ContPoint:
     #: once computed) for :func:`_chord_certificate` (dropped once the point's steps
     #: are done)
     cert: Optional[list] = field(default=None, repr=False, compare=False)
+    #: at a Hopf point (kind ``"HB"``): the frequency ``omega`` of the pair ``+- i omega``
+    #: on the imaginary axis (NaN elsewhere)
+    omega: float = math.nan
+    #: with eigenvalues: every finite eigenvalue, largest real part first, where the
+    #: point's count came from a full solve (dropped once the point's steps are done)
+    spectrum: Optional[np.ndarray] = field(default=None, repr=False, compare=False)
 
     @property
     def lam(self):
@@ -467,8 +473,8 @@ class Continuation:
             b, bi = bound(pt.y[:-1], p)
             pt.n_unstable, pt.eigs = sparse_eigenvalues(Jx, self.system.mass, b, bi, self.opts.n_eigs)
         else:
-            pt.n_unstable, pt.eigs = eigenvalues(Jx.toarray() if self.sparse else Jx, self.system.mass,
-                                                 self.opts.n_eigs)
+            pt.spectrum = spectrum(Jx.toarray() if self.sparse else Jx, self.system.mass)
+            pt.n_unstable, pt.eigs = leading(pt.spectrum, self.opts.n_eigs)
         if self.system.certify is not None:
             pt.stability_note = self.system.certify(pt.y[:-1], p, Jx) or ""
 
@@ -594,10 +600,30 @@ class Continuation:
         det_change = a.det_sign != b.det_sign
         n_sign = 1 if det_change else 0
         name = self.system.param_names[self.k]
+        hopf, unpaired = [], False
         if self.opts.eigen:
             dn = abs(b.n_unstable - a.n_unstable)
-            # a step with more crossings than sign changes: split it
-            split = dn > n_sign
+            crossings = _spectral_crossings(a, b)
+            if crossings is None:
+                # no full spectra (the sparse path): the counts and det Jx only
+                split = dn > n_sign
+                unpaired = split
+            else:
+                # every eigenvalue followed across the step (see _spectral_crossings):
+                # one event a step, the real crossings as many as det Jx says
+                n_real, hopf, clusters = crossings
+                if len(clusters) == 1 and abs(clusters[0][0]) == 1 and clusters[0][1] <= 2 \
+                        and det_change and n_real == 0 and not hopf \
+                        and (clusters[0][2] > 0) == (clusters[0][3] > 0):
+                    # two eigenvalues that meet on the real axis next to a branch point
+                    # (a complex pair turning into the real pair of which one crosses),
+                    # their sum (smooth through the meeting) on one side of zero: the one
+                    # real crossing det Jx says. Where the sum changes sign the pair may
+                    # have crossed as a complex one first (a Hopf point, then the meeting
+                    # and the branch point): split.
+                    n_real, clusters = 1, []
+                unpaired = bool(clusters) or n_real % 2 != n_sign or n_real > 1
+                split = unpaired or len(hopf) > 1 or (n_real > 0 and len(hopf) > 0)
         elif not self.system.certify_crossings:
             # an augmented system (a fold or branch point continued in two parameters):
             # its Jacobian repeats the spectrum of the original one, which the pairing
@@ -628,9 +654,9 @@ class Continuation:
         elif fold and not det_change:
             self._note(f"a fold without a sign change of det Jx between {name} = {a.lam:.8g} and "
                        f"{b.lam:.8g}: a branch point next to it is not located")
-        if self.opts.eigen and dn > n_sign:
-            self._note(f"n_unstable changes by {dn} near {name} = {b.lam:.6g} "
-                       "without a matching real crossing (a complex pair crossing, or a point not located)")
+        if self.opts.eigen and unpaired and (dn > n_sign or crossings is not None):
+            self._note(f"n_unstable changes by {dn} near {name} = {b.lam:.6g} without a matching crossing "
+                       "(eigenvalues not followed across the step, or a point not located)")
         elif not self.opts.eigen and split:
             self._note(f"without eigenvalues, the crossings of det Jx between {name} = {a.lam:.8g} and "
                        f"{b.lam:.8g} are not certified ("
@@ -653,7 +679,62 @@ class Continuation:
                 raise _StepRejected("det Jx changes sign but no branch point lies between the points")
             if pt is not None:
                 out.append(pt)
+        for la, lb in hopf:
+            pt = self._locate_hopf(a, b, la, lb)
+            if pt is not None:
+                out.append(pt)
         return out
+
+    def _hopf_eigenvalue(self, pt, guess):
+        """The eigenvalue of ``pt``'s linearisation in the upper half plane nearest
+        ``guess`` (from the full spectrum), polished by :func:`refine_eigenvalue`."""
+        _, Jx, _ = self.system.compiled.eval(pt.y[:-1], self._params(pt.lam))
+        if self.sparse:
+            Jx = Jx.toarray()
+        lam = pt.spectrum if pt.spectrum is not None else spectrum(Jx, self.system.mass)
+        up = lam[lam.imag > 0]
+        if not up.size:
+            raise _LocateError("no complex eigenvalue left near the tracked pair")
+        near = up[np.argmin(np.abs(up - guess))]
+        mu, _, ok = refine_eigenvalue(Jx, self.system.mass, near)
+        if not ok or not abs(mu - near) <= 1e-3 * max(1.0, abs(near)):
+            # the correction went elsewhere: the QR estimate is what there is
+            mu = near
+        return mu
+
+    def _locate_hopf(self, a, b, la, lb):
+        """The Hopf point between ``a`` and ``b``: the zero of the real part of the
+        complex eigenvalue followed from ``la`` (at ``a``) to ``lb`` (at ``b``), by
+        Brent's method on the arclength of ``a``'s Keller family, as a fold or a
+        branch point. The eigenvalue at each trial point is the one nearest the
+        chord from ``la`` to ``lb`` (a step is only offered here when that pairing is
+        unambiguous, see :func:`_complex_crossing`)."""
+        s_b = self.dot(a.t, b.y - a.y)
+
+        def track(p):
+            f = min(max(self.dot(a.t, p.y - a.y) / s_b, 0.0), 1.0)
+            return self._hopf_eigenvalue(p, la + f * (lb - la))
+        try:
+            ends = {id(a): track(a).real, id(b): track(b).real}
+        except _LocateError as exc:
+            self._note(f"could not locate the HB between {self.system.param_names[self.k]} = "
+                       f"{a.lam:.8g} and {b.lam:.8g}: {exc}")
+            return None
+        if ends[id(a)] * ends[id(b)] > 0:
+            # the refined ends disagree with the counts (a pair within rounding of the axis)
+            self._note(f"the HB between {self.system.param_names[self.k]} = {a.lam:.8g} and {b.lam:.8g} "
+                       "is not located: the pair's real part keeps its sign once refined")
+            return None
+        pt = self._locate(a, b, lambda p: ends[id(p)] if id(p) in ends else track(p).real, "HB")
+        if pt is not None:
+            try:
+                mu = track(pt)
+            except _LocateError:
+                mu = complex(math.nan, math.nan)
+            pt.omega = abs(mu.imag)
+            log.info("Hopf point at %s = %.12g, omega = %.10g", self.system.param_names[self.k], pt.lam,
+                     pt.omega)
+        return pt
 
     def _near_of(self, pt):
         """Compute the near-zero spectrum of ``pt`` (factorising ``Jx``) where it has none."""
@@ -928,9 +1009,9 @@ class Continuation:
                     on_point(q)
             # the eigenvectors of the near-zero spectrum, and the Jacobians of the
             # chord certificate, pair one step's ends only
-            a.near_vectors = a.cert = None
+            a.near_vectors = a.cert = a.spectrum = None
             for q in inserted:
-                q.near_vectors = q.cert = None
+                q.near_vectors = q.cert = q.spectrum = None
             if progress is not None:
                 progress(len(pts), pts[-1].lam)
             if b.iterations <= 2:
@@ -938,7 +1019,7 @@ class Continuation:
             elif b.iterations >= 5:
                 ds = max(ds * 0.6, o.ds_min)
         # the last point's certificate data serves no further step
-        pts[-1].cert = None
+        pts[-1].cert = pts[-1].spectrum = None
         for text in self.notes:
             log.warning("%s", text)
         return BranchResult(pts, end, special, list(self.notes))
@@ -995,6 +1076,91 @@ def _near_crossings(a, b):
         return None
     real = (np.abs(x.imag) <= 1e-8 * np.abs(x)) & (np.abs(y.imag) <= 1e-8 * np.abs(y))
     return int(np.count_nonzero(real & (np.sign(x.real) != np.sign(y.real))))
+
+
+def _spectral_crossings(a, b):
+    """The crossings of the imaginary axis between the points ``a`` and ``b``, from
+    their full spectra: ``(n_real, hopf, clusters)``, or ``None`` where either end
+    has no full spectrum.
+
+    Every eigenvalue is followed across the step by value: each eigenvalue of ``a``
+    is joined to its nearest at ``b`` and each of ``b`` to its nearest at ``a``. A
+    pair that are each other's nearest and lie closer together than half the
+    distance from either to any other eigenvalue of its own spectrum (its conjugate
+    included) is *followed*: an eigenvalue that moves less than half its separation
+    cannot have swapped with a neighbour. The rest fall into clusters (the connected
+    groups of the joins). A followed pair whose real part changes sign is a
+    crossing: a real one (``n_real``, real at both ends) or a complex one (``hopf``:
+    ``(at a, at b)`` of its member in the upper half plane, complex at both ends).
+    ``clusters`` lists ``(change, size, sum_a, sum_b)`` for every cluster that changes
+    its count of unstable eigenvalues (``size``: its most members at one end;
+    ``sum_a``, ``sum_b``: the real parts of its members summed at each end), and for
+    every followed pair that crosses while it changes from real to complex:
+    the step must be split until the eigenvalues that cross are followed. A real pair that meets
+    and leaves the real axis away from the imaginary axis (a collision, where no
+    step is short enough to follow the two) is a cluster whose count does not change:
+    no crossing, and nothing to split.
+
+    What this cannot see: two crossings in opposite directions by the members of
+    one cluster (its count unchanged), and an eigenvalue that crosses the axis and
+    back within one step (a count unchanged at both ends) -- the limits of any count
+    made at the points only.
+    """
+    la, lb = a.spectrum, b.spectrum
+    if la is None or lb is None or la.size != lb.size or la.size == 0:
+        return None
+    D = np.abs(la[:, None] - lb[None, :])
+    ia = np.argmin(D, axis=1)           # nearest at b of each eigenvalue of a
+    jb = np.argmin(D, axis=0)           # nearest at a of each eigenvalue of b
+
+    def separation(lam):
+        S = np.abs(lam[:, None] - lam[None, :])
+        np.fill_diagonal(S, math.inf)
+        return S.min(axis=1) if lam.size > 1 else np.full(1, math.inf)
+    sa, sb = separation(la), separation(lb)
+    n = la.size
+    idx = np.arange(n)
+    mutual = jb[ia] == idx
+    d = D[idx, ia]
+    followed = mutual & (d < 0.5 * np.minimum(sa, sb[ia]))
+    ua, ub = la.real > 0, lb.real > 0
+    cross = followed & (ua != ub[ia])
+    real_a, real_b = la.imag == 0, lb.imag[ia] == 0
+    n_real = int(np.count_nonzero(cross & real_a & real_b))
+    clusters = [(int(ub[ia[i]]) - int(ua[i]), 1, la[i].real, lb[ia[i]].real)
+                for i in np.flatnonzero(cross & (real_a != real_b))]
+    hopf = [(la[i], lb[ia[i]]) for i in np.flatnonzero(cross & ~real_a & ~real_b & (la.imag > 0))]
+    rest = np.flatnonzero(~followed)
+    if rest.size:
+        # clusters: union-find over the joins of the eigenvalues not followed
+        parent = list(range(2 * n))
+
+        def find(x):
+            while parent[x] != x:
+                parent[x] = parent[parent[x]]
+                x = parent[x]
+            return x
+        for i in range(n):
+            if not followed[i]:
+                parent[find(i)] = find(n + int(ia[i]))
+        followed_b = np.zeros(n, dtype=bool)
+        followed_b[ia[followed]] = True
+        for j in np.flatnonzero(~followed_b):
+            parent[find(n + int(j))] = find(int(jb[j]))
+        count, size_a, size_b, sum_a, sum_b = {}, {}, {}, {}, {}
+        for i in rest:
+            r = find(int(i))
+            count[r] = count.get(r, 0) - int(ua[i])
+            size_a[r] = size_a.get(r, 0) + 1
+            sum_a[r] = sum_a.get(r, 0.0) + la[i].real
+        for j in np.flatnonzero(~followed_b):
+            r = find(n + int(j))
+            count[r] = count.get(r, 0) + int(ub[j])
+            size_b[r] = size_b.get(r, 0) + 1
+            sum_b[r] = sum_b.get(r, 0.0) + lb[j].real
+        clusters += [(v, max(size_a.get(r, 0), size_b.get(r, 0)), sum_a.get(r, 0.0), sum_b.get(r, 0.0))
+                     for r, v in count.items() if v != 0]
+    return n_real, hopf, clusters
 
 
 def _chord_certificate(a, b, accept=CERT_Q):

@@ -119,16 +119,11 @@ def pencil_eigenvalues(J, B, depth=0):
     return pencil_eigenvalues(Jr, Br, depth + 1)
 
 
-def eigenvalues(J, mass, n_keep=6):
-    """Finite eigenvalues of ``J v = lambda M v``, largest real part first.
+def spectrum(J, mass):
+    """Every finite eigenvalue of ``J v = lambda M v``, largest real part first.
 
-    Returns
-    -------
-    n_unstable : int
-        Number of eigenvalues with positive real part.
-    leading : ndarray, shape (n_keep,), complex
-        The ``n_keep`` eigenvalues of largest real part.
-    """
+    ``mass`` is the diagonal of ``M`` (shape ``(n,)``) or a constant mass matrix
+    (shape ``(n, n)``, see :func:`pencil_eigenvalues`)."""
     mass = np.asarray(mass)
     if mass.ndim == 2:
         lam = pencil_eigenvalues(np.asarray(J, dtype=float), mass)
@@ -139,11 +134,95 @@ def eigenvalues(J, mass, n_keep=6):
         if info != 0:
             raise RuntimeError(f"eigenvalues did not converge (dgeev info {info})")
         lam = wr + 1j * wi
-    lam = lam[np.argsort(-lam.real)]
+    return lam[np.argsort(-lam.real, kind="stable")]
+
+
+def leading(lam, n_keep):
+    """``n_unstable`` and the ``n_keep`` first entries of the sorted spectrum ``lam`` (NaN-padded)."""
     n_unstable = int(np.count_nonzero(lam.real > 0))
     lead = np.full(n_keep, np.nan + 0j)
     lead[: min(n_keep, lam.size)] = lam[:n_keep]
     return n_unstable, lead
+
+
+def eigenvalues(J, mass, n_keep=6):
+    """Finite eigenvalues of ``J v = lambda M v``, largest real part first.
+
+    Returns
+    -------
+    n_unstable : int
+        Number of eigenvalues with positive real part.
+    leading : ndarray, shape (n_keep,), complex
+        The ``n_keep`` eigenvalues of largest real part.
+    """
+    return leading(spectrum(J, mass), n_keep)
+
+
+def _mass_matrix(mass, n):
+    m = np.asarray(mass, dtype=float)
+    return np.diag(m) if m.ndim == 1 else m
+
+
+def refine_eigenvalue(J, mass, lam, v=None, max_iter=10):
+    """The eigenvalue of ``J v = lambda M v`` nearest the estimate ``lam``, to the
+    rounding of ``J``'s own rows: Newton's method on
+
+        (J - lambda M) v = 0,   c^H v = 1,
+
+    whose Jacobian ``[[J - lambda M, -M v], [c^H, 0]]`` is regular at a simple
+    eigenvalue (``c`` the start vector, from two steps of inverse iteration at
+    ``lam`` when ``v`` is not given).
+
+    A dense QR solve of the reduced operator (:func:`spectrum`) errs by
+    ``eps ||A|| cond(lambda)`` with ``||A||`` of order ``N**4`` for a collocated second
+    derivative; this residual-driven correction sees each row at its own scale,
+    which is what lets a Hopf point be located to ``1e-10`` and better.
+
+    Returns
+    -------
+    lam : complex
+    v : ndarray, shape (n,), complex
+    ok : bool
+        Whether the correction converged (``|d lambda| <= 1e-13 max(1, |lambda|)``).
+    """
+    J = np.asarray(J.toarray() if hasattr(J, "toarray") else J, dtype=float)
+    n = J.shape[0]
+    M = _mass_matrix(mass, n)
+    lam = complex(lam)
+    if v is None:
+        try:
+            lu = scipy.linalg.lu_factor(J - lam * M, check_finite=False)
+        except (ValueError, np.linalg.LinAlgError):
+            return lam, None, False
+        w = np.random.default_rng(0).standard_normal(n) + 0j
+        for _ in range(2):
+            w = scipy.linalg.lu_solve(lu, M @ w, check_finite=False)
+            w /= np.linalg.norm(w)
+        v = w
+    v = np.asarray(v, dtype=complex)
+    c = v / np.vdot(v, v)
+    A = np.zeros((n + 1, n + 1), dtype=complex)
+    A[n, :n] = c.conj()
+    rhs = np.zeros(n + 1, dtype=complex)
+    ok = False
+    for _ in range(max_iter):
+        Mv = M @ v
+        A[:n, :n] = J - lam * M
+        A[:n, n] = -Mv
+        rhs[:n] = -(J @ v - lam * Mv)
+        rhs[n] = 1.0 - np.vdot(c, v)
+        try:
+            d = np.linalg.solve(A, rhs)
+        except np.linalg.LinAlgError:
+            break
+        if not np.all(np.isfinite(d)):
+            break
+        v = v + d[:n]
+        lam = lam + d[n]
+        if abs(d[n]) <= 1e-13 * max(1.0, abs(lam)):
+            ok = True
+            break
+    return lam, v, ok
 
 
 def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8, seed=0):
@@ -220,8 +299,4 @@ def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8
         if np.abs(lam - sigma).max() > R:
             break
         k *= 2
-    lam = lam[np.argsort(-lam.real)]
-    n_unstable = int(np.count_nonzero(lam.real > 0))
-    lead = np.full(n_keep, np.nan + 0j)
-    lead[: min(n_keep, lam.size)] = lam[:n_keep]
-    return n_unstable, lead
+    return leading(lam[np.argsort(-lam.real)], n_keep)
