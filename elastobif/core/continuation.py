@@ -83,7 +83,8 @@ from scipy import optimize
 from scipy.linalg import lapack
 
 from .newton import newton, lu_factor, lu_logdet, lu_solve, splu_factor, splu_logdet
-from .stability import eigenvalues, leading, refine_eigenvalue, sparse_eigenvalues, spectrum
+from .stability import (SpectrumTracker, eigenvalues, gershgorin, leading, reduced_operator, refine_eigenvalue,
+                        sparse_eigenvalues, spectrum, touching, tracked_eigenvalues)
 
 log = logging.getLogger(__name__)
 
@@ -107,6 +108,11 @@ NEAR_DENSE_N = 128
 #: (:func:`_chord_certificate`, two solves with ``n`` right-hand sides a step); the
 #: dense count is computed only where the certificate refuses
 CERT_N = NEAR_DENSE_N
+#: with eigenvalues: from this size of the reduced operator on, the counts are
+#: certified by Gershgorin discs in an old eigenbasis (:class:`SpectrumTracker`)
+#: instead of a full solve at every point (below it the full solve costs about as
+#: much as the Python around the discs; see benchmarks/stability.py)
+TRACK_N = 64
 #: largest ``q`` the chord certificate accepts (``q < 1`` already makes the chord
 #: regular; the rest is the margin for the branch's departure from the chord)
 CERT_Q = 0.5
@@ -225,6 +231,10 @@ class ContPoint:
     #: with eigenvalues: every finite eigenvalue, largest real part first, where the
     #: point's count came from a full solve (dropped once the point's steps are done)
     spectrum: Optional[np.ndarray] = field(default=None, repr=False, compare=False)
+    #: with eigenvalues: ``[epoch, A, G, margin, d]``, the reduced operator and its
+    #: Gershgorin data in the tracker's basis (see :class:`SpectrumTracker`; dropped
+    #: once the point's steps are done)
+    track: Optional[list] = field(default=None, repr=False, compare=False)
 
     @property
     def lam(self):
@@ -291,6 +301,13 @@ class Continuation:
         #: for the dense count), without eigenvalues
         self.cert_settled = 0
         self.cert_refused = 0
+        #: with eigenvalues: the eigenbasis the counts are certified in, and how many
+        #: points were certified by it (``tracked``) or needed a full solve
+        self._tracker = SpectrumTracker()
+        self.tracked = 0
+        self.full_solves = 0
+        self.refreshed = 0
+        self._renew = True
 
     # -- small linear-algebra helpers ------------------------------------
     def dot(self, a, b):
@@ -361,7 +378,8 @@ class Continuation:
             scale = -scale
         pt = ContPoint(res.y, z * scale, det_sign, logdet, iterations=res.iterations)
         if eigen and self.opts.eigen:
-            self.add_eigen(pt)
+            # the corrector's Jx (at its last iterate, within tol of the point)
+            self.add_eigen(pt, None if self.sparse else self._B[:self.n, :self.n])
         elif (eigen or near) and not self.opts.eigen:
             if self.n <= CERT_N and self.system.certify_crossings and not self.sparse:
                 # the dense count waits until a step's chord certificate refuses
@@ -463,20 +481,135 @@ class Continuation:
         pt.near = mu[o]
         pt.near_vectors = X[:, o] / np.linalg.norm(X[:, o], axis=0)
 
-    def add_eigen(self, pt):
+    def add_eigen(self, pt, Jx=None):
+        """``n_unstable`` and the leading eigenvalues of ``pt`` (``Jx`` its Jacobian, or
+        evaluated here): certified in the tracker's basis where it can be (see
+        :class:`SpectrumTracker`), from a full solve (which renews the basis) where not."""
         p = self._params(pt.lam)
-        _, Jx, _ = self.system.compiled.eval(pt.y[:-1], p)
+        if Jx is None:
+            _, Jx, _ = self.system.compiled.eval(pt.y[:-1], p)
         bound = self.system.stability_bound
+        pt.track = None
         if self.sparse and bound is not None:
             # shift-invert Arnoldi; the count is certain given the problem's bound
             # (see core.stability.sparse_eigenvalues)
             b, bi = bound(pt.y[:-1], p)
             pt.n_unstable, pt.eigs = sparse_eigenvalues(Jx, self.system.mass, b, bi, self.opts.n_eigs)
         else:
-            pt.spectrum = spectrum(Jx.toarray() if self.sparse else Jx, self.system.mass)
-            pt.n_unstable, pt.eigs = leading(pt.spectrum, self.opts.n_eigs)
+            Jd = Jx.toarray() if self.sparse else Jx
+            A = None if self.sparse else reduced_operator(Jd, self.system.mass)
+            if A is not None and A.shape[0] < TRACK_N:
+                pt.spectrum = spectrum(A, np.ones(A.shape[0]))
+                pt.n_unstable, pt.eigs = leading(pt.spectrum, self.opts.n_eigs)
+            elif A is None:
+                pt.spectrum = spectrum(Jd, self.system.mass)
+                pt.n_unstable, pt.eigs = leading(pt.spectrum, self.opts.n_eigs)
+            else:
+                self._tracked_stability(pt, A)
         if self.system.certify is not None:
             pt.stability_note = self.system.certify(pt.y[:-1], p, Jx) or ""
+
+    def _tracked_stability(self, pt, A):
+        """The count and leading eigenvalues of the reduced operator ``A`` of ``pt``:
+        Gershgorin discs in the tracker's basis, or a full solve that renews it."""
+        tr, k = self._tracker, self.opts.n_eigs
+        got = tr.discs(A)
+        if got is not None:
+            G, margin = got
+            g = gershgorin(G, margin)
+            if g is None:
+                # a few eigenvectors that moved: renew those columns only
+                bad = touching(G, margin)
+                if 0 < bad.size <= 4 and tr.refresh(A, bad):
+                    got = tr.discs(A)
+                    if got is not None:
+                        G, margin = got
+                        g = gershgorin(G, margin)
+                        self.refreshed += 1
+            if g is not None:
+                c = g.c
+                pt.n_unstable = int(np.count_nonzero(c.real > 0))
+                idx = np.argsort(-c.real, kind="stable")[:k]
+                pt.eigs = np.full(k, np.nan + 0j)
+                lead = tracked_eigenvalues(G, idx)
+                lead = lead[np.argsort(-lead.real, kind="stable")]
+                pt.eigs[:lead.size] = lead
+                pt.track = [tr.epoch, A, G, margin, g]
+                self.tracked += 1
+                return
+        self.full_solves += 1
+        if not self._renew:
+            pt.spectrum = spectrum(A, np.ones(A.shape[0]))
+            pt.n_unstable, pt.eigs = leading(pt.spectrum, k)
+            pt.track = [None, A, None, None, None]
+            return
+        w = tr.reset(A)
+        pt.spectrum = w
+        pt.n_unstable, pt.eigs = leading(w, k)
+        got = tr.discs(A)
+        pt.track = [tr.epoch, A] + (list(got) if got is not None else [None, None]) + [None]
+
+    def _retrack(self, pt):
+        """``pt.track`` in the tracker's current basis (``False`` where it cannot be)."""
+        t, tr = pt.track, self._tracker
+        if t is None or tr.X is None:
+            return False
+        if t[0] != tr.epoch or t[2] is None:
+            got = tr.discs(t[1])
+            if got is None:
+                return False
+            t[0], t[2], t[3], t[4] = tr.epoch, got[0], got[1], None
+        return True
+
+    def _tracked_crossings(self, a, b):
+        """:func:`_spectral_crossings` from the Gershgorin discs of the two ends in one
+        basis, without their spectra; ``None`` where the discs cannot say.
+
+        With one scaling for both ends and no disc meeting the axis at either, the
+        discs whose centre changes side are the eigenvalues that cross along the chord
+        between the ends' operators, and no other does (see :class:`SpectrumTracker`).
+        Each must be isolated from every other disc at both ends: then it holds one
+        eigenvalue there, real where its basis column is (a real crossing), one of a
+        conjugate pair otherwise (a Hopf crossing)."""
+        if not (self._retrack(a) and self._retrack(b)):
+            return None
+        ta, tb = a.track, b.track
+        ga, gb = ta[4], tb[4]
+        if ga is None or gb is None or ga.key != gb.key:
+            # one scaling and orientation for both ends: b's, or a's
+            if gb is not None and (ga := gershgorin(ta[2], ta[3], gb)) is not None:
+                pass
+            elif ga is not None and (gb := gershgorin(tb[2], tb[3], ga)) is not None:
+                pass
+            else:
+                if gb is None:
+                    gb = gershgorin(tb[2], tb[3])
+                ga = gershgorin(ta[2], ta[3], gb) if gb is not None else None
+                if ga is None:
+                    return None
+        ca, ra, cb, rb = ga.c, ga.r, gb.c, gb.r
+        cross = (ca.real > 0) != (cb.real > 0)
+        if not cross.any():
+            return 0, [], []
+        for i in np.flatnonzero(cross):
+            for c, r in ((ca, ra), (cb, rb)):
+                sep = np.abs(c - c[i]) - r - r[i]
+                sep[i] = math.inf
+                if sep.min() <= 0:
+                    return None
+        partner = self._tracker.partner
+        real = partner == np.arange(partner.size)
+        n_real = int(np.count_nonzero(cross & real))
+        hopf = []
+        for i in np.flatnonzero(cross & ~real):
+            if ca[i].imag > 0:
+                hopf.append((complex(tracked_eigenvalues(ta[2], [i])[0]), complex(tracked_eigenvalues(tb[2], [i])[0])))
+        return n_real, hopf, []
+
+    def _full_spectrum(self, pt):
+        """The full spectrum of ``pt`` (from its reduced operator), where it has none."""
+        if pt.spectrum is None and pt.track is not None:
+            pt.spectrum = spectrum(pt.track[1], np.ones(pt.track[1].shape[0]))
 
     def solve_at(self, y_guess, t_ref, row, target, eigen=True, contract=False, near=False):
         res = self.correct(y_guess, row, target, contract=contract)
@@ -584,8 +717,13 @@ class Continuation:
             self._note(f"could not locate the {kind} between {self.system.param_names[self.k]} = "
                        f"{a.lam:.8g} and {b.lam:.8g}: {exc}")
             return None
-        # no near-zero spectrum on a located point: it never ends a step
-        pt, res = self.keller(a, s_star, eigen=self.opts.eigen)
+        # no near-zero spectrum on a located point: it never ends a step; nor does it
+        # renew the tracker's basis (its crossing eigenvalue is on the axis)
+        self._renew = False
+        try:
+            pt, res = self.keller(a, s_star, eigen=self.opts.eigen)
+        finally:
+            self._renew = True
         if pt is None:
             self._note(f"could not locate the {kind} between {self.system.param_names[self.k]} = "
                        f"{a.lam:.8g} and {b.lam:.8g}: the point found does not converge ({res.message})")
@@ -603,7 +741,16 @@ class Continuation:
         hopf, unpaired = [], False
         if self.opts.eigen:
             dn = abs(b.n_unstable - a.n_unstable)
-            crossings = _spectral_crossings(a, b)
+            crossings = self._tracked_crossings(a, b)
+            if crossings is None and dn == 0 and not det_change and not fold \
+                    and a.spectrum is None and b.spectrum is None:
+                # both counts certified and equal, no real crossing: nothing to follow
+                # (what a count at the points cannot see, an eigenvalue out and back
+                # within the step, a pairing of full spectra would not see either)
+                crossings = (0, [], [])
+            if crossings is None:
+                self._full_spectrum(a), self._full_spectrum(b)
+                crossings = _spectral_crossings(a, b)
             if crossings is None:
                 # no full spectra (the sparse path): the counts and det Jx only
                 split = dn > n_sign
@@ -1009,9 +1156,9 @@ class Continuation:
                     on_point(q)
             # the eigenvectors of the near-zero spectrum, and the Jacobians of the
             # chord certificate, pair one step's ends only
-            a.near_vectors = a.cert = a.spectrum = None
+            a.near_vectors = a.cert = a.spectrum = a.track = None
             for q in inserted:
-                q.near_vectors = q.cert = q.spectrum = None
+                q.near_vectors = q.cert = q.spectrum = q.track = None
             if progress is not None:
                 progress(len(pts), pts[-1].lam)
             if b.iterations <= 2:
@@ -1019,7 +1166,7 @@ class Continuation:
             elif b.iterations >= 5:
                 ds = max(ds * 0.6, o.ds_min)
         # the last point's certificate data serves no further step
-        pts[-1].cert = pts[-1].spectrum = None
+        pts[-1].cert = pts[-1].spectrum = pts[-1].track = None
         for text in self.notes:
             log.warning("%s", text)
         return BranchResult(pts, end, special, list(self.notes))

@@ -225,6 +225,271 @@ def refine_eigenvalue(J, mass, lam, v=None, max_iter=10):
     return lam, v, ok
 
 
+def reduced_operator(J, mass):
+    """The matrix whose eigenvalues are the finite eigenvalues of ``J v = lambda M v``:
+    the Schur complement for a diagonal ``mass``, ``(B_1 Z)^-1 J_1 Z`` for a constant
+    mass matrix whose reduced mass is regular (see the module notes); ``None`` where the
+    pencil needs a deeper reduction (a hidden constraint)."""
+    mass = np.asarray(mass)
+    J = np.asarray(J, dtype=float)
+    if mass.ndim == 1:
+        return schur_operator(J, mass)
+    a, d = _row_split(mass)
+    if d.size == 0:
+        return None
+    Jr, Br = _eliminate(J, mass, a, d)
+    if Jr.shape[0] != Jr.shape[1]:
+        return None
+    lu, piv, info = lapack.dgetrf(Br)
+    udiag = np.abs(np.diag(lu))
+    if not (info == 0 and udiag.min() > 1e-11 * udiag.max()):
+        return None
+    A, info = lapack.dgetrs(lu, piv, Jr)
+    return A if info == 0 else None
+
+
+#: scalings tried on a Gershgorin disc that touches the imaginary axis (see
+#: :class:`SpectrumTracker`)
+_SCALES = (2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 300.0, 1000.0)
+
+
+class SpectrumTracker:
+    """Certified counts of unstable eigenvalues from Gershgorin discs in an old eigenbasis.
+
+    ``reset(A)`` diagonalises a reduced operator (:func:`reduced_operator`) once,
+    ``A X = X Lambda``, and keeps ``X`` (unit columns) and ``X^-1``. At a later
+    point of the branch, ``discs(A')`` forms ``G = X^-1 A' X``: similar to ``A'``, so
+    by Gershgorin's theorem every eigenvalue of ``A'`` lies in a disc centred at
+    ``G_ii`` of radius ``r_i = sum_{j != i} |G_ij| d_j / d_i`` for any positive
+    scaling ``d`` (the similarity ``D^-1 G D``); and each connected component of the
+    union of the discs holds as many eigenvalues as discs (the discs of
+    ``diag(G) + t offdiag(G)``, ``0 <= t <= 1``, grow continuously from the
+    centres). So where no disc meets the imaginary axis, every component lies in one
+    half plane, and the number of eigenvalues with positive real part is *exactly*
+    the number of centres with positive real part: that is the certificate.
+
+    A disc that touches the axis is first offered a scaling (``d_i`` raised, which
+    shrinks its own radius and grows the others' entries in column ``i``); where no
+    scaling separates every disc from the axis, the point gets a full solve, which
+    becomes the new basis. Rounding: ``X^-1`` is computed, so ``G`` is similar to
+    ``A'`` only to ``cond(X) eps ||A'||``; every disc is widened by ``margin``, 16 n
+    eps times ``||X||_F ||X^-1||_F ||A'||_inf``.
+
+    Along a step (two points in one basis) the discs of the chord
+    ``(1 - t) A_a + t A_b`` have centres on the segment between the ends' centres and
+    radii at most the interpolated radii (same scaling), so a disc that avoids the
+    axis at both ends with its centre on one side at both ends avoids it along the
+    whole chord: no eigenvalue of the chord crosses there.
+    """
+
+    def __init__(self):
+        self.X = self.Xi = None
+        self.epoch = 0
+        #: per column: index of its conjugate partner (itself for a real eigenvalue)
+        self.partner = None
+        self.kappa = math.inf
+
+    def reset(self, A):
+        """Diagonalise ``A``; its eigenvalues, largest real part first (the basis is
+        kept only where it is well conditioned)."""
+        wr, wi, _, vr, info = lapack.dgeev(A, compute_vl=0, compute_vr=1)
+        if info != 0:
+            raise RuntimeError(f"eigenvalues did not converge (dgeev info {info})")
+        w = wr + 1j * wi
+        o = np.argsort(-w.real, kind="stable")
+        self.X = None
+        self.epoch += 1
+        n = w.size
+        # LAPACK's real eigenvectors: a complex pair j, j+1 is vr[:, j] +- i vr[:, j+1]
+        X = np.empty((n, n), dtype=complex if np.any(wi != 0) else float)
+        partner = np.arange(n)
+        j = 0
+        while j < n:
+            if wi[j] != 0 and j + 1 < n:
+                X[:, j] = vr[:, j] + 1j * vr[:, j + 1]
+                X[:, j + 1] = vr[:, j] - 1j * vr[:, j + 1]
+                partner[j], partner[j + 1] = j + 1, j
+                j += 2
+            else:
+                X[:, j] = vr[:, j]
+                j += 1
+        inv = np.empty(n, dtype=int)
+        inv[o] = np.arange(n)
+        X, w, partner = X[:, o], w[o], inv[partner[o]]
+        nrm = np.linalg.norm(X, axis=0)
+        if not np.all(nrm > 0):
+            return w
+        X /= nrm
+        try:
+            Xi = np.linalg.inv(X)
+        except np.linalg.LinAlgError:
+            return w
+        kappa = math.sqrt(n) * float(np.linalg.norm(Xi))
+        if not (math.isfinite(kappa) and kappa < 1e8):
+            return w
+        self.X, self.Xi, self.partner, self.kappa = X, Xi, partner, kappa
+        return w
+
+    def refresh(self, A, idx):
+        """Replace the basis columns ``idx`` (and their conjugate partners) by two
+        steps of inverse iteration on ``A`` at their Rayleigh quotients: the
+        eigenvectors of ``A`` that have moved away from the old ones. ``X^-1`` follows
+        by Sherman-Morrison, one column at a time; the basis is a new one (``epoch``).
+        Returns whether it succeeded (otherwise the basis is dropped)."""
+        if self.X is None:
+            return False
+        n = A.shape[0]
+        done = set()
+        for i in idx:
+            i = int(i)
+            if i in done:
+                continue
+            j = int(self.partner[i])
+            x = self.X[:, i]
+            mu = complex(self.Xi[i] @ (A @ x))
+            if mu.imag == 0 or j == i:
+                mu = mu.real
+                M = A - mu * np.eye(n)
+                lu, piv, info = lapack.dgetrf(M)
+                xr = x.real if np.iscomplexobj(x) else x
+                sol = lambda b: lapack.dgetrs(lu, piv, b)[0]   # noqa: E731
+            else:
+                M = A - mu * np.eye(n)
+                lu, piv, info = lapack.zgetrf(M)
+                xr = x
+                sol = lambda b: lapack.zgetrs(lu, piv, b)[0]   # noqa: E731
+            if info < 0:
+                self.X = None
+                return False
+            if info > 0:
+                # mu is an eigenvalue to working precision: perturb the shift
+                M[np.diag_indices(n)] -= 1e-10 * max(1.0, abs(mu))
+                lu, piv, info = (lapack.dgetrf if np.isrealobj(M) else lapack.zgetrf)(M)
+                if info != 0:
+                    self.X = None
+                    return False
+            for _ in range(2):
+                xr = sol(xr)
+                nr = np.linalg.norm(xr)
+                if not (nr > 0 and math.isfinite(nr)):
+                    self.X = None
+                    return False
+                xr = xr / nr
+            pairs = [(i, xr)] if j == i else [(i, xr), (j, xr.conj())]
+            for col, xn in pairs:
+                if np.iscomplexobj(xn) and not np.iscomplexobj(self.X):
+                    self.X, self.Xi = self.X.astype(complex), self.Xi.astype(complex)
+                u = xn - self.X[:, col]
+                w = self.Xi @ u
+                den = 1.0 + w[col]
+                if not abs(den) > 1e-8:
+                    self.X = None
+                    return False
+                self.Xi -= np.outer(w, self.Xi[col] / den)
+                self.X[:, col] = xn
+                done.add(col)
+        if not np.all(np.isfinite(self.Xi)):
+            self.X = None
+            return False
+        self.kappa = math.sqrt(n) * float(np.linalg.norm(self.Xi))
+        if not self.kappa < 1e8:
+            self.X = None
+            return False
+        self.epoch += 1
+        return True
+
+    def discs(self, A):
+        """``(G, margin)`` of ``A`` in the current basis (``None`` without one)."""
+        if self.X is None or A.shape != (self.X.shape[0],) * 2:
+            return None
+        G = self.Xi @ (A @ self.X)
+        if not np.all(np.isfinite(G)):
+            return None
+        margin = 16.0 * A.shape[0] * np.finfo(float).eps * self.kappa * float(np.abs(A).sum(axis=1).max())
+        return G, margin
+
+
+class Discs:
+    """Gershgorin discs of ``G`` that avoid the imaginary axis: centres ``c``, radii
+    ``r`` for the scaling ``d`` (``None``: none) of the rows (``cols`` False) or of the
+    columns (the discs of ``G^T``, which has the same eigenvalues)."""
+
+    __slots__ = ("c", "r", "d", "cols")
+
+    def __init__(self, c, r, d, cols):
+        self.c, self.r, self.d, self.cols = c, r, d, cols
+
+    @property
+    def key(self):
+        return (self.cols, None if self.d is None else self.d.tobytes())
+
+
+def _offdiag_abs(G):
+    F = np.abs(G)
+    np.fill_diagonal(F, 0.0)
+    return F
+
+
+def gershgorin(G, margin, like=None, F=None):
+    """The :class:`Discs` of ``G`` (see :class:`SpectrumTracker`), or ``None`` where
+    none separates every disc from the axis: with the scaling and orientation of
+    ``like`` where given, otherwise unscaled rows, unscaled columns, then rows and
+    columns with a scaling raised disc by disc from ``_SCALES``."""
+    c = np.diag(G)
+    dist = np.abs(c.real) - margin
+    if F is None:
+        F = _offdiag_abs(G)
+    if like is not None:
+        M = F.T if like.cols else F
+        r = M.sum(axis=1) if like.d is None else (M @ like.d) / like.d
+        return Discs(c, r, like.d, like.cols) if np.all(r < dist) else None
+    tries = []
+    for cols in (False, True):
+        M = F.T if cols else F
+        r = M.sum(axis=1)
+        ok = r < dist
+        if ok.all():
+            return Discs(c, r, None, cols)
+        tries.append((np.count_nonzero(~ok), cols, M, r))
+    nbad, cols, M, r = min(tries, key=lambda t: t[0])
+    if nbad > 8:
+        return None
+    d = np.ones(c.size)
+    for i in np.flatnonzero(r >= dist):
+        if r[i] < dist[i]:
+            continue
+        good = r < dist
+        for k in _SCALES:
+            e = d.copy()
+            e[i] = k * d[i]
+            re = (M @ e) / e
+            if re[i] < dist[i] and np.all(re[good] < dist[good]):
+                d, r = e, re
+                break
+        else:
+            return None
+    return Discs(c, r, d, cols) if np.all(r < dist) else None
+
+
+def touching(G, margin):
+    """Indices of the discs of ``G`` (rows and columns alike) that meet the axis."""
+    c = np.abs(np.diag(G).real) - margin
+    F = _offdiag_abs(G)
+    return np.flatnonzero((F.sum(axis=1) >= c) & (F.sum(axis=0) >= c))
+
+
+def tracked_eigenvalues(G, idx):
+    """The eigenvalues of ``G`` in the discs ``idx``, to second order in its
+    off-diagonal part: ``G_ii + sum_j G_ij G_ji / (G_ii - G_jj)``."""
+    idx = np.asarray(idx, dtype=int)
+    c = np.diag(G)
+    den = c[idx, None] - c[None, :]
+    den[np.arange(idx.size), idx] = 1.0
+    corr = G[idx, :] * G[:, idx].T / den
+    corr[np.arange(idx.size), idx] = 0.0
+    return c[idx] + corr.sum(axis=1)
+
+
 def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8, seed=0):
     """The unstable eigenvalues of ``J v = lambda M v`` without a dense solve: shift-invert Arnoldi.
 
