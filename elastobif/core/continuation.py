@@ -22,10 +22,40 @@ corrector that wanders before it converges has usually found another branch.
 
 Special points between two accepted points are found from sign changes:
 ``t_lam`` changes sign at a fold (LP); ``det Jx`` changes sign while ``t_lam``
-keeps its sign at a branch point (BP). Where the count of unstable eigenvalues
-changes by more than the determinant says (two crossings in one step), the
-step is subdivided until each crossing is alone. Each special point is then
-located by Brent's method on the arclength of the Keller family.
+keeps its sign at a branch point (BP); with eigenvalues, the real part of a
+complex pair changes sign at a Hopf point (HB, its frequency ``omega`` on the
+point). Each special point is located by Brent's method on the arclength of the
+Keller family (a Hopf point on the real part of its eigenvalue, polished by
+Newton's method on ``(Jx - mu M) v = 0``: :func:`refine_eigenvalue`).
+
+With eigenvalues, the count at every point is exact, by one of two routes:
+
+* a full solve (LAPACK ``dgeev`` of the reduced operator: every finite eigenvalue);
+* from ``TRACK_N`` unknowns on, Gershgorin discs of the reduced operator in the
+  eigenbasis of an earlier point (:class:`~elastobif.core.stability.SpectrumTracker`):
+  where no disc meets the imaginary axis, the number of eigenvalues with positive
+  real part *is* the number of disc centres there (each connected union of discs
+  holds as many eigenvalues as discs, and none straddles the axis), up to a
+  rounding margin that widens every disc. Where a disc meets the axis, its basis
+  column is renewed by inverse iteration; where that does not separate it either,
+  the point gets a full solve, which becomes the new basis.
+
+Across a step every eigenvalue is followed from one end to the other, by its disc
+(two ends in one basis, one scaling: a disc that avoids the axis at both ends with
+its centre on one side at both avoids it along the whole chord between the ends'
+operators) or, where the discs cannot say, by pairing the two full spectra
+(:func:`_spectral_crossings`: mutual nearest neighbours closer than half their
+separation). The step is split until every eigenvalue that crosses is followed and
+each step holds at most one crossing: a real one where ``det Jx`` changes sign (a
+BP or LP), a complex pair (a HB) where it does not. Two eigenvalues that meet on
+the real axis (no step follows them through the meeting) form a cluster; a cluster
+whose count does not change has no crossing, and one of two members that changes it
+by one, next to a sign change of ``det Jx``, is that real crossing when the sum of
+its members keeps its sign (where it changes, a Hopf crossing may precede the
+meeting: split). What the points cannot show, none of this can either: an
+eigenvalue that crosses the axis and back within one step, two members of one
+cluster crossing in opposite directions, and a branch that departs from the
+chord between two points so far that a disc avoided at both ends is met between.
 
 Without eigenvalues (``eigen=False``) the same subdivision runs on a cheaper
 count. Up to ``NEAR_DENSE_N`` unknowns that count is exact: one dense eigenvalue
@@ -67,7 +97,8 @@ is checked on the ones inside only); eigenvectors that stay parallel while their
 eigenvalues swap (a near-defective pair); and two crossings in opposite
 directions within one step, which leave a count of unstable eigenvalues unchanged
 (the dense path, as with eigenvalues) and are seen by the pairing only. A complex
-pair crossing the imaginary axis is no zero of ``det Jx`` and is not reported.
+pair crossing the imaginary axis is no zero of ``det Jx``: without eigenvalues it is
+not reported (with them it is a Hopf point).
 """
 
 from __future__ import annotations

@@ -271,9 +271,11 @@ class SpectrumTracker:
     A disc that touches the axis is first offered a scaling (``d_i`` raised, which
     shrinks its own radius and grows the others' entries in column ``i``); where no
     scaling separates every disc from the axis, the point gets a full solve, which
-    becomes the new basis. Rounding: ``X^-1`` is computed, so ``G`` is similar to
-    ``A'`` only to ``cond(X) eps ||A'||``; every disc is widened by ``margin``, 16 n
-    eps times ``||X||_F ||X^-1||_F ||A'||_inf``.
+    becomes the new basis. Rounding: ``X^-1`` is computed (and updated column by
+    column), so ``G`` is similar to ``A'`` only up to ``E = X^-1 X - I``, measured
+    after every change of the basis; every disc is widened by ``margin``,
+    ``(16 n eps + ||E||_F) ||X||_F ||X^-1||_F ||A'||_inf`` (a basis with ``||E||_F``
+    above ``1e-8`` is dropped).
 
     Along a step (two points in one basis) the discs of the chord
     ``(1 - t) A_a + t A_b`` have centres on the segment between the ends' centres and
@@ -288,6 +290,8 @@ class SpectrumTracker:
         #: per column: index of its conjugate partner (itself for a real eigenvalue)
         self.partner = None
         self.kappa = math.inf
+        #: ``||X^-1 X - I||_F`` of the current basis
+        self.inv_err = math.inf
 
     def reset(self, A):
         """Diagonalise ``A``; its eigenvalues, largest real part first (the basis is
@@ -328,7 +332,15 @@ class SpectrumTracker:
         if not (math.isfinite(kappa) and kappa < 1e8):
             return w
         self.X, self.Xi, self.partner, self.kappa = X, Xi, partner, kappa
+        if not self._check_inverse():
+            self.X = None
         return w
+
+    def _check_inverse(self):
+        E = self.Xi @ self.X
+        E[np.diag_indices(E.shape[0])] -= 1.0
+        self.inv_err = float(np.linalg.norm(E))
+        return self.inv_err <= 1e-8
 
     def refresh(self, A, idx):
         """Replace the basis columns ``idx`` (and their conjugate partners) by two
@@ -392,7 +404,7 @@ class SpectrumTracker:
             self.X = None
             return False
         self.kappa = math.sqrt(n) * float(np.linalg.norm(self.Xi))
-        if not self.kappa < 1e8:
+        if not self.kappa < 1e8 or not self._check_inverse():
             self.X = None
             return False
         self.epoch += 1
@@ -405,7 +417,8 @@ class SpectrumTracker:
         G = self.Xi @ (A @ self.X)
         if not np.all(np.isfinite(G)):
             return None
-        margin = 16.0 * A.shape[0] * np.finfo(float).eps * self.kappa * float(np.abs(A).sum(axis=1).max())
+        margin = (16.0 * A.shape[0] * np.finfo(float).eps + self.inv_err) * self.kappa \
+            * float(np.abs(A).sum(axis=1).max())
         return G, margin
 
 
