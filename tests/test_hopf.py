@@ -158,6 +158,15 @@ def test_hopf_point_archived_and_shown(tmp_path):
     assert back.summary()["special"][0]["omega"] == hb.omega
 
 
+def test_restart_from_a_hopf_point():
+    """From HB1 back down in B: the start is the Hopf point (no second one found at it),
+    and the branch below is stable."""
+    diag = eb.continuation(brusselator(), "B", stop=2.5, switch=False)
+    back = eb.continuation(diag.point("HB1"), "B", stop=2.2, switch=False, problem=brusselator())
+    assert back.special == [] and back.problems() == []
+    assert all(nu == 0 for nu in back.branches[0].n_unstable[1:])
+
+
 def test_example_script():
     ns = runpy.run_path(str(EXAMPLES / "brusselator.py"), run_name="example")
     diag = ns["main"](quiet=True)

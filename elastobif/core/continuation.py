@@ -774,7 +774,7 @@ class Continuation:
             dn = abs(b.n_unstable - a.n_unstable)
             crossings = self._tracked_crossings(a, b)
             if crossings is None and dn == 0 and not det_change and not fold \
-                    and a.spectrum is None and b.spectrum is None:
+                    and (a.spectrum is None or b.spectrum is None):
                 # both counts certified and equal, no real crossing: nothing to follow
                 # (what a count at the points cannot see, an eigenvalue out and back
                 # within the step, a pairing of full spectra would not see either)
@@ -897,6 +897,10 @@ class Continuation:
         except _LocateError as exc:
             self._note(f"could not locate the HB between {self.system.param_names[self.k]} = "
                        f"{a.lam:.8g} and {b.lam:.8g}: {exc}")
+            return None
+        if abs(ends[id(a)]) <= 1e-9 * max(1.0, abs(la)):
+            # the step starts on the crossing (a restart from a Hopf point): it is
+            # that point, not one inside the step
             return None
         if ends[id(a)] * ends[id(b)] > 0:
             # the refined ends disagree with the counts (a pair within rounding of the axis)

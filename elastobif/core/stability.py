@@ -248,11 +248,6 @@ def reduced_operator(J, mass):
     return A if info == 0 else None
 
 
-#: scalings tried on a Gershgorin disc that touches the imaginary axis (see
-#: :class:`SpectrumTracker`)
-_SCALES = (2.0, 5.0, 10.0, 20.0, 50.0, 100.0, 300.0, 1000.0)
-
-
 class SpectrumTracker:
     """Certified counts of unstable eigenvalues from Gershgorin discs in an old eigenbasis.
 
@@ -446,8 +441,9 @@ def _offdiag_abs(G):
 def gershgorin(G, margin, like=None, F=None):
     """The :class:`Discs` of ``G`` (see :class:`SpectrumTracker`), or ``None`` where
     none separates every disc from the axis: with the scaling and orientation of
-    ``like`` where given, otherwise unscaled rows, unscaled columns, then rows and
-    columns with a scaling raised disc by disc from ``_SCALES``."""
+    ``like`` where given, otherwise unscaled rows, unscaled columns, then (on the
+    orientation with fewer discs on the axis) a scaling raised disc by disc, each by
+    the factor that takes it off the axis while keeping every other disc off it."""
     c = np.diag(G)
     dist = np.abs(c.real) - margin
     if F is None:
@@ -471,16 +467,24 @@ def gershgorin(G, margin, like=None, F=None):
     for i in np.flatnonzero(r >= dist):
         if r[i] < dist[i]:
             continue
-        good = r < dist
-        for k in _SCALES:
-            e = d.copy()
-            e[i] = k * d[i]
-            re = (M @ e) / e
-            if re[i] < dist[i] and np.all(re[good] < dist[good]):
-                d, r = e, re
-                break
-        else:
+        if not dist[i] > 0:
             return None
+        # raising d_i by k divides disc i's radius by k and adds M_ji d_i (k - 1) / d_j
+        # to every other: k must exceed r_i / dist_i, and stay below 1 + the least
+        # slack (dist_j - r_j) d_j / (M_ji d_i) of the discs that avoid the axis now
+        k_lo = r[i] / dist[i]
+        col = M[:, i] * d[i] / d
+        col[i] = 0.0
+        good = (r < dist) & (col > 0)
+        k_hi = 1.0 + float(np.min((dist[good] - r[good]) / col[good])) if good.any() else math.inf
+        if not k_lo * 1.01 < k_hi:
+            return None
+        k = min(2.0 * k_lo, 0.5 * (k_lo + k_hi)) if math.isfinite(k_hi) else 2.0 * k_lo
+        r = r + col * (k - 1.0)
+        r[i] = r[i] / k
+        d[i] *= k
+    # the radii from the final scaling, computed afresh (not accumulated)
+    r = (M @ d) / d
     return Discs(c, r, d, cols) if np.all(r < dist) else None
 
 
