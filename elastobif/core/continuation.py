@@ -141,9 +141,11 @@ NEAR_DENSE_N = 128
 CERT_N = NEAR_DENSE_N
 #: with eigenvalues: from this size of the reduced operator on, the counts are
 #: certified by Gershgorin discs in an old eigenbasis (:class:`SpectrumTracker`)
-#: instead of a full solve at every point (below it the full solve costs about as
-#: much as the Python around the discs; see benchmarks/stability.py)
-TRACK_N = 64
+#: instead of a full solve at every point (below it the full solve costs less than
+#: the Python around the discs). Measured (benchmarks/stability.py, one BLAS
+#: thread): at N = 42 a full solve is about 20 LUs of the bordered matrix and a
+#: point's discs about 4; at N = 96, 90 against 4
+TRACK_N = 32
 #: largest ``q`` the chord certificate accepts (``q < 1`` already makes the chord
 #: regular; the rest is the margin for the branch's departure from the chord)
 CERT_Q = 0.5
@@ -592,6 +594,10 @@ class Continuation:
             t[0], t[2], t[3], t[4] = tr.epoch, got[0], got[1], None
         return True
 
+    def _current(self, a, b):
+        e = self._tracker.epoch
+        return all(p.track is not None and p.track[0] == e and p.track[2] is not None for p in (a, b))
+
     def _tracked_crossings(self, a, b):
         """:func:`_spectral_crossings` from the Gershgorin discs of the two ends in one
         basis, without their spectra; ``None`` where the discs cannot say.
@@ -772,7 +778,11 @@ class Continuation:
         hopf, unpaired = [], False
         if self.opts.eigen:
             dn = abs(b.n_unstable - a.n_unstable)
-            crossings = self._tracked_crossings(a, b)
+            quiet = dn == 0 and not det_change and not fold
+            # where nothing changes, the discs are compared only where both ends are
+            # in the current basis already (bringing one over costs as much as the
+            # count it would confirm)
+            crossings = self._tracked_crossings(a, b) if not quiet or self._current(a, b) else None
             if crossings is None and dn == 0 and not det_change and not fold \
                     and (a.spectrum is None or b.spectrum is None):
                 # both counts certified and equal, no real crossing: nothing to follow

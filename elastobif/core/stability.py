@@ -434,7 +434,7 @@ class Discs:
 
 def _offdiag_abs(G):
     F = np.abs(G)
-    np.fill_diagonal(F, 0.0)
+    F.flat[::G.shape[0] + 1] = 0.0
     return F
 
 
@@ -444,22 +444,26 @@ def gershgorin(G, margin, like=None, F=None):
     ``like`` where given, otherwise unscaled rows, unscaled columns, then (on the
     orientation with fewer discs on the axis) a scaling raised disc by disc, each by
     the factor that takes it off the axis while keeping every other disc off it."""
-    c = np.diag(G)
-    dist = np.abs(c.real) - margin
+    c = G.diagonal().copy()
+    dist = np.abs(c.real)
+    dist -= margin
     if F is None:
         F = _offdiag_abs(G)
     if like is not None:
-        M = F.T if like.cols else F
-        r = M.sum(axis=1) if like.d is None else (M @ like.d) / like.d
-        return Discs(c, r, like.d, like.cols) if np.all(r < dist) else None
-    tries = []
-    for cols in (False, True):
-        M = F.T if cols else F
-        r = M.sum(axis=1)
-        ok = r < dist
-        if ok.all():
-            return Discs(c, r, None, cols)
-        tries.append((np.count_nonzero(~ok), cols, M, r))
+        if like.d is None:
+            r = F.sum(axis=0 if like.cols else 1)
+        else:
+            r = ((like.d @ F) if like.cols else (F @ like.d)) / like.d
+        return Discs(c, r, like.d, like.cols) if (r < dist).all() else None
+    r = F.sum(axis=1)
+    ok = r < dist
+    if ok.all():
+        return Discs(c, r, None, False)
+    rc = F.sum(axis=0)
+    okc = rc < dist
+    if okc.all():
+        return Discs(c, rc, None, True)
+    tries = [(int(np.count_nonzero(~ok)), False, F, r), (int(np.count_nonzero(~okc)), True, F.T, rc)]
     nbad, cols, M, r = min(tries, key=lambda t: t[0])
     if nbad > 8:
         return None
@@ -484,8 +488,8 @@ def gershgorin(G, margin, like=None, F=None):
         r[i] = r[i] / k
         d[i] *= k
     # the radii from the final scaling, computed afresh (not accumulated)
-    r = (M @ d) / d
-    return Discs(c, r, d, cols) if np.all(r < dist) else None
+    r = ((d @ F) if cols else (F @ d)) / d
+    return Discs(c, r, d, cols) if (r < dist).all() else None
 
 
 def touching(G, margin):
