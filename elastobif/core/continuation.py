@@ -22,10 +22,40 @@ corrector that wanders before it converges has usually found another branch.
 
 Special points between two accepted points are found from sign changes:
 ``t_lam`` changes sign at a fold (LP); ``det Jx`` changes sign while ``t_lam``
-keeps its sign at a branch point (BP). Where the count of unstable eigenvalues
-changes by more than the determinant says (two crossings in one step), the
-step is subdivided until each crossing is alone. Each special point is then
-located by Brent's method on the arclength of the Keller family.
+keeps its sign at a branch point (BP); with eigenvalues, the real part of a
+complex pair changes sign at a Hopf point (HB, its frequency ``omega`` on the
+point). Each special point is located by Brent's method on the arclength of the
+Keller family (a Hopf point on the real part of its eigenvalue, polished by
+Newton's method on ``(Jx - mu M) v = 0``: :func:`refine_eigenvalue`).
+
+With eigenvalues, the count at every point is exact, by one of two routes:
+
+* a full solve (LAPACK ``dgeev`` of the reduced operator: every finite eigenvalue);
+* from ``TRACK_N`` unknowns on, Gershgorin discs of the reduced operator in the
+  eigenbasis of an earlier point (:class:`~elastobif.core.stability.SpectrumTracker`):
+  where no disc meets the imaginary axis, the number of eigenvalues with positive
+  real part *is* the number of disc centres there (each connected union of discs
+  holds as many eigenvalues as discs, and none straddles the axis), up to a
+  rounding margin that widens every disc. Where a disc meets the axis, its basis
+  column is renewed by inverse iteration; where that does not separate it either,
+  the point gets a full solve, which becomes the new basis.
+
+Across a step every eigenvalue is followed from one end to the other, by its disc
+(two ends in one basis, one scaling: a disc that avoids the axis at both ends with
+its centre on one side at both avoids it along the whole chord between the ends'
+operators) or, where the discs cannot say, by pairing the two full spectra
+(:func:`_spectral_crossings`: mutual nearest neighbours closer than half their
+separation). The step is split until every eigenvalue that crosses is followed and
+each step holds at most one crossing: a real one where ``det Jx`` changes sign (a
+BP or LP), a complex pair (a HB) where it does not. Two eigenvalues that meet on
+the real axis (no step follows them through the meeting) form a cluster; a cluster
+whose count does not change has no crossing, and one of two members that changes it
+by one, next to a sign change of ``det Jx``, is that real crossing when the sum of
+its members keeps its sign (where it changes, a Hopf crossing may precede the
+meeting: split). What the points cannot show, none of this can either: an
+eigenvalue that crosses the axis and back within one step, two members of one
+cluster crossing in opposite directions, and a branch that departs from the
+chord between two points so far that a disc avoided at both ends is met between.
 
 Without eigenvalues (``eigen=False``) the same subdivision runs on a cheaper
 count. Up to ``NEAR_DENSE_N`` unknowns that count is exact: one dense eigenvalue
@@ -67,7 +97,8 @@ is checked on the ones inside only); eigenvectors that stay parallel while their
 eigenvalues swap (a near-defective pair); and two crossings in opposite
 directions within one step, which leave a count of unstable eigenvalues unchanged
 (the dense path, as with eigenvalues) and are seen by the pairing only. A complex
-pair crossing the imaginary axis is no zero of ``det Jx`` and is not reported.
+pair crossing the imaginary axis is no zero of ``det Jx``: without eigenvalues it is
+not reported (with them it is a Hopf point).
 """
 
 from __future__ import annotations
@@ -85,7 +116,8 @@ from scipy.linalg import lapack
 from scipy.sparse.linalg import ArpackNoConvergence
 
 from .newton import newton, lu_factor, lu_logdet, lu_solve, splu_factor, splu_logdet
-from .stability import eigenvalues, sparse_eigenvalues
+from .stability import (SpectrumTracker, eigenvalues, gershgorin, leading, reduced_operator, refine_eigenvalue,
+                        sparse_eigenvalues, spectrum, touching, tracked_eigenvalues)
 
 log = logging.getLogger(__name__)
 
@@ -109,6 +141,13 @@ NEAR_DENSE_N = 128
 #: (:func:`_chord_certificate`, two solves with ``n`` right-hand sides a step); the
 #: dense count is computed only where the certificate refuses
 CERT_N = NEAR_DENSE_N
+#: with eigenvalues: from this size of the reduced operator on, the counts are
+#: certified by Gershgorin discs in an old eigenbasis (:class:`SpectrumTracker`)
+#: instead of a full solve at every point (below it the full solve costs less than
+#: the Python around the discs). Measured (benchmarks/stability.py, one BLAS
+#: thread): at N = 42 a full solve is about 20 LUs of the bordered matrix and a
+#: point's discs about 4; at N = 96, 90 against 4
+TRACK_N = 32
 #: largest ``q`` the chord certificate accepts (``q < 1`` already makes the chord
 #: regular; the rest is the margin for the branch's departure from the chord)
 CERT_Q = 0.5
@@ -227,6 +266,16 @@ class ContPoint:
     #: once computed) for :func:`_chord_certificate` (dropped once the point's steps
     #: are done)
     cert: Optional[list] = field(default=None, repr=False, compare=False)
+    #: at a Hopf point (kind ``"HB"``): the frequency ``omega`` of the pair ``+- i omega``
+    #: on the imaginary axis (NaN elsewhere)
+    omega: float = math.nan
+    #: with eigenvalues: every finite eigenvalue, largest real part first, where the
+    #: point's count came from a full solve (dropped once the point's steps are done)
+    spectrum: Optional[np.ndarray] = field(default=None, repr=False, compare=False)
+    #: with eigenvalues: ``[epoch, A, G, margin, d]``, the reduced operator and its
+    #: Gershgorin data in the tracker's basis (see :class:`SpectrumTracker`; dropped
+    #: once the point's steps are done)
+    track: Optional[list] = field(default=None, repr=False, compare=False)
 
     @property
     def lam(self):
@@ -293,6 +342,13 @@ class Continuation:
         #: for the dense count), without eigenvalues
         self.cert_settled = 0
         self.cert_refused = 0
+        #: with eigenvalues: the eigenbasis the counts are certified in, and how many
+        #: points were certified by it (``tracked``) or needed a full solve
+        self._tracker = SpectrumTracker()
+        self.tracked = 0
+        self.full_solves = 0
+        self.refreshed = 0
+        self._renew = True
 
     # -- small linear-algebra helpers ------------------------------------
     def dot(self, a, b):
@@ -363,7 +419,8 @@ class Continuation:
             scale = -scale
         pt = ContPoint(res.y, z * scale, det_sign, logdet, iterations=res.iterations)
         if eigen and self.opts.eigen:
-            self.add_eigen(pt)
+            # the corrector's Jx (at its last iterate, within tol of the point)
+            self.add_eigen(pt, None if self.sparse else self._B[:self.n, :self.n])
         elif (eigen or near) and not self.opts.eigen:
             if self.n <= CERT_N and self.system.certify_crossings and not self.sparse:
                 # the dense count waits until a step's chord certificate refuses
@@ -465,10 +522,15 @@ class Continuation:
         pt.near = mu[o]
         pt.near_vectors = X[:, o] / np.linalg.norm(X[:, o], axis=0)
 
-    def add_eigen(self, pt):
+    def add_eigen(self, pt, Jx=None):
+        """``n_unstable`` and the leading eigenvalues of ``pt`` (``Jx`` its Jacobian, or
+        evaluated here): certified in the tracker's basis where it can be (see
+        :class:`SpectrumTracker`), from a full solve (which renews the basis) where not."""
         p = self._params(pt.lam)
-        _, Jx, _ = self.system.compiled.eval(pt.y[:-1], p)
+        if Jx is None:
+            _, Jx, _ = self.system.compiled.eval(pt.y[:-1], p)
         bound = self.system.stability_bound
+        pt.track = None
         if self.sparse and bound is not None:
             # shift-invert Arnoldi; the count is certain given the problem's bound
             # (see core.stability.sparse_eigenvalues)
@@ -483,10 +545,124 @@ class Continuation:
                 log.debug("shift-invert Arnoldi failed (%s): a dense solve instead", exc)
                 pt.n_unstable, pt.eigs = eigenvalues(Jx.toarray(), self.system.mass, self.opts.n_eigs)
         else:
-            pt.n_unstable, pt.eigs = eigenvalues(Jx.toarray() if self.sparse else Jx, self.system.mass,
-                                                 self.opts.n_eigs)
+            Jd = Jx.toarray() if self.sparse else Jx
+            A = None if self.sparse else reduced_operator(Jd, self.system.mass)
+            if A is not None and A.shape[0] < TRACK_N:
+                pt.spectrum = spectrum(A, np.ones(A.shape[0]))
+                pt.n_unstable, pt.eigs = leading(pt.spectrum, self.opts.n_eigs)
+            elif A is None:
+                pt.spectrum = spectrum(Jd, self.system.mass)
+                pt.n_unstable, pt.eigs = leading(pt.spectrum, self.opts.n_eigs)
+            else:
+                self._tracked_stability(pt, A)
         if self.system.certify is not None:
             pt.stability_note = self.system.certify(pt.y[:-1], p, Jx) or ""
+
+    def _tracked_stability(self, pt, A):
+        """The count and leading eigenvalues of the reduced operator ``A`` of ``pt``:
+        Gershgorin discs in the tracker's basis, or a full solve that renews it."""
+        tr, k = self._tracker, self.opts.n_eigs
+        got = tr.discs(A)
+        if got is not None:
+            G, margin = got
+            g = gershgorin(G, margin)
+            if g is None:
+                # a few eigenvectors that moved: renew those columns only
+                bad = touching(G, margin)
+                if 0 < bad.size <= 4 and tr.refresh(A, bad):
+                    got = tr.discs(A)
+                    if got is not None:
+                        G, margin = got
+                        g = gershgorin(G, margin)
+                        self.refreshed += 1
+            if g is not None:
+                c = g.c
+                pt.n_unstable = int(np.count_nonzero(c.real > 0))
+                idx = np.argsort(-c.real, kind="stable")[:k]
+                pt.eigs = np.full(k, np.nan + 0j)
+                lead = tracked_eigenvalues(G, idx)
+                lead = lead[np.argsort(-lead.real, kind="stable")]
+                pt.eigs[:lead.size] = lead
+                pt.track = [tr.epoch, A, G, margin, g]
+                self.tracked += 1
+                return
+        self.full_solves += 1
+        if not self._renew:
+            pt.spectrum = spectrum(A, np.ones(A.shape[0]))
+            pt.n_unstable, pt.eigs = leading(pt.spectrum, k)
+            pt.track = [None, A, None, None, None]
+            return
+        w = tr.reset(A)
+        pt.spectrum = w
+        pt.n_unstable, pt.eigs = leading(w, k)
+        got = tr.discs(A)
+        pt.track = [tr.epoch, A] + (list(got) if got is not None else [None, None]) + [None]
+
+    def _retrack(self, pt):
+        """``pt.track`` in the tracker's current basis (``False`` where it cannot be)."""
+        t, tr = pt.track, self._tracker
+        if t is None or tr.X is None:
+            return False
+        if t[0] != tr.epoch or t[2] is None:
+            got = tr.discs(t[1])
+            if got is None:
+                return False
+            t[0], t[2], t[3], t[4] = tr.epoch, got[0], got[1], None
+        return True
+
+    def _current(self, a, b):
+        e = self._tracker.epoch
+        return all(p.track is not None and p.track[0] == e and p.track[2] is not None for p in (a, b))
+
+    def _tracked_crossings(self, a, b):
+        """:func:`_spectral_crossings` from the Gershgorin discs of the two ends in one
+        basis, without their spectra; ``None`` where the discs cannot say.
+
+        With one scaling for both ends and no disc meeting the axis at either, the
+        discs whose centre changes side are the eigenvalues that cross along the chord
+        between the ends' operators, and no other does (see :class:`SpectrumTracker`).
+        Each must be isolated from every other disc at both ends: then it holds one
+        eigenvalue there, real where its basis column is (a real crossing), one of a
+        conjugate pair otherwise (a Hopf crossing)."""
+        if not (self._retrack(a) and self._retrack(b)):
+            return None
+        ta, tb = a.track, b.track
+        ga, gb = ta[4], tb[4]
+        if ga is None or gb is None or ga.key != gb.key:
+            # one scaling and orientation for both ends: b's, or a's
+            if gb is not None and (ga := gershgorin(ta[2], ta[3], gb)) is not None:
+                pass
+            elif ga is not None and (gb := gershgorin(tb[2], tb[3], ga)) is not None:
+                pass
+            else:
+                if gb is None:
+                    gb = gershgorin(tb[2], tb[3])
+                ga = gershgorin(ta[2], ta[3], gb) if gb is not None else None
+                if ga is None:
+                    return None
+        ca, ra, cb, rb = ga.c, ga.r, gb.c, gb.r
+        cross = (ca.real > 0) != (cb.real > 0)
+        if not cross.any():
+            return 0, [], []
+        for i in np.flatnonzero(cross):
+            for c, r in ((ca, ra), (cb, rb)):
+                sep = np.abs(c - c[i]) - r - r[i]
+                sep[i] = math.inf
+                if sep.min() <= 0:
+                    return None
+        partner = self._tracker.partner
+        real = partner == np.arange(partner.size)
+        n_real = int(np.count_nonzero(cross & real))
+        hopf = []
+        for i in np.flatnonzero(cross & ~real):
+            if ca[i].imag > 0:
+                hopf.append((complex(tracked_eigenvalues(ta[2], [i])[0]), complex(tracked_eigenvalues(tb[2], [i])[0])))
+        return n_real, hopf, []
+
+    def _full_spectrum(self, pt):
+        """The full spectrum of ``pt`` (from its reduced operator), where it has none."""
+        if pt.spectrum is None and pt.track is not None:
+            pt.spectrum = spectrum(pt.track[1], np.ones(pt.track[1].shape[0]))
 
     def solve_at(self, y_guess, t_ref, row, target, eigen=True, contract=False, near=False):
         res = self.correct(y_guess, row, target, contract=contract)
@@ -594,8 +770,13 @@ class Continuation:
             self._note(f"could not locate the {kind} between {self.system.param_names[self.k]} = "
                        f"{a.lam:.8g} and {b.lam:.8g}: {exc}")
             return None
-        # no near-zero spectrum on a located point: it never ends a step
-        pt, res = self.keller(a, s_star, eigen=self.opts.eigen)
+        # no near-zero spectrum on a located point: it never ends a step; nor does it
+        # renew the tracker's basis (its crossing eigenvalue is on the axis)
+        self._renew = False
+        try:
+            pt, res = self.keller(a, s_star, eigen=self.opts.eigen)
+        finally:
+            self._renew = True
         if pt is None:
             self._note(f"could not locate the {kind} between {self.system.param_names[self.k]} = "
                        f"{a.lam:.8g} and {b.lam:.8g}: the point found does not converge ({res.message})")
@@ -610,10 +791,43 @@ class Continuation:
         det_change = a.det_sign != b.det_sign
         n_sign = 1 if det_change else 0
         name = self.system.param_names[self.k]
+        hopf, unpaired = [], False
         if self.opts.eigen:
             dn = abs(b.n_unstable - a.n_unstable)
-            # a step with more crossings than sign changes: split it
-            split = dn > n_sign
+            quiet = dn == 0 and not det_change and not fold
+            # where nothing changes, the discs are compared only where both ends are
+            # in the current basis already (bringing one over costs as much as the
+            # count it would confirm)
+            crossings = self._tracked_crossings(a, b) if not quiet or self._current(a, b) else None
+            if crossings is None and dn == 0 and not det_change and not fold \
+                    and (a.spectrum is None or b.spectrum is None):
+                # both counts certified and equal, no real crossing: nothing to follow
+                # (what a count at the points cannot see, an eigenvalue out and back
+                # within the step, a pairing of full spectra would not see either)
+                crossings = (0, [], [])
+            if crossings is None:
+                self._full_spectrum(a), self._full_spectrum(b)
+                crossings = _spectral_crossings(a, b)
+            if crossings is None:
+                # no full spectra (the sparse path): the counts and det Jx only
+                split = dn > n_sign
+                unpaired = split
+            else:
+                # every eigenvalue followed across the step (see _spectral_crossings):
+                # one event a step, the real crossings as many as det Jx says
+                n_real, hopf, clusters = crossings
+                if len(clusters) == 1 and abs(clusters[0][0]) == 1 and clusters[0][1] <= 2 \
+                        and det_change and n_real == 0 and not hopf \
+                        and (clusters[0][2] > 0) == (clusters[0][3] > 0):
+                    # two eigenvalues that meet on the real axis next to a branch point
+                    # (a complex pair turning into the real pair of which one crosses),
+                    # their sum (smooth through the meeting) on one side of zero: the one
+                    # real crossing det Jx says. Where the sum changes sign the pair may
+                    # have crossed as a complex one first (a Hopf point, then the meeting
+                    # and the branch point): split.
+                    n_real, clusters = 1, []
+                unpaired = bool(clusters) or n_real % 2 != n_sign or n_real > 1
+                split = unpaired or len(hopf) > 1 or (n_real > 0 and len(hopf) > 0)
         elif not self.system.certify_crossings:
             # an augmented system (a fold or branch point continued in two parameters):
             # its Jacobian repeats the spectrum of the original one, which the pairing
@@ -644,9 +858,9 @@ class Continuation:
         elif fold and not det_change:
             self._note(f"a fold without a sign change of det Jx between {name} = {a.lam:.8g} and "
                        f"{b.lam:.8g}: a branch point next to it is not located")
-        if self.opts.eigen and dn > n_sign:
-            self._note(f"n_unstable changes by {dn} near {name} = {b.lam:.6g} "
-                       "without a matching real crossing (a complex pair crossing, or a point not located)")
+        if self.opts.eigen and unpaired and (dn > n_sign or crossings is not None):
+            self._note(f"n_unstable changes by {dn} near {name} = {b.lam:.6g} without a matching crossing "
+                       "(eigenvalues not followed across the step, or a point not located)")
         elif not self.opts.eigen and split:
             self._note(f"without eigenvalues, the crossings of det Jx between {name} = {a.lam:.8g} and "
                        f"{b.lam:.8g} are not certified ("
@@ -669,7 +883,66 @@ class Continuation:
                 raise _StepRejected("det Jx changes sign but no branch point lies between the points")
             if pt is not None:
                 out.append(pt)
+        for la, lb in hopf:
+            pt = self._locate_hopf(a, b, la, lb)
+            if pt is not None:
+                out.append(pt)
         return out
+
+    def _hopf_eigenvalue(self, pt, guess):
+        """The eigenvalue of ``pt``'s linearisation in the upper half plane nearest
+        ``guess`` (from the full spectrum), polished by :func:`refine_eigenvalue`."""
+        _, Jx, _ = self.system.compiled.eval(pt.y[:-1], self._params(pt.lam))
+        if self.sparse:
+            Jx = Jx.toarray()
+        lam = pt.spectrum if pt.spectrum is not None else spectrum(Jx, self.system.mass)
+        up = lam[lam.imag > 0]
+        if not up.size:
+            raise _LocateError("no complex eigenvalue left near the tracked pair")
+        near = up[np.argmin(np.abs(up - guess))]
+        mu, _, ok = refine_eigenvalue(Jx, self.system.mass, near)
+        if not ok or not abs(mu - near) <= 1e-3 * max(1.0, abs(near)):
+            # the correction went elsewhere: the QR estimate is what there is
+            mu = near
+        return mu
+
+    def _locate_hopf(self, a, b, la, lb):
+        """The Hopf point between ``a`` and ``b``: the zero of the real part of the
+        complex eigenvalue followed from ``la`` (at ``a``) to ``lb`` (at ``b``), by
+        Brent's method on the arclength of ``a``'s Keller family, as a fold or a
+        branch point. The eigenvalue at each trial point is the one nearest the
+        chord from ``la`` to ``lb`` (a step is only offered here when that pairing is
+        unambiguous, see :func:`_complex_crossing`)."""
+        s_b = self.dot(a.t, b.y - a.y)
+
+        def track(p):
+            f = min(max(self.dot(a.t, p.y - a.y) / s_b, 0.0), 1.0)
+            return self._hopf_eigenvalue(p, la + f * (lb - la))
+        try:
+            ends = {id(a): track(a).real, id(b): track(b).real}
+        except _LocateError as exc:
+            self._note(f"could not locate the HB between {self.system.param_names[self.k]} = "
+                       f"{a.lam:.8g} and {b.lam:.8g}: {exc}")
+            return None
+        if abs(ends[id(a)]) <= 1e-9 * max(1.0, abs(la)):
+            # the step starts on the crossing (a restart from a Hopf point): it is
+            # that point, not one inside the step
+            return None
+        if ends[id(a)] * ends[id(b)] > 0:
+            # the refined ends disagree with the counts (a pair within rounding of the axis)
+            self._note(f"the HB between {self.system.param_names[self.k]} = {a.lam:.8g} and {b.lam:.8g} "
+                       "is not located: the pair's real part keeps its sign once refined")
+            return None
+        pt = self._locate(a, b, lambda p: ends[id(p)] if id(p) in ends else track(p).real, "HB")
+        if pt is not None:
+            try:
+                mu = track(pt)
+            except _LocateError:
+                mu = complex(math.nan, math.nan)
+            pt.omega = abs(mu.imag)
+            log.info("Hopf point at %s = %.12g, omega = %.10g", self.system.param_names[self.k], pt.lam,
+                     pt.omega)
+        return pt
 
     def _near_of(self, pt):
         """Compute the near-zero spectrum of ``pt`` (factorising ``Jx``) where it has none."""
@@ -944,9 +1217,9 @@ class Continuation:
                     on_point(q)
             # the eigenvectors of the near-zero spectrum, and the Jacobians of the
             # chord certificate, pair one step's ends only
-            a.near_vectors = a.cert = None
+            a.near_vectors = a.cert = a.spectrum = a.track = None
             for q in inserted:
-                q.near_vectors = q.cert = None
+                q.near_vectors = q.cert = q.spectrum = q.track = None
             if progress is not None:
                 progress(len(pts), pts[-1].lam)
             if b.iterations <= 2:
@@ -954,7 +1227,7 @@ class Continuation:
             elif b.iterations >= 5:
                 ds = max(ds * 0.6, o.ds_min)
         # the last point's certificate data serves no further step
-        pts[-1].cert = None
+        pts[-1].cert = pts[-1].spectrum = pts[-1].track = None
         for text in self.notes:
             log.warning("%s", text)
         return BranchResult(pts, end, special, list(self.notes))
@@ -1011,6 +1284,91 @@ def _near_crossings(a, b):
         return None
     real = (np.abs(x.imag) <= 1e-8 * np.abs(x)) & (np.abs(y.imag) <= 1e-8 * np.abs(y))
     return int(np.count_nonzero(real & (np.sign(x.real) != np.sign(y.real))))
+
+
+def _spectral_crossings(a, b):
+    """The crossings of the imaginary axis between the points ``a`` and ``b``, from
+    their full spectra: ``(n_real, hopf, clusters)``, or ``None`` where either end
+    has no full spectrum.
+
+    Every eigenvalue is followed across the step by value: each eigenvalue of ``a``
+    is joined to its nearest at ``b`` and each of ``b`` to its nearest at ``a``. A
+    pair that are each other's nearest and lie closer together than half the
+    distance from either to any other eigenvalue of its own spectrum (its conjugate
+    included) is *followed*: an eigenvalue that moves less than half its separation
+    cannot have swapped with a neighbour. The rest fall into clusters (the connected
+    groups of the joins). A followed pair whose real part changes sign is a
+    crossing: a real one (``n_real``, real at both ends) or a complex one (``hopf``:
+    ``(at a, at b)`` of its member in the upper half plane, complex at both ends).
+    ``clusters`` lists ``(change, size, sum_a, sum_b)`` for every cluster that changes
+    its count of unstable eigenvalues (``size``: its most members at one end;
+    ``sum_a``, ``sum_b``: the real parts of its members summed at each end), and for
+    every followed pair that crosses while it changes from real to complex:
+    the step must be split until the eigenvalues that cross are followed. A real pair that meets
+    and leaves the real axis away from the imaginary axis (a collision, where no
+    step is short enough to follow the two) is a cluster whose count does not change:
+    no crossing, and nothing to split.
+
+    What this cannot see: two crossings in opposite directions by the members of
+    one cluster (its count unchanged), and an eigenvalue that crosses the axis and
+    back within one step (a count unchanged at both ends) -- the limits of any count
+    made at the points only.
+    """
+    la, lb = a.spectrum, b.spectrum
+    if la is None or lb is None or la.size != lb.size or la.size == 0:
+        return None
+    D = np.abs(la[:, None] - lb[None, :])
+    ia = np.argmin(D, axis=1)           # nearest at b of each eigenvalue of a
+    jb = np.argmin(D, axis=0)           # nearest at a of each eigenvalue of b
+
+    def separation(lam):
+        S = np.abs(lam[:, None] - lam[None, :])
+        np.fill_diagonal(S, math.inf)
+        return S.min(axis=1) if lam.size > 1 else np.full(1, math.inf)
+    sa, sb = separation(la), separation(lb)
+    n = la.size
+    idx = np.arange(n)
+    mutual = jb[ia] == idx
+    d = D[idx, ia]
+    followed = mutual & (d < 0.5 * np.minimum(sa, sb[ia]))
+    ua, ub = la.real > 0, lb.real > 0
+    cross = followed & (ua != ub[ia])
+    real_a, real_b = la.imag == 0, lb.imag[ia] == 0
+    n_real = int(np.count_nonzero(cross & real_a & real_b))
+    clusters = [(int(ub[ia[i]]) - int(ua[i]), 1, la[i].real, lb[ia[i]].real)
+                for i in np.flatnonzero(cross & (real_a != real_b))]
+    hopf = [(la[i], lb[ia[i]]) for i in np.flatnonzero(cross & ~real_a & ~real_b & (la.imag > 0))]
+    rest = np.flatnonzero(~followed)
+    if rest.size:
+        # clusters: union-find over the joins of the eigenvalues not followed
+        parent = list(range(2 * n))
+
+        def find(x):
+            while parent[x] != x:
+                parent[x] = parent[parent[x]]
+                x = parent[x]
+            return x
+        for i in range(n):
+            if not followed[i]:
+                parent[find(i)] = find(n + int(ia[i]))
+        followed_b = np.zeros(n, dtype=bool)
+        followed_b[ia[followed]] = True
+        for j in np.flatnonzero(~followed_b):
+            parent[find(n + int(j))] = find(int(jb[j]))
+        count, size_a, size_b, sum_a, sum_b = {}, {}, {}, {}, {}
+        for i in rest:
+            r = find(int(i))
+            count[r] = count.get(r, 0) - int(ua[i])
+            size_a[r] = size_a.get(r, 0) + 1
+            sum_a[r] = sum_a.get(r, 0.0) + la[i].real
+        for j in np.flatnonzero(~followed_b):
+            r = find(n + int(j))
+            count[r] = count.get(r, 0) + int(ub[j])
+            size_b[r] = size_b.get(r, 0) + 1
+            sum_b[r] = sum_b.get(r, 0.0) + lb[j].real
+        clusters += [(v, max(size_a.get(r, 0), size_b.get(r, 0)), sum_a.get(r, 0.0), sum_b.get(r, 0.0))
+                     for r, v in count.items() if v != 0]
+    return n_real, hopf, clusters
 
 
 def _chord_certificate(a, b, accept=CERT_Q):

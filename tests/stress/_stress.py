@@ -8,7 +8,7 @@ parameter coordinates of its branch) and must be below the branch's ``tol``.
 import numpy as np
 
 from elastobif.plate.model import COORDS
-from elastobif.plate.problem import discretisation
+from elastobif.plate.problem import discretisation, element_discretisation
 
 
 def point_params(branch, i):
@@ -19,6 +19,9 @@ def point_params(branch, i):
 
 
 def branch_discretisation(branch, far="robin"):
+    if len(branch.breaks):
+        p = branch.N // (len(branch.breaks) - 1)
+        return element_discretisation(branch.basis, p, tuple(branch.breaks), far, branch.tol, branch.coords)
     return discretisation(branch.basis, branch.N, branch.L, far, branch.tol, branch.coords)
 
 
@@ -38,7 +41,7 @@ def residuals(branch, far="robin", floor=False):
         r = d.compiled.residual(x, p)
         if floor:
             _, J, _ = d.compiled.eval(x, p)
-            r = np.maximum(np.abs(r) - 8 * np.finfo(float).eps * (np.abs(J) @ np.abs(x)), 0.0)
+            r = np.maximum(np.abs(r) - 8 * np.finfo(float).eps * (abs(J) @ np.abs(x)), 0.0)
         out.append(float(np.max(np.abs(r))))
     return np.array(out)
 
@@ -51,7 +54,9 @@ def assert_finite(diag, eigen=False):
             assert np.all(np.isfinite(f[key])), f"branch {bi}: non-finite {key}"
         if eigen:
             assert np.all(np.isfinite(f["eigenvalues"])), f"branch {bi}: non-finite eigenvalues"
-            assert np.all(f["n_unstable"] >= 0), f"branch {bi}: stability not computed"
+            # undecided only where the point says so (flag "stability", a note in problems())
+            undecided = (f["n_unstable"] < 0) & np.array(["stability" not in g for g in b.flags], dtype=bool)
+            assert not np.any(undecided), f"branch {bi}: stability not computed and not flagged"
         np.testing.assert_array_equal(f["phi0"], f["profiles"][:, 0], err_msg=f"branch {bi}: phi0 is not Phi(S=0)")
 
 
