@@ -537,7 +537,7 @@ class Continuation:
             b, bi = bound(pt.y[:-1], p)
             try:
                 pt.n_unstable, pt.eigs = sparse_eigenvalues(Jx, self.system.mass, b, bi, self.opts.n_eigs)
-            except (ArpackNoConvergence, RuntimeError) as exc:
+            except (ArpackNoConvergence, RuntimeError, ValueError) as exc:
                 if self.n > DENSE_FALLBACK_N:
                     pt.n_unstable, pt.eigs = -1, None
                     pt.stability_note = f"stability not decided: shift-invert Arnoldi failed ({exc})"

@@ -244,6 +244,9 @@ def element_breaks(c_min, c_max, L, p=ELEMENT_P, ratio=ELEMENT_RATIO, kappa=0.0)
     coefficient is ``(S + c) cos Phi``, no larger), and near ``S = 0`` the boundary
     layer ``exp(-kappa S)`` of the meniscus condition (a scale ``1 / kappa``, over the
     ``25 / kappa`` where the layer is above ``1e-11`` of its value at 0)."""
+    # a layer thinner than 1e-8 is not resolved (its points are flagged "stability")
+    kappa = min(float(kappa), 1e8)
+
     def a(S):
         v = max(abs(S + c_min), abs(S + c_max))
         if kappa > 0 and S < 25.0 / kappa:
