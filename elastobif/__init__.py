@@ -8,7 +8,8 @@ from .diagram import Branch, Diagram, SpecialPoint, StartPoint  # noqa: E402
 from .trace import trace  # noqa: E402
 from .archive import load, ArchiveError  # noqa: E402
 from .core.problem import BVP, Solution  # noqa: E402
+from .sweep import sweep, Sweep, Member  # noqa: E402
 from .user import continuation, crossings, fold_curve, FoldCurve  # noqa: E402
 
-__all__ = ["Plate", "trace", "BVP", "Solution", "continuation", "crossings", "fold_curve", "FoldCurve", "load", "Diagram", "Branch", "SpecialPoint", "StartPoint", "ArchiveError",
+__all__ = ["Plate", "trace", "BVP", "Solution", "continuation", "crossings", "fold_curve", "FoldCurve", "load", "Diagram", "Branch", "SpecialPoint", "StartPoint", "ArchiveError", "sweep", "Sweep", "Member",
            "__version__"]

@@ -389,6 +389,19 @@ def save(diag, path):
             os.remove(tmp)
 
 
+#: the first bytes of a sweep archive (its HDF5 user block; elastobif.sweep)
+SWEEP_MAGIC = b"elastobif sweep archive\n"
+
+
+def is_sweep_archive(path):
+    """True when ``path`` starts with a sweep archive's user block (:mod:`elastobif.sweep`)."""
+    try:
+        with open(path, "rb") as fh:
+            return fh.read(len(SWEEP_MAGIC)) == SWEEP_MAGIC
+    except OSError:
+        return False
+
+
 def check_writable(path):
     """Raise ``ArchiveError`` unless an archive can be written at ``path``."""
     path = os.fspath(path)
@@ -427,6 +440,9 @@ def load(path, verify=True):
         raise ArchiveError(f"archive {path!r} does not exist")
     if os.path.isdir(path):
         raise ArchiveError(f"archive {path!r} is a directory")
+    if is_sweep_archive(path):
+        from .sweep import load_sweep
+        return load_sweep(path)
     try:
         if verify:
             expected = _verify(path)
@@ -444,74 +460,7 @@ def load(path, verify=True):
         raise ArchiveError(f"archive {path!r} is not a readable HDF5 file (truncated or corrupt?)") from None
     try:
         with f:
-            if _s(f.attrs.get("format", "")) != FORMAT:
-                raise ArchiveError(f"{path!r} is not an elastobif archive")
-            ver = int(f.attrs.get("schema_version", -1))
-            if ver != SCHEMA_VERSION:
-                raise ArchiveError(f"{path!r} has schema version {ver}; this elastobif reads {SCHEMA_VERSION}")
-            meta = {k: _s(f.attrs[k]) for k in ("package_version", "command", "created") if k in f.attrs}
-            diag = Diagram(meta=meta, complete=bool(f.attrs.get("complete", False)))
-            for name in sorted(f["branches"]):
-                h = f["branches"][name]
-                a = h.attrs
-                coords = _s(a.get("coords", "plate"))
-                problem = _s(a.get("problem", ""))
-                if problem:
-                    fixed = {k[6:]: float(a[k]) for k in a if k.startswith("fixed_")}
-                    user = dict(problem=problem, components=tuple(_s(v) for v in a["components"]),
-                                domain=tuple(float(v) for v in a["domain"]),
-                                free=tuple(_s(v) for v in a["free"]), monitor=_s(a["monitor"]))
-                    if len(user["domain"]) != 2:
-                        raise ArchiveError(f"{path!r}: branch {name} has a domain of {len(user['domain'])} values")
-                elif coords not in COORDS:
-                    raise ArchiveError(f"{path!r}: branch {name} has unknown coords {coords!r}")
-                else:
-                    fixed, user = {k: float(a[k]) for k in COORDS[coords]}, {}
-                b = Branch(param=_s(a["param"]), basis=_s(a["basis"]), N=int(a["N"]), L=float(a["L"]),
-                           tol=float(a["tol"]), fixed=fixed,
-                           coords=coords, group=_s(a.get("group", "")),
-                           S=h["S"][()], end_reason=_s(a["end_reason"]), parent=_s(a["parent"]),
-                           error_truncation=float(a.get("error_truncation", 0.0)),
-                           error_discretisation=float(a.get("error_discretisation", 0.0)), **user)
-                b.values = list(h["values"][()])
-                b.phi0 = list(h["phi0"][()])
-                b.profiles = list(h["profiles"][()])
-                if len(b.profiles) and len(b.profiles[0]) != b.state_size:
-                    raise ArchiveError(f"{path!r}: branch {name} has states of {len(b.profiles[0])} entries, "
-                                       f"its layout {b.state_size}")
-                b.n_unstable = list(int(v) for v in h["n_unstable"][()])
-                b.eigenvalues = list(h["eigenvalues"][()])
-                b.kinds = [_s(k) for k in h["kinds"][()]]
-                n = len(b.values)
-                b.errors = list(h["errors"][()]) if "errors" in h else [float("nan")] * n
-                b.flags = [_s(k) for k in h["flags"][()]] if "flags" in h else [""] * n
-                b.notes = [_s(k) for k in h["notes"][()]] if "notes" in h else []
-                b.error_phi0 = list(h["error_phi0"][()]) if "error_phi0" in h else [float("nan")] * n
-                b.error_param = list(h["error_param"][()]) if "error_param" in h else [float("nan")] * n
-                b.estimated = [bool(v) for v in h["estimated"][()]] if "estimated" in h else [False] * n
-                if not (len(b.values) == len(b.phi0) == len(b.profiles) == len(b.n_unstable) == len(b.kinds)
-                        == len(b.errors) == len(b.flags) == len(b.error_phi0) == len(b.error_param)
-                        == len(b.estimated)):
-                    raise ArchiveError(f"{path!r}: branch {name} has datasets of different lengths")
-                diag.branches.append(b)
-            if "curves" in f:
-                from .onset import OnsetCurve
-                for name in sorted(f["curves"]):
-                    h = f["curves"][name]
-                    a = h.attrs
-                    cv = OnsetCurve(param=_s(a["param"]), along=_s(a["along"]), basis=_s(a["basis"]),
-                                    N=int(a["N"]), L=float(a["L"]), tol=float(a["tol"]),
-                                    fixed={k[6:]: float(a[k]) for k in a if k.startswith("fixed_")},
-                                    S=h["S"][()], end_reason=_s(a["end_reason"]), coords=_s(a["coords"]),
-                                    kind=_s(a["kind"]), label=_s(a["label"]))
-                    cv.values = list(h["values"][()])
-                    cv.along_values = list(h["along_values"][()])
-                    cv.modes = list(h["modes"][()])
-                    diag.curves.append(cv)
-            s = f["special"]
-            cols = [s[k][()] for k in ("kind", "branch", "index", "value", "phi0", "label")]
-            for kind, br, idx, val, ph, lab in zip(*cols):
-                diag.special.append(SpecialPoint(_s(kind), int(br), int(idx), float(val), float(ph), _s(lab)))
+            diag = _read_diagram(f, path)
             if expected is not None:
                 _judge(diag, path, f, *expected, verify)
             return diag
@@ -519,6 +468,80 @@ def load(path, verify=True):
         raise
     except (KeyError, OSError, ValueError, TypeError) as exc:
         raise ArchiveError(f"archive {path!r} is damaged ({type(exc).__name__}: {exc})") from None
+
+
+def _read_diagram(f, path):
+    """The :class:`Diagram` in the open file or group ``f`` (the layout above); ``path``
+    names it in errors."""
+    if _s(f.attrs.get("format", "")) != FORMAT:
+        raise ArchiveError(f"{path!r} is not an elastobif archive")
+    ver = int(f.attrs.get("schema_version", -1))
+    if ver != SCHEMA_VERSION:
+        raise ArchiveError(f"{path!r} has schema version {ver}; this elastobif reads {SCHEMA_VERSION}")
+    meta = {k: _s(f.attrs[k]) for k in ("package_version", "command", "created") if k in f.attrs}
+    diag = Diagram(meta=meta, complete=bool(f.attrs.get("complete", False)))
+    for name in sorted(f["branches"]):
+        h = f["branches"][name]
+        a = h.attrs
+        coords = _s(a.get("coords", "plate"))
+        problem = _s(a.get("problem", ""))
+        if problem:
+            fixed = {k[6:]: float(a[k]) for k in a if k.startswith("fixed_")}
+            user = dict(problem=problem, components=tuple(_s(v) for v in a["components"]),
+                        domain=tuple(float(v) for v in a["domain"]),
+                        free=tuple(_s(v) for v in a["free"]), monitor=_s(a["monitor"]))
+            if len(user["domain"]) != 2:
+                raise ArchiveError(f"{path!r}: branch {name} has a domain of {len(user['domain'])} values")
+        elif coords not in COORDS:
+            raise ArchiveError(f"{path!r}: branch {name} has unknown coords {coords!r}")
+        else:
+            fixed, user = {k: float(a[k]) for k in COORDS[coords]}, {}
+        b = Branch(param=_s(a["param"]), basis=_s(a["basis"]), N=int(a["N"]), L=float(a["L"]),
+                   tol=float(a["tol"]), fixed=fixed,
+                   coords=coords, group=_s(a.get("group", "")),
+                   S=h["S"][()], end_reason=_s(a["end_reason"]), parent=_s(a["parent"]),
+                   error_truncation=float(a.get("error_truncation", 0.0)),
+                   error_discretisation=float(a.get("error_discretisation", 0.0)), **user)
+        b.values = list(h["values"][()])
+        b.phi0 = list(h["phi0"][()])
+        b.profiles = list(h["profiles"][()])
+        if len(b.profiles) and len(b.profiles[0]) != b.state_size:
+            raise ArchiveError(f"{path!r}: branch {name} has states of {len(b.profiles[0])} entries, "
+                               f"its layout {b.state_size}")
+        b.n_unstable = list(int(v) for v in h["n_unstable"][()])
+        b.eigenvalues = list(h["eigenvalues"][()])
+        b.kinds = [_s(k) for k in h["kinds"][()]]
+        n = len(b.values)
+        b.errors = list(h["errors"][()]) if "errors" in h else [float("nan")] * n
+        b.flags = [_s(k) for k in h["flags"][()]] if "flags" in h else [""] * n
+        b.notes = [_s(k) for k in h["notes"][()]] if "notes" in h else []
+        b.error_phi0 = list(h["error_phi0"][()]) if "error_phi0" in h else [float("nan")] * n
+        b.error_param = list(h["error_param"][()]) if "error_param" in h else [float("nan")] * n
+        b.estimated = [bool(v) for v in h["estimated"][()]] if "estimated" in h else [False] * n
+        if not (len(b.values) == len(b.phi0) == len(b.profiles) == len(b.n_unstable) == len(b.kinds)
+                == len(b.errors) == len(b.flags) == len(b.error_phi0) == len(b.error_param)
+                == len(b.estimated)):
+            raise ArchiveError(f"{path!r}: branch {name} has datasets of different lengths")
+        diag.branches.append(b)
+    if "curves" in f:
+        from .onset import OnsetCurve
+        for name in sorted(f["curves"]):
+            h = f["curves"][name]
+            a = h.attrs
+            cv = OnsetCurve(param=_s(a["param"]), along=_s(a["along"]), basis=_s(a["basis"]),
+                            N=int(a["N"]), L=float(a["L"]), tol=float(a["tol"]),
+                            fixed={k[6:]: float(a[k]) for k in a if k.startswith("fixed_")},
+                            S=h["S"][()], end_reason=_s(a["end_reason"]), coords=_s(a["coords"]),
+                            kind=_s(a["kind"]), label=_s(a["label"]))
+            cv.values = list(h["values"][()])
+            cv.along_values = list(h["along_values"][()])
+            cv.modes = list(h["modes"][()])
+            diag.curves.append(cv)
+    s = f["special"]
+    cols = [s[k][()] for k in ("kind", "branch", "index", "value", "phi0", "label")]
+    for kind, br, idx, val, ph, lab in zip(*cols):
+        diag.special.append(SpecialPoint(_s(kind), int(br), int(idx), float(val), float(ph), _s(lab)))
+    return diag
 
 
 def _judge(diag, path, f, content, size, verify):

@@ -1,0 +1,751 @@
+"""Parameter sweeps: one continuation job repeated over a grid of the other parameters.
+
+A *member* of a sweep is exactly one :func:`elastobif.trace` call, at one point
+of the grid (``{"theta_e": 0.2, "dtheta": 0.1}``). The same function,
+:func:`run_member`, computes a member whichever way the sweep runs: serially in
+this process, in a local pool of processes (``concurrent.futures`` with the
+``forkserver`` context, elastobif preloaded; one BLAS thread per worker, as every
+entry point), or on a Dask cluster (``dask.distributed.Client.submit``). The
+stored values are therefore the same bit for bit.
+
+Archive layout (``format = "elastobif-sweep"``, schema 1)::
+
+    user block (512 bytes)  starts with SWEEP_MAGIC (elastobif.archive)
+    /                       attrs: format, schema_version, package_version, command, created,
+                                   job (JSON: what identifies the sweep), grid_names, n_members,
+                                   complete (every member present)
+    /grid/<name>            (n_name,) the values of each grid coordinate, in grid order
+    /members/<NNNN>/        one member, written whole or not at all: attrs index, status
+                            ("done" or "failed"), error (one line), seconds, coord_<name>;
+                            a done member holds its diagram in the diagram schema
+                            (elastobif.archive: branches/, curves/, special/ and the root
+                            attributes) and ``content``, the digest of that diagram
+    /summary/               netCDF4 (dimension scales): one dimension per grid coordinate
+                            (member variables status, n_branches, n_special, seconds) and
+                            ``point`` (special points over the grid: point_<name>, member,
+                            kind, label, branch, value, phi0, n_unstable_before,
+                            n_unstable_after, dn_unstable)
+
+Only the driver writes the archive. Finished members are committed in batches,
+at most every ``commit_interval`` seconds (default 0.5, stretched so that
+committing takes at most a tenth of the time): the archive is copied to a
+temporary file beside it, the new members and the summary are written with
+h5py, the file is flushed and fsynced and ``os.replace``\\ d over the archive.
+A reader, or a run killed at any moment, only ever sees a whole archive; a rerun
+of the same sweep reads it and computes the members that are missing.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import datetime as _dt
+import itertools
+import json
+import logging
+import math
+import multiprocessing
+import os
+import shutil
+import time
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+import h5py
+import numpy as np
+
+from .archive import (SWEEP_MAGIC, USERBLOCK, ArchiveError, _content_digest, _read_diagram, _s, _write,
+                      check_writable)
+from .plate.model import ALL_PARAMS, COORDS, Plate, coords_of
+
+log = logging.getLogger(__name__)
+
+FORMAT = "elastobif-sweep"
+SCHEMA_VERSION = 1
+
+#: options of :func:`elastobif.trace` a sweep passes on to every member
+TRACE_OPTIONS = ("at", "switch", "depth", "tol", "basis", "N", "L", "far", "eigen", "ds", "ds_min", "ds_max",
+                 "max_steps", "phi0_max", "dphi0_max", "estimates")
+
+#: defaults of the fixed parameters a sweep does not set (as :class:`Plate`'s)
+_DEFAULTS = {"T0": 0.0, "S0": 0.0, "theta_e": math.pi / 4, "dtheta": 0.0}
+
+
+@dataclasses.dataclass
+class Member:
+    """One point of a sweep's grid and what it gave.
+
+    Attributes
+    ----------
+    index : int
+        Position in the grid (C order over :attr:`Sweep.grid`).
+    coords : dict
+        The grid coordinates of the member, e.g. ``{"theta_e": 0.2, "dtheta": 0.1}``.
+    error : str
+        ``""``, or the one-line reason the member failed (then ``diagram`` is None).
+    seconds : float
+        Time its trace took where it ran.
+    """
+
+    index: int
+    coords: dict
+    error: str = ""
+    seconds: float = float("nan")
+    _diagram: object = None
+    _path: str = ""
+    #: from the archive's summary: branches and special points of its diagram (-1: not known)
+    meta_branches: int = -1
+    meta_special: int = -1
+
+    @property
+    def status(self):
+        return "failed" if self.error else "done"
+
+    @property
+    def diagram(self):
+        """The member's :class:`Diagram` (read from the archive when first asked), or None if it failed."""
+        if self.error:
+            return None
+        if self._diagram is None and self._path:
+            self._diagram = read_member(self._path, self.index)
+        return self._diagram
+
+
+@dataclasses.dataclass
+class Sweep:
+    """A parameter sweep: its job, its grid and its members.
+
+    Attributes
+    ----------
+    job : dict
+        What the sweep computes (``kind``, ``param``, ``stop``, ``coords``, ``base``, ``options``).
+    grid : dict
+        Grid coordinate -> tuple of values, in grid order.
+    members : list of Member
+        The members present, ordered by index (all of them when :attr:`complete`).
+    complete : bool
+    path : str
+        The archive ("" without one).
+    stats : dict
+        Of the run that produced it (``eb.sweep``): ``wall``, ``computed``, ``skipped``,
+        ``workers``, ``engine``, ``members_per_second``, ``seconds_per_member``.
+    """
+
+    job: dict
+    grid: dict
+    members: list
+    complete: bool = True
+    path: str = ""
+    meta: dict = dataclasses.field(default_factory=dict)
+    stats: dict = dataclasses.field(default_factory=dict)
+
+    @property
+    def param(self):
+        return self.job["param"]
+
+    @property
+    def n_members(self):
+        return int(np.prod([len(v) for v in self.grid.values()]))
+
+    @property
+    def failed(self):
+        return [m for m in self.members if m.error]
+
+    def member(self, **coords):
+        """The member at the given grid coordinates (exact values)."""
+        for m in self.members:
+            if all(m.coords.get(k) == float(v) for k, v in coords.items()):
+                return m
+        raise KeyError(f"no member at {coords}")
+
+    def problems(self):
+        """One line per thing a user must know: members missing, members that failed."""
+        out = []
+        missing = self.n_members - len(self.members)
+        if missing:
+            out.append(f"the sweep did not finish: {missing} of {self.n_members} members missing")
+        for m in self.failed:
+            out.append(f"member {m.index} ({_fmt(m.coords)}) failed: {m.error}")
+        return out
+
+    def table(self):
+        """Text of ``elastobif info`` for a sweep: the job, the grid, the members'
+        state and the special points per kind (from the summary group alone)."""
+        state = "complete" if self.complete else "INCOMPLETE"
+        j = self.job
+        lines = [f"sweep: {len(self.members)} of {self.n_members} members ({state}), "
+                 f"{len(self.failed)} failed; each a trace in {j['param']} to {j['stop']:g}"]
+        fixed = ", ".join(f"{k} = {v:g}" for k, v in j["base"].items() if k not in self.grid and k != j["param"])
+        if fixed:
+            lines.append(f"fixed: {fixed}")
+        for k, v in self.grid.items():
+            v = np.asarray(v)
+            lines.append(f"grid {k}: {len(v)} values, {v.min():.6g} .. {v.max():.6g}")
+        pts = self.meta.get("points")
+        if pts is not None:
+            kinds, counts = np.unique(np.asarray(pts["kind"], dtype=str), return_counts=True)
+            lines.append("special points: " + (", ".join(f"{c} {k}" for k, c in zip(kinds, counts)) or "none"))
+        sec = np.array([m.seconds for m in self.members if math.isfinite(m.seconds)])
+        if len(sec):
+            lines.append(f"time per member: {sec.mean():.3g} s mean, {sec.max():.3g} s max, {sec.sum():.1f} s in all")
+        return "\n".join(lines)
+
+
+def _fmt(coords):
+    return ", ".join(f"{k}={v:.6g}" for k, v in coords.items())
+
+
+# -- the job and its grid ------------------------------------------------------
+
+def _axis(name, values):
+    try:
+        arr = np.asarray(values, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise ValueError(f"grid {name}: expected numbers, got {values!r}") from None
+    if arr.size == 0:
+        raise ValueError(f"grid {name} is empty")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"grid {name}: values must be finite, got {list(arr)}")
+    if len(np.unique(arr)) != arr.size:
+        raise ValueError(f"grid {name}: a value is given twice ({list(arr)})")
+    return tuple(float(v) for v in arr)
+
+
+def make_job(start, param, stop, grid, options):
+    """The job of a sweep, checked: every grid point makes a valid plate and a valid
+    trace window. Raises ValueError with one line naming the problem."""
+    if param not in ALL_PARAMS:
+        raise ValueError(f"param must be one of {', '.join(ALL_PARAMS)}, got {param!r}")
+    if not isinstance(grid, dict) or not grid:
+        raise ValueError("the grid is empty: give at least one coordinate, e.g. grid={'theta_e': [0.2, 0.4]}")
+    axes = {}
+    for name, values in grid.items():
+        if name not in ALL_PARAMS:
+            raise ValueError(f"unknown grid coordinate {name!r} (known: {', '.join(ALL_PARAMS)})")
+        if name == param:
+            raise ValueError(f"grid coordinate {name!r} is the continued parameter")
+        axes[name] = _axis(name, values)
+    unknown = [k for k in options if k not in TRACE_OPTIONS]
+    if unknown:
+        raise ValueError(f"unknown trace option {unknown[0]!r} (known: {', '.join(TRACE_OPTIONS)})")
+    if isinstance(start, Plate):
+        base = dict(start.as_dict())
+    elif isinstance(start, dict):
+        base = {k: float(v) for k, v in start.items()}
+        bad = [k for k in base if k not in ALL_PARAMS]
+        if bad:
+            raise ValueError(f"unknown parameter {bad[0]!r} (known: {', '.join(ALL_PARAMS)})")
+    elif start is None:
+        base = {}
+    else:
+        raise ValueError(f"start must be a Plate or a dict of parameters, got {type(start).__name__}")
+    names = set(axes) | {param} | set(base)
+    thick = any(coords_of(n) == "thickness" for n in names)
+    coords = "thickness" if thick else "plate"
+    if thick:
+        mixed = sorted(n for n in names if n in ("T0", "S0"))
+        if mixed and isinstance(start, Plate):
+            # a Plate holds T0 and S0: in thickness coordinates it stands for its H/Hc and r
+            base = {k: v for k, v in base.items() if k not in ("T0", "S0")}
+            if start.T0 > 0:
+                base.update(H_over_Hc=start.H_over_Hc, r=start.r)
+        elif mixed:
+            raise ValueError(f"{', '.join(mixed)} cannot be mixed with H_over_Hc, r in one sweep: "
+                             "give the plate either by T0, S0 or by H_over_Hc, r")
+    need = COORDS[coords]
+    base = {k: base.get(k, _DEFAULTS.get(k)) for k in need}
+    missing = [k for k in need if base[k] is None and k not in axes]
+    if missing:
+        raise ValueError(f"the sweep needs {' and '.join(missing)} (a value or a grid)")
+    job = {"kind": "trace", "param": param, "stop": float(stop), "coords": coords,
+           "base": {k: (None if v is None else float(v)) for k, v in base.items()},
+           "options": {k: (list(v) if k == "at" else v) for k, v in options.items()},
+           "grid": [[k, list(v)] for k, v in axes.items()]}
+    for idx, point in enumerate(grid_points(job)):
+        _member_plate(job, point)
+    return job
+
+
+def grid_points(job):
+    """The grid coordinates of every member, in index order (C order over the grid)."""
+    names = [k for k, _ in job["grid"]]
+    return [dict(zip(names, vals)) for vals in itertools.product(*(v for _, v in job["grid"]))]
+
+
+def _member_plate(job, point):
+    """The plate of the member at ``point``; ValueError naming the grid point."""
+    q = dict(job["base"])
+    q.update(point)
+    try:
+        plate = Plate.from_coords(q, job["coords"])
+    except ValueError as exc:
+        raise ValueError(f"grid point {_fmt(point)} is outside the parameters' range: {exc}") from None
+    param, stop = job["param"], job["stop"]
+    if getattr(plate, param) == stop:
+        raise ValueError(f"grid point {_fmt(point)}: stop ({stop:g}) equals the start value of {param}")
+    try:
+        plate.with_param(param, stop)
+    except ValueError as exc:
+        raise ValueError(f"grid point {_fmt(point)}: stop = {stop:g} is outside the range of {param}: {exc}") \
+            from None
+    return plate
+
+
+def job_key(job):
+    """What identifies a sweep in its archive (a rerun must match it to resume)."""
+    return json.dumps(job, sort_keys=True)
+
+
+# -- one member ----------------------------------------------------------------
+
+def run_member(job, index):
+    """Compute member ``index`` of ``job``: ``(index, Diagram or None, error, seconds)``.
+
+    The one function every engine runs (serial, process pool, Dask). A failure of
+    the member's trace is its one-line reason, never an exception."""
+    from .trace import trace
+    point = grid_points(job)[index]
+    t0 = time.perf_counter()
+    try:
+        plate = _member_plate(job, point)
+        opts = dict(job["options"])
+        if "at" in opts:
+            opts["at"] = tuple(opts["at"])
+        diag = trace(plate, job["param"], job["stop"], **opts)
+        return index, diag, "", time.perf_counter() - t0
+    except Exception as exc:  # a member that fails is recorded, the sweep goes on
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        return index, None, f"{type(exc).__name__}: {text}", time.perf_counter() - t0
+
+
+def _preload():
+    """The forkserver's preload: elastobif and its compiled dependencies, imported once."""
+    import elastobif.sweep  # noqa: F401
+    import elastobif.trace  # noqa: F401
+
+
+# -- the archive -----------------------------------------------------------------
+
+def _header(f, job, command, n, complete):
+    from . import __version__
+    f.attrs["format"] = FORMAT
+    f.attrs["schema_version"] = SCHEMA_VERSION
+    f.attrs["package_version"] = __version__
+    f.attrs["command"] = command
+    if "created" not in f.attrs:
+        f.attrs["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat()
+    f.attrs["job"] = job_key(job)
+    f.attrs["grid_names"] = np.array([k for k, _ in job["grid"]], dtype=h5py.string_dtype())
+    f.attrs["n_members"] = n
+    f.attrs["complete"] = bool(complete)
+    if "grid" not in f:
+        g = f.create_group("grid")
+        for k, v in job["grid"]:
+            g.create_dataset(k, data=np.asarray(v, dtype=float))
+
+
+def _write_member(f, job, index, diag, error, seconds):
+    g = f["members"].create_group(f"{index:04d}")
+    if diag is not None:
+        g.attrs["content"] = _write(diag, g)
+    g.attrs["index"] = index
+    for k, v in grid_points(job)[index].items():
+        g.attrs["coord_" + k] = v
+    g.attrs["error"] = error
+    g.attrs["seconds"] = float(seconds)
+    # last: a member whose status is set was written whole
+    g.attrs["status"] = "failed" if error else "done"
+
+
+def special_rows(diag):
+    """The special points of a member's diagram (all kinds but ``AT``), as rows
+    ``(kind, label, branch, value, phi0, n_unstable_before, n_unstable_after)``:
+    ``n_unstable`` at the points before and after it on its branch."""
+    rows = []
+    for s in diag.special:
+        if s.kind == "AT":
+            continue
+        nu = diag.branches[s.branch].n_unstable
+        i = s.index
+        before = int(nu[i - 1]) if i > 0 else int(nu[i])
+        after = int(nu[i + 1]) if i + 1 < len(nu) else int(nu[i])
+        rows.append((s.kind, s.label, int(s.branch), float(s.value), float(s.phi0), before, after))
+    return rows
+
+
+def _write_summary(f, job, members, rows):
+    """The ``summary`` group, written anew: netCDF4 dimension scales, so that
+    ``xarray.open_dataset(path, group="summary", engine="h5netcdf")`` reads it."""
+    if "summary" in f:
+        del f["summary"]
+    s = f.create_group("summary")
+    s.attrs["title"] = "elastobif sweep: special points over the grid"
+    s.attrs["param"] = job["param"]
+    names = [k for k, _ in job["grid"]]
+    shape = tuple(len(v) for _, v in job["grid"])
+    scales = {}
+    for k, v in job["grid"]:
+        d = s.create_dataset(k, data=np.asarray(v, dtype=float))
+        d.make_scale(k)
+        scales[k] = d
+    n = len(rows)
+    pt = s.create_dataset("point", data=np.arange(n, dtype=np.int64))
+    pt.make_scale("point")
+    status = np.full(shape, "missing", dtype=object)
+    n_branches = np.full(shape, -1, dtype=np.int64)
+    n_special = np.full(shape, -1, dtype=np.int64)
+    seconds = np.full(shape, np.nan)
+    for m in members.values():
+        at = np.unravel_index(m["index"], shape)
+        status[at] = m["status"]
+        n_branches[at] = m["n_branches"]
+        n_special[at] = m["n_special"]
+        seconds[at] = m["seconds"]
+
+    def var(name, data, dims, **attrs):
+        d = s.create_dataset(name, data=data)
+        for i, dim in enumerate(dims):
+            d.dims[i].attach_scale(scales[dim] if dim != "point" else pt)
+        for k, v in attrs.items():
+            d.attrs[k] = v
+    var("status", status.astype(h5py.string_dtype()), names, long_name="done, failed or missing")
+    var("n_branches", n_branches, names, long_name="branches of the member's diagram (-1: missing or failed)")
+    var("n_special", n_special, names, long_name="special points (not AT) of the member's diagram")
+    var("seconds", seconds, names, units="s", long_name="time of the member's trace")
+    cols = list(zip(*rows)) if rows else [[] for _ in range(8 + len(names))]
+    for j, k in enumerate(names):
+        var("point_" + k, np.asarray(cols[1 + j], dtype=float), ["point"], long_name=f"{k} of the member")
+    c = 1 + len(names)
+    var("member", np.asarray(cols[0], dtype=np.int64), ["point"], long_name="member index")
+    var("kind", np.array(cols[c], dtype=object).astype(h5py.string_dtype()), ["point"],
+        long_name="BP (branch point), LP (fold) or another special kind")
+    var("label", np.array(cols[c + 1], dtype=object).astype(h5py.string_dtype()), ["point"])
+    var("branch", np.asarray(cols[c + 2], dtype=np.int64), ["point"])
+    var("value", np.asarray(cols[c + 3], dtype=float), ["point"], long_name=f"{job['param']} at the point")
+    var("phi0", np.asarray(cols[c + 4], dtype=float), ["point"], long_name="Phi(0) at the point")
+    before = np.asarray(cols[c + 5], dtype=np.int64)
+    after = np.asarray(cols[c + 6], dtype=np.int64)
+    var("n_unstable_before", before, ["point"])
+    var("n_unstable_after", after, ["point"])
+    var("dn_unstable", after - before, ["point"], long_name="change of n_unstable across the point")
+
+
+def _summary_rows(job, index, diag):
+    point = grid_points(job)[index]
+    return [(index, *point.values(), *r) for r in special_rows(diag)]
+
+
+class _Writer:
+    """The driver's archive: commits finished members in batches, atomically."""
+
+    def __init__(self, path, job, command, n, interval):
+        self.path, self.job, self.command, self.n = path, job, command, n
+        self.interval = interval
+        self.pending = []
+        self.members = {}       # index -> dict(index, status, n_branches, n_special, seconds)
+        self.rows = []
+        self.last = time.perf_counter()
+        self.commit_seconds = 0.0
+        self.commits = 0
+
+    def adopt(self, sweep):
+        """Members already in the archive (a resumed sweep)."""
+        pts = sweep.meta.get("points", {})
+        names = [k for k, _ in self.job["grid"]]
+        for m in sweep.members:
+            self.members[m.index] = dict(index=m.index, status=m.status, n_branches=m.meta_branches,
+                                         n_special=m.meta_special, seconds=m.seconds)
+        if pts and len(pts["member"]):
+            cols = [pts["member"]] + [pts["point_" + k] for k in names] + [
+                pts[k] for k in ("kind", "label", "branch", "value", "phi0", "n_unstable_before",
+                                 "n_unstable_after")]
+            for r in zip(*cols):
+                self.rows.append((int(r[0]), *(float(v) for v in r[1:1 + len(names)]), str(r[1 + len(names)]),
+                                  str(r[2 + len(names)]), int(r[3 + len(names)]), float(r[4 + len(names)]),
+                                  float(r[5 + len(names)]), int(r[6 + len(names)]), int(r[7 + len(names)])))
+
+    def add(self, index, diag, error, seconds):
+        self.pending.append((index, diag, error, seconds))
+
+    def due(self):
+        # committing costs a copy of the archive: keep it to about a tenth of the time
+        wait_for = max(self.interval, 10.0 * self.commit_seconds / max(self.commits, 1))
+        return self.pending and time.perf_counter() - self.last >= wait_for
+
+    def commit(self, final=False):
+        if not self.pending and not final:
+            return
+        t0 = time.perf_counter()
+        tmp = f"{self.path}.part{os.getpid()}"
+        try:
+            if os.path.exists(self.path):
+                shutil.copyfile(self.path, tmp)
+                f = h5py.File(tmp, "a")
+            else:
+                f = h5py.File(tmp, "w", userblock_size=USERBLOCK, libver="latest")
+            with f:
+                if "members" not in f:
+                    f.create_group("members")
+                for index, diag, error, seconds in self.pending:
+                    name = f"{index:04d}"
+                    if name in f["members"]:
+                        continue
+                    _write_member(f, self.job, index, diag, error, seconds)
+                    self.members[index] = dict(index=index, status="failed" if error else "done",
+                                               n_branches=len(diag.branches) if diag is not None else -1,
+                                               n_special=len(special_rows(diag)) if diag is not None else -1,
+                                               seconds=seconds)
+                    if diag is not None:
+                        self.rows.extend(_summary_rows(self.job, index, diag))
+                self.rows.sort(key=lambda r: r[0])
+                _write_summary(f, self.job, self.members, self.rows)
+                _header(f, self.job, self.command, self.n, len(self.members) == self.n)
+                f.flush()
+            with open(tmp, "r+b") as fh:
+                fh.write(SWEEP_MAGIC)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.replace(tmp, self.path)
+            _fsync_dir(self.path)
+        finally:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+        self.pending = []
+        self.last = time.perf_counter()
+        self.commit_seconds += self.last - t0
+        self.commits += 1
+
+
+def _fsync_dir(path):
+    try:
+        fd = os.open(os.path.dirname(os.path.abspath(path)), os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def load_sweep(path):
+    """Read a sweep archive: the job, the grid, every member's coordinates and state
+    (their diagrams are read when asked for, :attr:`Member.diagram`) and the summary.
+    Raises :class:`ArchiveError` with a one-line reason if it cannot be read."""
+    path = os.fspath(path)
+    try:
+        f = h5py.File(path, "r")
+    except OSError:
+        raise ArchiveError(f"archive {path!r} is not a readable HDF5 file (truncated or corrupt?)") from None
+    try:
+        with f:
+            if _s(f.attrs.get("format", "")) != FORMAT:
+                raise ArchiveError(f"{path!r} is not an elastobif sweep archive")
+            ver = int(f.attrs.get("schema_version", -1))
+            if ver != SCHEMA_VERSION:
+                raise ArchiveError(f"{path!r} has sweep schema version {ver}; this elastobif reads {SCHEMA_VERSION}")
+            job = json.loads(_s(f.attrs["job"]))
+            grid = {k: tuple(float(x) for x in v) for k, v in job["grid"]}
+            members = []
+            for name in sorted(f["members"]) if "members" in f else ():
+                a = f["members"][name].attrs
+                if "status" not in a:
+                    continue    # never happens with a committed archive: a member is written whole
+                m = Member(int(a["index"]), {k: float(a["coord_" + k]) for k in grid}, _s(a["error"]),
+                           float(a["seconds"]), _path=path)
+                members.append(m)
+            meta = {k: _s(f.attrs[k]) for k in ("package_version", "command", "created") if k in f.attrs}
+            pts = {}
+            if "summary" in f:
+                s = f["summary"]
+                for k in s:
+                    if s[k].ndim == 1 and k not in grid:
+                        v = s[k][()]
+                        pts[k] = [_s(x) for x in v] if v.dtype.kind in "OS" else v
+                nb = s["n_branches"][()].reshape(-1)
+                ns = s["n_special"][()].reshape(-1)
+                for m in members:
+                    m.meta_branches, m.meta_special = int(nb[m.index]), int(ns[m.index])
+            meta["points"] = pts
+            return Sweep(job, grid, members, complete=bool(f.attrs.get("complete", False)), path=path, meta=meta)
+    except ArchiveError:
+        raise
+    except (KeyError, OSError, ValueError, TypeError) as exc:
+        raise ArchiveError(f"sweep archive {path!r} is damaged ({type(exc).__name__}: {exc})") from None
+
+
+def read_member(path, index):
+    """The :class:`Diagram` of member ``index`` of the sweep archive ``path``, its digest checked."""
+    with h5py.File(path, "r") as f:
+        g = f["members"][f"{index:04d}"]
+        diag = _read_diagram(g, f"{path}:member {index}")
+        if _content_digest(g) != _s(g.attrs["content"]):
+            raise ArchiveError(f"archive {path!r}: member {index} is damaged or was edited (checksum mismatch)")
+        return diag
+
+
+# -- the driver -----------------------------------------------------------------
+
+def _engine(workers, client, todo):
+    if client is not None:
+        return "dask", None
+    if workers is None:
+        workers = os.cpu_count() or 1
+    if isinstance(workers, bool) or not isinstance(workers, (int, np.integer)) or workers < 1:
+        raise ValueError(f"workers must be a positive integer or None, got {workers!r}")
+    workers = int(min(workers, max(len(todo), 1)))
+    return ("serial", 1) if workers == 1 else ("pool", workers)
+
+
+def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, progress=None, command="",
+          commit_interval=0.5, **options):
+    """Trace ``param`` to ``stop`` at every point of ``grid``: one :func:`elastobif.trace` per member.
+
+    Parameters
+    ----------
+    start : Plate or dict or None
+        The fixed parameters (a grid coordinate overrides its value); a dict may give
+        ``T0, S0, theta_e, dtheta`` or ``H_over_Hc, r, theta_e, dtheta``. Unset ones
+        default as in :class:`Plate` (``H_over_Hc`` and ``r`` must be given).
+    param : str
+        The continued parameter.
+    stop : float
+    grid : dict
+        Coordinate -> sequence of values (``theta_e, dtheta, T0, S0`` or ``H_over_Hc, r``,
+        not ``param``); the members are every combination, in C order.
+    workers : int, optional
+        Local processes (default: every core; ``1``: serially in this process).
+    client : dask.distributed.Client, optional
+        Run the members on this Dask cluster instead (``workers`` must then be None).
+    archive : path, optional
+        One HDF5 archive of the whole sweep, kept whole on disk while it runs; if it
+        holds this sweep already (a run that was killed), only the missing members
+        are computed. An archive of another sweep, or no sweep archive, is refused.
+    progress : callable(dict), optional
+        Called as members finish (and are committed): ``done``, ``failed``,
+        ``running``, ``total``, ``elapsed``, ``eta`` (seconds, None before the first).
+    commit_interval : float
+        Least time between two commits of finished members to the archive.
+    **options
+        Passed to every trace (``tol``, ``at``, ``switch``, ``N``, ...; see :func:`elastobif.trace`).
+
+    Returns
+    -------
+    Sweep
+        With ``stats``: ``wall``, ``computed``, ``skipped``, ``engine``, ``workers``,
+        ``members_per_second``, ``seconds_per_member`` (mean time of a member's trace).
+    """
+    job = make_job(start, param, stop, grid, options)
+    if client is not None and workers is not None:
+        raise ValueError("give workers or client, not both (a Dask cluster has its own workers)")
+    points = grid_points(job)
+    n = len(points)
+    done_before = {}
+    old = None
+    if archive is not None:
+        archive = os.fspath(archive)
+        check_writable(archive)
+        if os.path.exists(archive):
+            from .archive import is_sweep_archive
+            if not is_sweep_archive(archive):
+                raise ValueError(f"{archive!r} exists and is not a sweep archive: remove it or choose another")
+            old = load_sweep(archive)
+            if job_key(old.job) != job_key(job):
+                raise ValueError(f"{archive!r} holds another sweep (its job differs): remove it or choose another")
+            done_before = {m.index: m for m in old.members}
+    todo = [i for i in range(n) if i not in done_before]
+    engine, nw = _engine(workers, client, todo)
+    writer = None
+    if archive is not None:
+        writer = _Writer(archive, job, command, n, commit_interval)
+        if old is not None:
+            writer.adopt(old)
+    results = {}
+    t0 = time.perf_counter()
+    state = {"done": len(done_before), "failed": sum(1 for m in done_before.values() if m.error),
+             "computed": 0, "seconds": 0.0}
+
+    def report(running):
+        if progress is None:
+            return
+        el = time.perf_counter() - t0
+        left = n - state["done"]
+        eta = el / state["computed"] * left if state["computed"] else None
+        progress({"done": state["done"], "failed": state["failed"], "running": running, "total": n,
+                  "elapsed": el, "eta": eta})
+
+    def commit(final=False):
+        if writer is not None:
+            writer.commit(final)
+        for index, diag, error, sec in pending_report:
+            state["done"] += 1
+            state["failed"] += bool(error)
+        pending_report.clear()
+
+    pending_report = []
+
+    def finished(index, diag, error, seconds, running):
+        results[index] = Member(index, points[index], error, seconds, _diagram=diag,
+                                _path=archive or "")
+        state["computed"] += 1
+        state["seconds"] += seconds
+        if error:
+            log.warning("member %d (%s) failed: %s", index, _fmt(points[index]), error)
+        if writer is not None:
+            writer.add(index, diag, error, seconds)
+        pending_report.append((index, diag, error, seconds))
+        if writer is None or writer.due():
+            commit()
+            report(running)
+
+    log.info("sweep: %d members (%d to compute) on %s%s", n, len(todo), engine,
+             f" ({nw} workers)" if nw else "")
+    report(0)
+    try:
+        if engine == "serial":
+            for i in todo:
+                finished(*run_member(job, i), running=1)
+        elif engine == "pool":
+            ctx = multiprocessing.get_context("forkserver")
+            ctx.set_forkserver_preload(["elastobif.sweep", "elastobif.trace"])
+            with ProcessPoolExecutor(max_workers=nw, mp_context=ctx) as ex:
+                futs = {ex.submit(run_member, job, i) for i in todo}
+                try:
+                    while futs:
+                        ready, futs = wait(futs, timeout=commit_interval, return_when=FIRST_COMPLETED)
+                        for fu in ready:
+                            finished(*fu.result(), running=min(nw, len(futs)))
+                        if not ready and writer is not None and writer.due():
+                            commit()
+                            report(min(nw, len(futs)))
+                except BaseException:
+                    for fu in futs:
+                        fu.cancel()
+                    raise
+        else:
+            from distributed import as_completed
+            nw = len(client.scheduler_info().get("workers", {})) or None
+            futs = [client.submit(run_member, job, i, pure=False, key=f"elastobif-member-{i}-{os.getpid()}-"
+                                  f"{time.time_ns()}") for i in todo]
+            try:
+                for fu in as_completed(futs):
+                    finished(*fu.result(), running=min(nw or 1, n - state["done"] - len(pending_report)))
+            except BaseException:
+                client.cancel(futs)
+                raise
+    finally:
+        # what finished is kept, also when the run is interrupted
+        if pending_report or writer is not None:
+            commit(final=True)
+        report(0)
+    wall = time.perf_counter() - t0
+    members = sorted(list(done_before.values()) + list(results.values()), key=lambda m: m.index)
+    out = Sweep(job, {k: tuple(v) for k, v in job["grid"]}, members, complete=len(members) == n,
+                path=archive or "", meta={"command": command})
+    comp = state["computed"]
+    out.stats = {"wall": wall, "computed": comp, "skipped": len(done_before), "engine": engine, "workers": nw,
+                 "members_per_second": comp / wall if wall > 0 and comp else float("nan"),
+                 "seconds_per_member": state["seconds"] / comp if comp else float("nan"),
+                 "commits": writer.commits if writer else 0,
+                 "commit_seconds": writer.commit_seconds if writer else 0.0}
+    log.info("sweep: %d members in %.2f s (%s)", comp, wall, engine)
+    return out
