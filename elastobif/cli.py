@@ -1,4 +1,4 @@
-"""Command line: ``elastobif trace | info | plot | scene | units``.
+"""Command line: ``elastobif trace | sweep | info | plot | scene | units``.
 
 Each subcommand turns its flags into one library call; only this module prints.
 Exit codes (README, "Exit codes"): 0 done, 1 failed, 2 bad input (one line
@@ -127,6 +127,37 @@ def build_parser():
     g.add_argument("--shapes", default="", metavar="LABEL,...",
                    help="also draw the plate shapes x(z) of these points (BP1, b1:-1...; FILE:LABEL with "
                         "several archives); of a user problem's archive, every component against s")
+
+    w = sub.add_parser("sweep", help="one trace at every point of a grid of the other parameters, into one archive")
+    w.add_argument("--param", required=True, help="continued parameter: T0, S0, theta_e, dtheta, H_over_Hc or r")
+    w.add_argument("--stop", required=True, help="end value of the parameter (an angle, e.g. 100deg, for the angles)")
+    w.add_argument("--grid", action="append", default=[], metavar="NAME=START:STOP:COUNT|A,B,C",
+                   help="a grid coordinate (theta_e, dtheta, T0, S0, H_over_Hc, r): START:STOP:COUNT is an "
+                        "inclusive linear grid, A,B,C a list (angles in radians or with deg); repeat for more")
+    w.add_argument("-o", "--output", required=True, help="the sweep's archive (.h5); rerun to finish a killed sweep")
+    w.add_argument("--workers", type=integer, default=None,
+                   help="local processes (default: every core; 1: serially in one process)")
+    w.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
+                   help="run the members on this Dask scheduler (start one with dask scheduler, dask worker)")
+    w.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    w.add_argument("--T0", type=number, default=None, help="bending strength (default 0)")
+    w.add_argument("--S0", type=number, default=None, help="buckling strength (default 0)")
+    w.add_argument("--H-over-Hc", type=number, default=None, help="thickness H/Hc (with --r)")
+    w.add_argument("--r", type=number, default=None, help="r = l_EG/l_gamma (with --H-over-Hc)")
+    w.add_argument("--theta-e", type=angle, default=None, help="contact angle (default pi/4)")
+    w.add_argument("--dtheta", type=angle, default=None, help="hysteresis (default 0)")
+    w.add_argument("--at", default=None, help="comma-separated values to store exactly")
+    w.add_argument("--no-switch", action="store_true", help="do not follow branches from branch points")
+    w.add_argument("--depth", type=integer, default=None, help="levels of branch switching (default 1)")
+    w.add_argument("--basis", default=None, choices=["chebyshev", "legendre"])
+    w.add_argument("--N", type=integer, default=None, help="polynomial degree (default: automatic)")
+    w.add_argument("--L", type=number, default=None, help="domain length (default: automatic)")
+    w.add_argument("--tol", type=number, default=None, help="Newton tolerance (default 1e-10)")
+    w.add_argument("--ds-max", type=number, default=None)
+    w.add_argument("--max-steps", type=integer, default=None)
+    w.add_argument("--phi0-max", type=number, default=None, help="largest |Phi(0)| of a branch (default 1.5)")
+    w.add_argument("--dphi0-max", type=number, default=None, help="largest change of Phi(0) in one step")
+    w.add_argument("--no-eigen", action="store_true", help="skip the stability computation")
 
     s = sub.add_parser("scene", help="compute a scene file (branches/NAME.toml) into NAME.h5 and NAME.png")
     s.add_argument("files", nargs="+")
@@ -490,9 +521,155 @@ def report_problems(problems):
     return EXIT_PROBLEMS if problems else EXIT_OK
 
 
+def grid_axis(text):
+    """``NAME=START:STOP:COUNT`` (inclusive linear grid) or ``NAME=A,B,C`` -> (NAME, values)."""
+    import numpy as np
+    name, eq, spec = str(text).partition("=")
+    name = name.strip().replace("-", "_")
+    if not eq or not name:
+        raise UsageError(f"--grid must be NAME=START:STOP:COUNT or NAME=A,B,C, got {text!r}")
+    conv = angle if name in ANGLES else number
+    spec = spec.strip()
+    try:
+        if ":" in spec:
+            parts = spec.split(":")
+            if len(parts) != 3:
+                raise UsageError(f"--grid {name}: START:STOP:COUNT has three parts, got {spec!r}")
+            count = integer(parts[2])
+            if count < 1:
+                raise UsageError(f"--grid {name}: the grid is empty (COUNT = {count})")
+            return name, list(np.linspace(conv(parts[0]), conv(parts[1]), count))
+        items = [v.strip() for v in spec.split(",")]
+        if not spec or any(not v for v in items):
+            raise UsageError(f"--grid {name}: the grid is empty or has an empty value ({spec!r})")
+        return name, [conv(v) for v in items]
+    except argparse.ArgumentTypeError as exc:
+        raise UsageError(f"--grid {name}: {exc}") from None
+
+
+class _SweepProgress:
+    """The sweep's progress bar on stderr: done, running, failed and the time left;
+    redrawn in place on a terminal, otherwise a line per commit (at most one a second)."""
+
+    def __init__(self, quiet):
+        self.quiet = quiet
+        self.tty = sys.stderr.isatty()
+        self.last = 0.0
+        self.shown = self.final = False
+
+    def __call__(self, info):
+        if self.quiet:
+            return
+        now = time.perf_counter()
+        final = info["done"] == info["total"]
+        if not final and now - self.last < (0.1 if self.tty else 1.0):
+            return
+        if final and self.shown and self.final:
+            return
+        self.last, self.final = now, final
+        n, tot = info["done"], info["total"]
+        width = 24
+        fill = int(width * n / tot) if tot else width
+        eta = info["eta"]
+        left = "--" if eta is None else (f"{eta:.0f} s" if eta < 100 else f"{eta / 60:.1f} min")
+        text = (f"  [{'#' * fill}{'.' * (width - fill)}] {n}/{tot} done, {info['running']} running, "
+                f"{info['failed']} failed, {info['elapsed']:.1f} s, about {left} left")
+        sys.stderr.write(("\r" + text + "  ") if self.tty else (text + "\n"))
+        sys.stderr.flush()
+        self.shown = True
+
+    def done(self):
+        if not self.quiet and self.shown and self.tty:
+            sys.stderr.write("\n")
+            sys.stderr.flush()
+
+
+def _sweep_start(a):
+    q = {}
+    for key in ("T0", "S0", "H_over_Hc", "r", "theta_e", "dtheta"):
+        v = getattr(a, key)
+        if v is not None:
+            q[key] = v
+    return q
+
+
+def cmd_sweep(a, argv):
+    import elastobif as eb
+    from .archive import check_writable
+    if not a.grid:
+        raise UsageError("the grid is empty: give at least one --grid NAME=START:STOP:COUNT or NAME=A,B,C")
+    grid = {}
+    for text in a.grid:
+        name, values = grid_axis(text)
+        if name in grid:
+            raise UsageError(f"--grid {name} is given twice")
+        grid[name] = values
+    stop = param_value(a.stop, a.param, "--stop")
+    opts = {}
+    if a.at is not None:
+        parts = str(a.at).split(",")
+        if any(not v.strip() for v in parts):
+            raise UsageError(f"--at: empty value in {a.at!r}")
+        opts["at"] = [param_value(v, a.param, "--at") for v in parts]
+    for key in ("depth", "basis", "N", "L", "tol", "ds_max", "max_steps", "phi0_max", "dphi0_max"):
+        if getattr(a, key) is not None:
+            opts[key] = getattr(a, key)
+    if a.no_switch:
+        opts["switch"] = False
+    if a.no_eigen:
+        opts["eigen"] = False
+    if a.workers is not None and a.workers < 1:
+        raise UsageError(f"--workers must be at least 1, got {a.workers}")
+    if a.workers is not None and a.scheduler:
+        raise UsageError("give --workers or --scheduler, not both (a Dask cluster has its own workers)")
+    check_writable(a.output)
+    # every grid point is checked before anything is written
+    from .sweep import make_job
+    make_job(_sweep_start(a), a.param, stop, grid, opts)
+    client = None
+    if a.scheduler:
+        client = _dask_client(a.scheduler)
+    prog = _SweepProgress(a.quiet)
+    try:
+        sw = eb.sweep(_sweep_start(a), a.param, stop, grid=grid, workers=a.workers, client=client,
+                      archive=a.output, progress=prog,
+                      command="elastobif " + " ".join(shlex.quote(v) for v in argv), **opts)
+    finally:
+        prog.done()
+        if client is not None:
+            client.close()
+    st = sw.stats
+    if not a.quiet:
+        where = f"on {st['workers']} {'Dask workers' if st['engine'] == 'dask' else 'processes'}" \
+            if st["engine"] != "serial" else "serially"
+        skipped = f" ({st['skipped']} already in the archive)" if st["skipped"] else ""
+        if st["computed"]:
+            print(f"{st['computed']} members computed{skipped} {where} in {st['wall']:.2f} s: "
+                  f"{st['members_per_second']:.3g} members/s, {st['seconds_per_member']:.3g} s per member "
+                  f"-> {a.output}")
+        else:
+            print(f"nothing to compute: all {st['skipped']} members are in {a.output}")
+    return report_problems(sw.problems())
+
+
+def _dask_client(address):
+    """A ``dask.distributed.Client`` on ``address``; a UsageError if it cannot be reached."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise UsageError("--scheduler needs dask.distributed (pip install 'dask[distributed]')") from None
+    try:
+        return Client(address, timeout=5, set_as_default=False)
+    except (OSError, TimeoutError, ValueError) as exc:
+        text = " ".join(str(exc).split()) or type(exc).__name__
+        raise UsageError(f"cannot reach the Dask scheduler at {address}: {text}") from None
+
+
 def cmd_info(a):
     import elastobif as eb
     diag = eb.load(a.file)
+    if isinstance(diag, eb.Sweep):
+        return _info_sweep(a, diag)
     if a.json:
         import json
         print(json.dumps(diag.summary(), indent=1, allow_nan=False))
@@ -509,6 +686,35 @@ def cmd_info(a):
         print()
     report_problems(problems)
     # info read the archive as asked: its problems are shown, not an exit status
+    return EXIT_OK
+
+
+def _info_sweep(a, sw):
+    """``elastobif info`` of a sweep archive: the job, grid, members and special points
+    (``--json``: the same as data; ``--csv``: one row per member)."""
+    if a.json:
+        import json
+        pts = sw.meta.get("points", {})
+        out = {"complete": sw.complete, "job": sw.job, "n_members": sw.n_members,
+               "members": [{"index": m.index, "coords": m.coords, "status": m.status, "error": m.error,
+                            "seconds": m.seconds} for m in sw.members],
+               "special": {k: [v if not hasattr(v, "item") else v.item() for v in col] for k, col in pts.items()},
+               "problems": sw.problems()}
+        print(json.dumps(out, indent=1, default=float))
+        return EXIT_OK
+    if a.csv:
+        import csv
+        w = csv.writer(sys.stdout, lineterminator="\n")
+        names = list(sw.grid)
+        w.writerow(["member", *names, "status", "seconds", "error"])
+        for m in sw.members:
+            w.writerow([m.index, *(m.coords[k] for k in names), m.status, m.seconds, m.error])
+        return EXIT_OK
+    print(sw.table())
+    problems = sw.problems()
+    if problems:
+        print()
+    report_problems(problems)
     return EXIT_OK
 
 
@@ -696,6 +902,8 @@ def _main(argv):
             raise UsageError("a command is required: trace, info or plot (see --help)")
         if a.command == "trace":
             return cmd_trace(a, argv)
+        if a.command == "sweep":
+            return cmd_sweep(a, argv)
         if a.command == "info":
             return cmd_info(a)
         if a.command == "scene":

@@ -91,6 +91,8 @@ class Member:
     seconds: float = float("nan")
     _diagram: object = None
     _path: str = ""
+    #: what its diagram's :meth:`Diagram.problems` says (branches that ended early, flagged points)
+    problems: list = dataclasses.field(default_factory=list)
     #: from the archive's summary: branches and special points of its diagram (-1: not known)
     meta_branches: int = -1
     meta_special: int = -1
@@ -162,8 +164,10 @@ class Sweep:
         missing = self.n_members - len(self.members)
         if missing:
             out.append(f"the sweep did not finish: {missing} of {self.n_members} members missing")
-        for m in self.failed:
-            out.append(f"member {m.index} ({_fmt(m.coords)}) failed: {m.error}")
+        for m in self.members:
+            if m.error:
+                out.append(f"member {m.index} ({_fmt(m.coords)}) failed: {m.error}")
+            out.extend(f"member {m.index} ({_fmt(m.coords)}): {p}" for p in m.problems)
         return out
 
     def table(self):
@@ -316,10 +320,12 @@ def run_member(job, index):
         return index, None, f"{type(exc).__name__}: {text}", time.perf_counter() - t0
 
 
-def _preload():
-    """The forkserver's preload: elastobif and its compiled dependencies, imported once."""
-    import elastobif.sweep  # noqa: F401
-    import elastobif.trace  # noqa: F401
+def _quiet_worker():
+    """A pool worker's logging: nowhere (a member's warnings are in its diagram's notes and
+    problems, which the driver reports; Python's last-resort handler would print them bare)."""
+    lg = logging.getLogger("elastobif")
+    lg.addHandler(logging.NullHandler())
+    lg.propagate = False
 
 
 # -- the archive -----------------------------------------------------------------
@@ -351,6 +357,7 @@ def _write_member(f, job, index, diag, error, seconds):
         g.attrs["coord_" + k] = v
     g.attrs["error"] = error
     g.attrs["seconds"] = float(seconds)
+    g.attrs["problems"] = np.array(diag.problems() if diag is not None else [], dtype=h5py.string_dtype())
     # last: a member whose status is set was written whole
     g.attrs["status"] = "failed" if error else "done"
 
@@ -551,7 +558,7 @@ def load_sweep(path):
                 if "status" not in a:
                     continue    # never happens with a committed archive: a member is written whole
                 m = Member(int(a["index"]), {k: float(a["coord_" + k]) for k in grid}, _s(a["error"]),
-                           float(a["seconds"]), _path=path)
+                           float(a["seconds"]), _path=path, problems=[_s(v) for v in a.get("problems", [])])
                 members.append(m)
             meta = {k: _s(f.attrs[k]) for k in ("package_version", "command", "created") if k in f.attrs}
             pts = {}
@@ -684,8 +691,8 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
     pending_report = []
 
     def finished(index, diag, error, seconds, running):
-        results[index] = Member(index, points[index], error, seconds, _diagram=diag,
-                                _path=archive or "")
+        results[index] = Member(index, points[index], error, seconds, _diagram=diag, _path=archive or "",
+                                problems=diag.problems() if diag is not None else [])
         state["computed"] += 1
         state["seconds"] += seconds
         if error:
@@ -707,7 +714,7 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
         elif engine == "pool":
             ctx = multiprocessing.get_context("forkserver")
             ctx.set_forkserver_preload(["elastobif.sweep", "elastobif.trace"])
-            with ProcessPoolExecutor(max_workers=nw, mp_context=ctx) as ex:
+            with ProcessPoolExecutor(max_workers=nw, mp_context=ctx, initializer=_quiet_worker) as ex:
                 futs = {ex.submit(run_member, job, i) for i in todo}
                 try:
                     while futs:

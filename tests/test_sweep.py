@@ -1,0 +1,193 @@
+"""Sweeps (elastobif.sweep): the grid, one archive, the engines agree bit for bit,
+resume, the summary read by xarray, bad input, failed members."""
+
+import json
+import math
+import os
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+
+import elastobif as eb
+from elastobif.sweep import grid_points
+
+from _cli import run_cli
+
+#: a small sweep of the issue's kind (each member a trace in T0 at S0 = 10)
+GRID = {"theta_e": list(np.linspace(0.2, 1.4, 4)), "dtheta": [0.0, 0.1]}
+CLI = ["sweep", "--param", "T0", "--stop", "6", "--S0", "10", "--grid", "theta_e=0.2:1.4:4",
+       "--grid", "dtheta=0,0.1"]
+
+
+def same_diagram(a, b):
+    """Every stored value of two diagrams is identical (bit for bit)."""
+    assert len(a.branches) == len(b.branches)
+    for x, y in zip(a.branches, b.branches):
+        fx, fy = x.freeze(), y.freeze()
+        for k in fx:
+            np.testing.assert_array_equal(fx[k], fy[k], err_msg=k)
+        assert (x.kinds, x.flags, x.end_reason, x.N, x.L, x.fixed) == (y.kinds, y.flags, y.end_reason, y.N, y.L,
+                                                                       y.fixed)
+    assert [(s.kind, s.branch, s.index, s.value, s.phi0, s.label) for s in a.special] == \
+        [(s.kind, s.branch, s.index, s.value, s.phi0, s.label) for s in b.special]
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    path = tmp_path_factory.mktemp("sweep") / "serial.h5"
+    sw = eb.sweep(eb.Plate(S0=10), "T0", 6, grid=GRID, workers=1, archive=path)
+    return path, sw
+
+
+def test_members_are_the_grid_and_each_is_one_trace(serial):
+    path, sw = serial
+    loaded = eb.load(path)
+    assert isinstance(loaded, eb.Sweep) and loaded.complete
+    expect = [{"theta_e": float(t), "dtheta": float(d)} for t in np.linspace(0.2, 1.4, 4) for d in (0.0, 0.1)]
+    assert [m.coords for m in loaded.members] == expect
+    for m in loaded.members:
+        assert m.error == ""
+        direct = eb.trace(eb.Plate(S0=10, theta_e=m.coords["theta_e"], dtheta=m.coords["dtheta"]), "T0", 6)
+        same_diagram(m.diagram, direct)
+
+
+def test_process_pool_stores_the_same_values(serial, tmp_path):
+    path, _ = serial
+    sw = eb.sweep(eb.Plate(S0=10), "T0", 6, grid=GRID, workers=2, archive=tmp_path / "pool.h5")
+    assert sw.stats["engine"] == "pool" and sw.stats["workers"] == 2
+    a, b = eb.load(path), eb.load(tmp_path / "pool.h5")
+    for ma, mb in zip(a.members, b.members):
+        assert ma.coords == mb.coords
+        same_diagram(ma.diagram, mb.diagram)
+
+
+def test_rerun_computes_nothing_and_an_archive_of_another_sweep_is_refused(serial, tmp_path):
+    path, _ = serial
+    copy = tmp_path / "copy.h5"
+    copy.write_bytes(path.read_bytes())
+    sw = eb.sweep(eb.Plate(S0=10), "T0", 6, grid=GRID, workers=1, archive=copy)
+    assert sw.stats["computed"] == 0 and sw.stats["skipped"] == 8 and sw.complete
+    before = copy.read_bytes()
+    with pytest.raises(ValueError, match="holds another sweep"):
+        eb.sweep(eb.Plate(S0=10), "T0", 5, grid=GRID, workers=1, archive=copy)
+    assert copy.read_bytes() == before
+
+
+def test_summary_is_a_labelled_dataset_for_xarray(serial):
+    xr = pytest.importorskip("xarray")
+    pytest.importorskip("h5netcdf")
+    path, _ = serial
+    sw = eb.load(path)
+    rows = []
+    for m in sw.members:
+        d = m.diagram
+        for s in d.special:
+            if s.kind != "AT":
+                rows.append((m.index, m.coords["theta_e"], m.coords["dtheta"], s.kind, s.value, s.phi0))
+    assert rows, "the grid crosses the bending onset: there are branch points"
+    with xr.open_dataset(path, group="summary", engine="h5netcdf") as ds:
+        np.testing.assert_array_equal(ds["theta_e"].values, np.linspace(0.2, 1.4, 4))
+        np.testing.assert_array_equal(ds["dtheta"].values, [0.0, 0.1])
+        assert ds["status"].dims == ("theta_e", "dtheta")
+        assert (ds["status"].values == "done").all()
+        got = list(zip(ds["member"].values.tolist(), ds["point_theta_e"].values.tolist(),
+                       ds["point_dtheta"].values.tolist(), ds["kind"].values.tolist(), ds["value"].values.tolist(),
+                       ds["phi0"].values.tolist()))
+        assert got == rows
+        # a branch point of the straight plate at dtheta = 0 is the exact onset (docs/model.md)
+        from elastobif.plate.linear import onset_T0
+        bp = ds.where((ds["kind"] == "BP") & (ds["point_dtheta"] == 0.0) & (ds["branch"] == 0), drop=True)
+        assert bp.sizes["point"] > 0
+        np.testing.assert_allclose(bp["value"].values, onset_T0(10.0, bp["point_theta_e"].values), rtol=0,
+                                   atol=1e-8)
+        # the straight plate gains one unstable eigenvalue at its first branch point
+        assert (bp["dn_unstable"].values == 1).all()
+
+
+def test_cli_sweep_info_and_progress(tmp_path):
+    r = run_cli([*CLI, "--workers", "1", "-o", "s.h5"], tmp_path)
+    assert r.returncode in (0, 3), r.stderr
+    assert "8 members computed serially" in r.stdout
+    assert "members/s" in r.stdout and "s per member" in r.stdout
+    assert "8/8 done, 0 running, 0 failed" in r.stderr
+    r2 = run_cli([*CLI, "--workers", "1", "-o", "s.h5"], tmp_path)
+    assert "nothing to compute: all 8 members" in r2.stdout
+    q = run_cli([*CLI, "--workers", "1", "-o", "q.h5", "--quiet"], tmp_path)
+    assert q.stderr == ""
+    info = run_cli(["info", "s.h5"], tmp_path)
+    assert info.returncode == 0
+    assert "sweep: 8 of 8 members (complete), 0 failed" in info.stdout
+    assert "grid theta_e: 4 values" in info.stdout
+    js = json.loads(run_cli(["info", "s.h5", "--json"], tmp_path).stdout)
+    assert [m["coords"] for m in js["members"]] == grid_points(eb.load(tmp_path / "s.h5").job)
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--grid", "theta_e=0.2:1.4:0"], "the grid is empty"),
+    (["--grid", "theta_e="], "the grid is empty"),
+    (["--grid", "colour=1,2"], "unknown grid coordinate 'colour'"),
+    (["--grid", "theta_e=0.2:3.5:4"], "outside the parameters' range"),
+    (["--grid", "T0=1,2"], "is the continued parameter"),
+    (["--grid", "theta_e=0.5", "--scheduler", "tcp://127.0.0.1:{port}"], "cannot reach the Dask scheduler"),
+])
+def test_bad_input_is_one_line_exit_2_and_no_archive(tmp_path, extra, message):
+    port = _free_port()
+    extra = [e.format(port=port) for e in extra]
+    r = run_cli(["sweep", "--param", "T0", "--stop", "6", "--S0", "10", *extra, "-o", "bad.h5"], tmp_path)
+    assert r.returncode == 2, r.stderr
+    lines = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("elastobif: error: ") and message in lines[0], lines
+    assert not (tmp_path / "bad.h5").exists()
+
+
+def test_no_grid_at_all(tmp_path):
+    r = run_cli(["sweep", "--param", "T0", "--stop", "6", "-o", "bad.h5"], tmp_path)
+    assert r.returncode == 2 and "the grid is empty" in r.stderr
+    assert not (tmp_path / "bad.h5").exists()
+
+
+def test_a_failed_member_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
+    import elastobif.trace as tr
+    real = tr.trace
+
+    def flaky(plate, *a, **k):
+        if plate.theta_e == GRID["theta_e"][1] and plate.dtheta == 0.1:
+            raise RuntimeError("no convergence\nat all")
+        return real(plate, *a, **k)
+    monkeypatch.setattr(tr, "trace", flaky)
+    sw = eb.sweep(eb.Plate(S0=10), "T0", 6, grid=GRID, workers=1, archive=tmp_path / "f.h5")
+    bad = [m for m in sw.members if m.error]
+    assert [m.index for m in bad] == [3] and bad[0].error == "RuntimeError: no convergence at all"
+    loaded = eb.load(tmp_path / "f.h5")
+    assert loaded.complete and len(loaded.members) == 8
+    assert loaded.members[3].diagram is None and loaded.members[3].error == bad[0].error
+    assert any("member 3" in p and "failed" in p for p in loaded.problems())
+    assert all(m.diagram is not None for m in loaded.members if m.index != 3)
+
+
+def test_thickness_grid_and_python_api_checks():
+    with pytest.raises(ValueError, match="grid theta_e is empty"):
+        eb.sweep(eb.Plate(S0=10), "T0", 6, grid={"theta_e": []})
+    with pytest.raises(ValueError, match="the grid is empty"):
+        eb.sweep(eb.Plate(S0=10), "T0", 6, grid={})
+    with pytest.raises(ValueError, match="cannot be mixed"):
+        eb.sweep({"T0": 1.0, "r": 250}, "theta_e", 1.0, grid={"H_over_Hc": [1.0, 2.0]})
+    with pytest.raises(ValueError, match="needs r"):
+        eb.sweep({}, "theta_e", 1.0, grid={"H_over_Hc": [1.0, 2.0]})
+    with pytest.raises(ValueError, match="workers or client"):
+        eb.sweep(eb.Plate(S0=10), "T0", 6, grid=GRID, workers=2, client=object())
+    sw = eb.sweep({"r": 250, "theta_e": 0.1}, "theta_e", 0.6, grid={"H_over_Hc": [1.7, 2.2]}, workers=1,
+                  tol=1e-6, switch=False)
+    assert [m.coords for m in sw.members] == [{"H_over_Hc": 1.7}, {"H_over_Hc": 2.2}]
+    b = sw.members[1].diagram.branches[0]
+    assert b.coords == "thickness" and b.fixed["H_over_Hc"] == 2.2 and b.fixed["r"] == 250
+
+
+def _free_port():
+    import socket
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
