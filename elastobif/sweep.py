@@ -15,13 +15,14 @@ Archive layout (``format = "elastobif-sweep"``, schema 1)::
                                    job (JSON: what identifies the sweep), grid_names, n_members,
                                    complete (every member present)
     /grid/<name>            (n_name,) the values of each grid coordinate, in grid order
-    /members/<NNNN>/        one member, written whole or not at all: attrs index, status
+    /traces/<NNNN>/         one member, written whole or not at all: attrs index, status
                             ("done" or "failed"), error (one line), seconds, coord_<name>;
                             a done member holds its diagram in the diagram schema
                             (elastobif.archive: branches/, curves/, special/ and the root
                             attributes) and ``content``, the digest of that diagram
     /summary/               netCDF4 (dimension scales): one dimension per grid coordinate
-                            (member variables status, n_branches, n_special, seconds) and
+                            (member variables status, error, problems, n_branches, n_special,
+                            seconds: the archive's index of its members) and
                             ``point`` (special points over the grid: point_<name>, member,
                             kind, label, branch, value, phi0, n_unstable_before,
                             n_unstable_after, dn_unstable)
@@ -39,6 +40,7 @@ from __future__ import annotations
 
 import dataclasses
 import datetime as _dt
+import io
 import itertools
 import json
 import logging
@@ -60,6 +62,11 @@ log = logging.getLogger(__name__)
 
 FORMAT = "elastobif-sweep"
 SCHEMA_VERSION = 1
+#: the group of the members' diagrams. Its name sorts after ``summary``: a netCDF
+#: reader names each dimension scale by reference (``H5Iget_name``), which walks the
+#: file's groups in name order; behind 1000 members (60 000 objects) that walk took
+#: 0.4 s per variable, in front of them 0.2 ms
+MEMBERS = "traces"
 
 #: options of :func:`elastobif.trace` a sweep passes on to every member
 TRACE_OPTIONS = ("at", "switch", "depth", "tol", "basis", "N", "L", "far", "eigen", "ds", "ds_min", "ds_max",
@@ -91,6 +98,8 @@ class Member:
     seconds: float = float("nan")
     _diagram: object = None
     _path: str = ""
+    #: the member's diagram as an HDF5 image (what a worker returns), until it is read
+    _blob: bytes = None
     #: what its diagram's :meth:`Diagram.problems` says (branches that ended early, flagged points)
     problems: list = dataclasses.field(default_factory=list)
     #: from the archive's summary: branches and special points of its diagram (-1: not known)
@@ -106,7 +115,9 @@ class Member:
         """The member's :class:`Diagram` (read from the archive when first asked), or None if it failed."""
         if self.error:
             return None
-        if self._diagram is None and self._path:
+        if self._diagram is None and self._blob is not None:
+            self._diagram = _diagram_of(self._blob, f"member {self.index}")
+        elif self._diagram is None and self._path:
             self._diagram = read_member(self._path, self.index)
         return self._diagram
 
@@ -301,10 +312,14 @@ def job_key(job):
 # -- one member ----------------------------------------------------------------
 
 def run_member(job, index):
-    """Compute member ``index`` of ``job``: ``(index, Diagram or None, error, seconds)``.
+    """Compute member ``index`` of ``job``; a :class:`Result`.
 
-    The one function every engine runs (serial, process pool, Dask). A failure of
-    the member's trace is its one-line reason, never an exception."""
+    The one function every engine runs (serial, process pool, Dask). The diagram
+    comes back as an HDF5 image in the archive's schema, with its content digest:
+    the driver copies it into the archive object by object (``H5Ocopy``, a couple
+    of milliseconds) instead of writing it dataset by dataset (about five times
+    longer, and the driver is the one process all members pass through). A
+    failure of the member's trace is its one-line reason, never an exception."""
     from .trace import trace
     point = grid_points(job)[index]
     t0 = time.perf_counter()
@@ -314,10 +329,34 @@ def run_member(job, index):
         if "at" in opts:
             opts["at"] = tuple(opts["at"])
         diag = trace(plate, job["param"], job["stop"], **opts)
-        return index, diag, "", time.perf_counter() - t0
     except Exception as exc:  # a member that fails is recorded, the sweep goes on
         text = " ".join(str(exc).split()) or type(exc).__name__
-        return index, None, f"{type(exc).__name__}: {text}", time.perf_counter() - t0
+        return Result(index, None, "", f"{type(exc).__name__}: {text}", time.perf_counter() - t0, [], [], -1)
+    seconds = time.perf_counter() - t0
+    bio = io.BytesIO()
+    with h5py.File(bio, "w") as f:
+        content = _write(diag, f)
+    return Result(index, bio.getvalue(), content, "", seconds, diag.problems(), special_rows(diag),
+                  len(diag.branches))
+
+
+@dataclasses.dataclass
+class Result:
+    """What a member's computation returns to the driver."""
+
+    index: int
+    blob: bytes
+    content: str
+    error: str
+    seconds: float
+    problems: list
+    rows: list
+    n_branches: int
+
+
+def _diagram_of(blob, where):
+    with h5py.File(io.BytesIO(blob), "r") as f:
+        return _read_diagram(f, where)
 
 
 def _quiet_worker():
@@ -348,18 +387,23 @@ def _header(f, job, command, n, complete):
             g.create_dataset(k, data=np.asarray(v, dtype=float))
 
 
-def _write_member(f, job, index, diag, error, seconds):
-    g = f["members"].create_group(f"{index:04d}")
-    if diag is not None:
-        g.attrs["content"] = _write(diag, g)
-    g.attrs["index"] = index
-    for k, v in grid_points(job)[index].items():
+def _write_member(f, job, res):
+    name = f"{MEMBERS}/{res.index:04d}"
+    if res.blob is not None:
+        with h5py.File(io.BytesIO(res.blob), "r") as src:
+            src.copy(src["/"], f[MEMBERS], name=f"{res.index:04d}")
+        g = f[name]
+        g.attrs["content"] = res.content
+    else:
+        g = f.create_group(name)
+    g.attrs["index"] = res.index
+    for k, v in grid_points(job)[res.index].items():
         g.attrs["coord_" + k] = v
-    g.attrs["error"] = error
-    g.attrs["seconds"] = float(seconds)
-    g.attrs["problems"] = np.array(diag.problems() if diag is not None else [], dtype=h5py.string_dtype())
+    g.attrs["error"] = res.error
+    g.attrs["seconds"] = float(res.seconds)
+    g.attrs["problems"] = np.array(res.problems, dtype=h5py.string_dtype())
     # last: a member whose status is set was written whole
-    g.attrs["status"] = "failed" if error else "done"
+    g.attrs["status"] = "failed" if res.error else "done"
 
 
 def special_rows(diag):
@@ -380,7 +424,8 @@ def special_rows(diag):
 
 def _write_summary(f, job, members, rows):
     """The ``summary`` group, written anew: netCDF4 dimension scales, so that
-    ``xarray.open_dataset(path, group="summary", engine="h5netcdf")`` reads it."""
+    ``xarray.open_dataset(path, group="summary", engine="h5netcdf")`` reads it.
+    ``members``: index -> (status, n_branches, n_special, seconds, error, problems)."""
     if "summary" in f:
         del f["summary"]
     s = f.create_group("summary")
@@ -396,24 +441,28 @@ def _write_summary(f, job, members, rows):
     n = len(rows)
     pt = s.create_dataset("point", data=np.arange(n, dtype=np.int64))
     pt.make_scale("point")
+    scales["point"] = pt
     status = np.full(shape, "missing", dtype=object)
+    error = np.full(shape, "", dtype=object)
+    problems = np.full(shape, "", dtype=object)
     n_branches = np.full(shape, -1, dtype=np.int64)
     n_special = np.full(shape, -1, dtype=np.int64)
     seconds = np.full(shape, np.nan)
-    for m in members.values():
-        at = np.unravel_index(m["index"], shape)
-        status[at] = m["status"]
-        n_branches[at] = m["n_branches"]
-        n_special[at] = m["n_special"]
-        seconds[at] = m["seconds"]
+    for index, (st, nb, ns, sec, err, probs) in members.items():
+        at = np.unravel_index(index, shape)
+        status[at], n_branches[at], n_special[at], seconds[at] = st, nb, ns, sec
+        error[at], problems[at] = err, "\n".join(probs)
 
     def var(name, data, dims, **attrs):
         d = s.create_dataset(name, data=data)
         for i, dim in enumerate(dims):
-            d.dims[i].attach_scale(scales[dim] if dim != "point" else pt)
+            d.dims[i].attach_scale(scales[dim])
         for k, v in attrs.items():
             d.attrs[k] = v
-    var("status", status.astype(h5py.string_dtype()), names, long_name="done, failed or missing")
+    text = h5py.string_dtype()
+    var("status", status.astype(text), names, long_name="done, failed or missing")
+    var("error", error.astype(text), names, long_name="why the member failed")
+    var("problems", problems.astype(text), names, long_name="its diagram's problems, one a line")
     var("n_branches", n_branches, names, long_name="branches of the member's diagram (-1: missing or failed)")
     var("n_special", n_special, names, long_name="special points (not AT) of the member's diagram")
     var("seconds", seconds, names, units="s", long_name="time of the member's trace")
@@ -422,9 +471,9 @@ def _write_summary(f, job, members, rows):
         var("point_" + k, np.asarray(cols[1 + j], dtype=float), ["point"], long_name=f"{k} of the member")
     c = 1 + len(names)
     var("member", np.asarray(cols[0], dtype=np.int64), ["point"], long_name="member index")
-    var("kind", np.array(cols[c], dtype=object).astype(h5py.string_dtype()), ["point"],
+    var("kind", np.array(cols[c], dtype=object).astype(text), ["point"],
         long_name="BP (branch point), LP (fold) or another special kind")
-    var("label", np.array(cols[c + 1], dtype=object).astype(h5py.string_dtype()), ["point"])
+    var("label", np.array(cols[c + 1], dtype=object).astype(text), ["point"])
     var("branch", np.asarray(cols[c + 2], dtype=np.int64), ["point"])
     var("value", np.asarray(cols[c + 3], dtype=float), ["point"], long_name=f"{job['param']} at the point")
     var("phi0", np.asarray(cols[c + 4], dtype=float), ["point"], long_name="Phi(0) at the point")
@@ -435,11 +484,6 @@ def _write_summary(f, job, members, rows):
     var("dn_unstable", after - before, ["point"], long_name="change of n_unstable across the point")
 
 
-def _summary_rows(job, index, diag):
-    point = grid_points(job)[index]
-    return [(index, *point.values(), *r) for r in special_rows(diag)]
-
-
 class _Writer:
     """The driver's archive: commits finished members in batches, atomically."""
 
@@ -447,7 +491,7 @@ class _Writer:
         self.path, self.job, self.command, self.n = path, job, command, n
         self.interval = interval
         self.pending = []
-        self.members = {}       # index -> dict(index, status, n_branches, n_special, seconds)
+        self.members = {}       # index -> (status, n_branches, n_special, seconds, error, problems)
         self.rows = []
         self.last = time.perf_counter()
         self.commit_seconds = 0.0
@@ -455,27 +499,18 @@ class _Writer:
 
     def adopt(self, sweep):
         """Members already in the archive (a resumed sweep)."""
-        pts = sweep.meta.get("points", {})
-        names = [k for k, _ in self.job["grid"]]
-        for m in sweep.members:
-            self.members[m.index] = dict(index=m.index, status=m.status, n_branches=m.meta_branches,
-                                         n_special=m.meta_special, seconds=m.seconds)
-        if pts and len(pts["member"]):
-            cols = [pts["member"]] + [pts["point_" + k] for k in names] + [
-                pts[k] for k in ("kind", "label", "branch", "value", "phi0", "n_unstable_before",
-                                 "n_unstable_after")]
-            for r in zip(*cols):
-                self.rows.append((int(r[0]), *(float(v) for v in r[1:1 + len(names)]), str(r[1 + len(names)]),
-                                  str(r[2 + len(names)]), int(r[3 + len(names)]), float(r[4 + len(names)]),
-                                  float(r[5 + len(names)]), int(r[6 + len(names)]), int(r[7 + len(names)])))
+        self.members.update(sweep.meta["index"])
+        self.rows = list(sweep.meta["rows"])
 
-    def add(self, index, diag, error, seconds):
-        self.pending.append((index, diag, error, seconds))
+    def add(self, res):
+        self.pending.append(res)
 
     def due(self):
         # committing costs a copy of the archive: keep it to about a tenth of the time
-        wait_for = max(self.interval, 10.0 * self.commit_seconds / max(self.commits, 1))
-        return self.pending and time.perf_counter() - self.last >= wait_for
+        wait_for = max(self.interval, 10.0 * self.last_cost)
+        return bool(self.pending) and time.perf_counter() - self.last >= wait_for
+
+    last_cost = 0.0
 
     def commit(self, final=False):
         if not self.pending and not final:
@@ -487,21 +522,18 @@ class _Writer:
                 shutil.copyfile(self.path, tmp)
                 f = h5py.File(tmp, "a")
             else:
-                f = h5py.File(tmp, "w", userblock_size=USERBLOCK, libver="latest")
+                f = h5py.File(tmp, "w", userblock_size=USERBLOCK)
             with f:
-                if "members" not in f:
-                    f.create_group("members")
-                for index, diag, error, seconds in self.pending:
-                    name = f"{index:04d}"
-                    if name in f["members"]:
+                if MEMBERS not in f:
+                    f.create_group(MEMBERS)
+                for res in self.pending:
+                    if f"{res.index:04d}" in f[MEMBERS]:
                         continue
-                    _write_member(f, self.job, index, diag, error, seconds)
-                    self.members[index] = dict(index=index, status="failed" if error else "done",
-                                               n_branches=len(diag.branches) if diag is not None else -1,
-                                               n_special=len(special_rows(diag)) if diag is not None else -1,
-                                               seconds=seconds)
-                    if diag is not None:
-                        self.rows.extend(_summary_rows(self.job, index, diag))
+                    _write_member(f, self.job, res)
+                    self.members[res.index] = ("failed" if res.error else "done", res.n_branches, len(res.rows),
+                                               res.seconds, res.error, list(res.problems))
+                    point = grid_points(self.job)[res.index]
+                    self.rows.extend((res.index, *point.values(), *r) for r in res.rows)
                 self.rows.sort(key=lambda r: r[0])
                 _write_summary(f, self.job, self.members, self.rows)
                 _header(f, self.job, self.command, self.n, len(self.members) == self.n)
@@ -517,7 +549,8 @@ class _Writer:
                 os.remove(tmp)
         self.pending = []
         self.last = time.perf_counter()
-        self.commit_seconds += self.last - t0
+        self.last_cost = self.last - t0
+        self.commit_seconds += self.last_cost
         self.commits += 1
 
 
@@ -536,8 +569,9 @@ def _fsync_dir(path):
 
 def load_sweep(path):
     """Read a sweep archive: the job, the grid, every member's coordinates and state
-    (their diagrams are read when asked for, :attr:`Member.diagram`) and the summary.
-    Raises :class:`ArchiveError` with a one-line reason if it cannot be read."""
+    (from the summary group; their diagrams are read when asked for,
+    :attr:`Member.diagram`). Raises :class:`ArchiveError` with a one-line reason
+    if it cannot be read."""
     path = os.fspath(path)
     try:
         f = h5py.File(path, "r")
@@ -552,27 +586,30 @@ def load_sweep(path):
                 raise ArchiveError(f"{path!r} has sweep schema version {ver}; this elastobif reads {SCHEMA_VERSION}")
             job = json.loads(_s(f.attrs["job"]))
             grid = {k: tuple(float(x) for x in v) for k, v in job["grid"]}
-            members = []
-            for name in sorted(f["members"]) if "members" in f else ():
-                a = f["members"][name].attrs
-                if "status" not in a:
-                    continue    # never happens with a committed archive: a member is written whole
-                m = Member(int(a["index"]), {k: float(a["coord_" + k]) for k in grid}, _s(a["error"]),
-                           float(a["seconds"]), _path=path, problems=[_s(v) for v in a.get("problems", [])])
+            names = list(grid)
+            points = grid_points(job)
+            s = f["summary"]
+            col = {k: s[k][()] for k in ("status", "error", "problems", "n_branches", "n_special", "seconds")}
+            flat = {k: v.reshape(-1) for k, v in col.items()}
+            members, index = [], {}
+            for i in np.flatnonzero(flat["status"] != b"missing"):
+                i = int(i)
+                st, err = _s(flat["status"][i]), _s(flat["error"][i])
+                probs = [p for p in _s(flat["problems"][i]).split("\n") if p]
+                sec = float(flat["seconds"][i])
+                m = Member(i, points[i], err, sec, _path=path, problems=probs,
+                           meta_branches=int(flat["n_branches"][i]), meta_special=int(flat["n_special"][i]))
                 members.append(m)
+                index[i] = (st, m.meta_branches, m.meta_special, sec, err, probs)
+            pts = {k: s[k][()] for k in s if s[k].ndim == 1 and k not in grid}
+            pts = {k: ([_s(x) for x in v] if v.dtype.kind in "OS" else v) for k, v in pts.items()}
+            cols = [pts["member"]] + [pts["point_" + k] for k in names] + [
+                pts[k] for k in ("kind", "label", "branch", "value", "phi0", "n_unstable_before", "n_unstable_after")]
+            rows = [(int(r[0]), *(float(v) for v in r[1:1 + len(names)]), r[1 + len(names)], r[2 + len(names)],
+                     int(r[3 + len(names)]), float(r[4 + len(names)]), float(r[5 + len(names)]),
+                     int(r[6 + len(names)]), int(r[7 + len(names)])) for r in zip(*cols)]
             meta = {k: _s(f.attrs[k]) for k in ("package_version", "command", "created") if k in f.attrs}
-            pts = {}
-            if "summary" in f:
-                s = f["summary"]
-                for k in s:
-                    if s[k].ndim == 1 and k not in grid:
-                        v = s[k][()]
-                        pts[k] = [_s(x) for x in v] if v.dtype.kind in "OS" else v
-                nb = s["n_branches"][()].reshape(-1)
-                ns = s["n_special"][()].reshape(-1)
-                for m in members:
-                    m.meta_branches, m.meta_special = int(nb[m.index]), int(ns[m.index])
-            meta["points"] = pts
+            meta.update(points=pts, index=index, rows=rows)
             return Sweep(job, grid, members, complete=bool(f.attrs.get("complete", False)), path=path, meta=meta)
     except ArchiveError:
         raise
@@ -583,7 +620,7 @@ def load_sweep(path):
 def read_member(path, index):
     """The :class:`Diagram` of member ``index`` of the sweep archive ``path``, its digest checked."""
     with h5py.File(path, "r") as f:
-        g = f["members"][f"{index:04d}"]
+        g = f[MEMBERS][f"{index:04d}"]
         diag = _read_diagram(g, f"{path}:member {index}")
         if _content_digest(g) != _s(g.attrs["content"]):
             raise ArchiveError(f"archive {path!r}: member {index} is damaged or was edited (checksum mismatch)")
@@ -659,6 +696,14 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
             if job_key(old.job) != job_key(job):
                 raise ValueError(f"{archive!r} holds another sweep (its job differs): remove it or choose another")
             done_before = {m.index: m for m in old.members}
+    if archive is not None:
+        # the temporary file of a commit that a killed run left behind
+        import glob
+        for stale in glob.glob(glob.escape(archive) + ".part*"):
+            try:
+                os.remove(stale)
+            except OSError:
+                pass
     todo = [i for i in range(n) if i not in done_before]
     engine, nw = _engine(workers, client, todo)
     writer = None
@@ -683,23 +728,25 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
     def commit(final=False):
         if writer is not None:
             writer.commit(final)
-        for index, diag, error, sec in pending_report:
+        for res in pending_report:
             state["done"] += 1
-            state["failed"] += bool(error)
+            state["failed"] += bool(res.error)
         pending_report.clear()
 
     pending_report = []
 
-    def finished(index, diag, error, seconds, running):
-        results[index] = Member(index, points[index], error, seconds, _diagram=diag, _path=archive or "",
-                                problems=diag.problems() if diag is not None else [])
+    def finished(res, running):
+        results[res.index] = Member(res.index, points[res.index], res.error, res.seconds,
+                                    _blob=res.blob if archive is None else None,
+                                    _path=archive or "", problems=list(res.problems),
+                                    meta_branches=res.n_branches, meta_special=len(res.rows))
         state["computed"] += 1
-        state["seconds"] += seconds
-        if error:
-            log.warning("member %d (%s) failed: %s", index, _fmt(points[index]), error)
+        state["seconds"] += res.seconds
+        if res.error:
+            log.warning("member %d (%s) failed: %s", res.index, _fmt(points[res.index]), res.error)
         if writer is not None:
-            writer.add(index, diag, error, seconds)
-        pending_report.append((index, diag, error, seconds))
+            writer.add(res)
+        pending_report.append(res)
         if writer is None or writer.due():
             commit()
             report(running)
@@ -710,7 +757,7 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
     try:
         if engine == "serial":
             for i in todo:
-                finished(*run_member(job, i), running=1)
+                finished(run_member(job, i), running=1)
         elif engine == "pool":
             ctx = multiprocessing.get_context("forkserver")
             ctx.set_forkserver_preload(["elastobif.sweep", "elastobif.trace"])
@@ -720,7 +767,7 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
                     while futs:
                         ready, futs = wait(futs, timeout=commit_interval, return_when=FIRST_COMPLETED)
                         for fu in ready:
-                            finished(*fu.result(), running=min(nw, len(futs)))
+                            finished(fu.result(), running=min(nw, len(futs)))
                         if not ready and writer is not None and writer.due():
                             commit()
                             report(min(nw, len(futs)))
@@ -734,8 +781,9 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
             futs = [client.submit(run_member, job, i, pure=False, key=f"elastobif-member-{i}-{os.getpid()}-"
                                   f"{time.time_ns()}") for i in todo]
             try:
-                for fu in as_completed(futs):
-                    finished(*fu.result(), running=min(nw or 1, n - state["done"] - len(pending_report)))
+                with client.as_current():
+                    for fu in as_completed(futs):
+                        finished(fu.result(), running=min(nw or 1, n - state["done"] - len(pending_report)))
             except BaseException:
                 client.cancel(futs)
                 raise

@@ -150,7 +150,7 @@ def test_no_grid_at_all(tmp_path):
 
 
 def test_a_failed_member_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
-    import elastobif.trace as tr
+    tr = sys.modules["elastobif.trace"]     # (elastobif.trace is also the function)
     real = tr.trace
 
     def flaky(plate, *a, **k):
@@ -183,7 +183,9 @@ def test_thickness_grid_and_python_api_checks():
                   tol=1e-6, switch=False)
     assert [m.coords for m in sw.members] == [{"H_over_Hc": 1.7}, {"H_over_Hc": 2.2}]
     b = sw.members[1].diagram.branches[0]
-    assert b.coords == "thickness" and b.fixed["H_over_Hc"] == 2.2 and b.fixed["r"] == 250
+    # a trace in theta_e runs in the plate's coordinates: the member is that plate
+    plate = eb.Plate.from_ratio(2.2, 250, 0.1)
+    assert (b.fixed["T0"], b.fixed["S0"], b.values[0]) == (plate.T0, plate.S0, 0.1)
 
 
 def _free_port():
