@@ -8,7 +8,7 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	test -x $(BIN)/python || $(PY) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[test]'
+	$(BIN)/python -m pip install -q -e '.[test,dask]'
 	touch $(STAMP)
 
 setup: $(STAMP)
@@ -22,7 +22,7 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
-SCENES := bendingonset bifurcationbending bucklingonset bifurcationbuckling shapes h h3 h4 hysteresis
+SCENES := bendingonset bifurcationbending bucklingonset bifurcationbuckling shapes h h3 h4 hysteresis phasemap
 
 figures: $(STAMP)
 	@mkdir -p docs
@@ -44,6 +44,7 @@ bench: $(STAMP)
 	ELASTOBIF_BENCH_DIR=$(BENCH_DIR) $(BIN)/python benchmarks/anchor_auto.py
 	ELASTOBIF_BENCH_DIR=$(BENCH_DIR) $(BIN)/python benchmarks/scaling.py
 	ELASTOBIF_BENCH_DIR=$(BENCH_DIR) $(BIN)/python benchmarks/work_precision.py
+	ELASTOBIF_BENCH_DIR=$(BENCH_DIR) $(BIN)/python benchmarks/sweep.py
 
 bench-publish:
 	@ls $(BENCH_DIR)/*.json >/dev/null 2>&1 || { echo "no results in $(BENCH_DIR): run make bench first" >&2; exit 1; }

@@ -751,6 +751,14 @@ def cmd_plot(a):
     image_format(a.output)
     diags = [eb.load(f) for f in a.files]
     check_writable(a.output)
+    if any(isinstance(d, eb.Sweep) for d in diags):
+        from .plot import phasemap_figure
+        if len(diags) > 1:
+            raise UsageError("a sweep archive is drawn alone (its phase map): give one file")
+        if a.shapes or a.y != "phi0":
+            raise UsageError("--shapes and --y are for diagrams; a sweep archive is drawn as its phase map")
+        print(save_figure(phasemap_figure(diags[0]), a.output))
+        return EXIT_OK
     for f, d in zip(a.files, diags):
         if not d.branches:
             raise UsageError(f"{f} holds no branches")
@@ -766,6 +774,14 @@ def cmd_scene(a):
     for path in a.files:
         t0 = time.perf_counter()
         diag = run_scene(path)
+        if hasattr(diag, "members"):
+            # a phasemap scene: a sweep
+            if not a.quiet:
+                print(f"{path}: {len(diag.members)} members, {len(diag.failed)} failed, "
+                      f"in {time.perf_counter() - t0:.1f} s")
+            prefix = f"{path}: " if len(a.files) > 1 else ""
+            problems.extend(prefix + line for line in diag.problems())
+            continue
         if not a.quiet:
             n = sum(len(b) for b in diag.branches)
             print(f"{path}: {len(diag.branches)} branches, {n} points, {len(diag.curves)} curves, "

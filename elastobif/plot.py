@@ -613,3 +613,150 @@ def scene_figure(sc, diag, path=None):
     fig.savefig(path)
     plt.close(fig)
     return None
+
+
+# ---------------------------------------------------------------------------
+# phase maps of sweeps
+
+#: what is stable at a point of a phase map (:func:`phases`), and its colour
+PHASES = ("none", "straight only", "bent only", "both")
+PHASE_COLORS = ("0.82", "#4C72B0", "#DD8452", "#8172B3")
+
+
+def phases(diag, values):
+    """What is stable in ``diag`` at each of ``values`` of its continued parameter:
+    an index into :data:`PHASES` (0 none, 1 straight only, 2 bent only, 3 both).
+
+    A state exists at ``v`` on every segment between two stored points of a branch
+    whose parameter values bracket ``v``; it is stable when both points have
+    ``n_unstable == 0`` (a branch point or fold, where one eigenvalue is zero, counts
+    as its neighbour on the segment). The *straight* state is the first branch (the one the trace
+    started on: the straight plate, or at ``dtheta != 0`` the nearly straight one)
+    up to its first fold; every other stable state is *bent*. "None" is where no
+    traced state is stable: the bent branches have reached ``phi0_max`` (the plate
+    lies on the bath) or are unstable.
+    """
+    v = np.asarray(values, dtype=float)
+    straight = np.zeros(v.shape, bool)
+    bent = np.zeros(v.shape, bool)
+    for j, b in enumerate(diag.branches):
+        x = np.asarray(b.values, dtype=float)
+        nu = np.asarray(b.n_unstable)
+        if len(x) < 2:
+            continue
+        first_fold = next((i for i, k in enumerate(b.kinds) if k == "LP"), len(x))
+        special = np.array([k in ("BP", "LP") for k in b.kinds] + [False])
+        for i in range(len(x) - 1):
+            # at a branch point or fold an eigenvalue is zero and its count either way:
+            # the segment takes the stability of its other end
+            ok = [(nu[k] == 0) or (special[k] and nu[other] == 0) for k, other in ((i, i + 1), (i + 1, i))]
+            if not all(ok) or (special[i] and special[i + 1]):
+                continue
+            lo, hi = min(x[i], x[i + 1]), max(x[i], x[i + 1])
+            inside = (v >= lo) & (v <= hi)
+            if j == 0 and not b.parent and i < first_fold:
+                straight |= inside
+            else:
+                bent |= inside
+    return straight.astype(int) + 2 * bent.astype(int)
+
+
+def _onset_field(job, x, y, X, Y, fixed):
+    """The exact onset function of docs/model.md (``dtheta = 0``) on the ``(X, Y)`` mesh."""
+    from .plate.linear import onset_function
+    from .plate.model import COORDS, to_plate
+    names = COORDS[job["coords"]]
+    q = {k: np.full(X.shape, np.nan if v is None else float(v)) for k, v in job["base"].items()}
+    for k, v in fixed.items():
+        q[k] = np.full(X.shape, float(v))
+    q[x], q[y] = X, Y
+    with np.errstate(all="ignore"):
+        T0, S0, th, _ = to_plate([q[k] for k in names], job["coords"])
+        return onset_function(T0, S0, th)
+
+
+def phasemap_figure(sw, x=None, y=None, at=None, n=240, title=None):
+    """The phase map of a sweep: what is stable (:func:`phases`) over two coordinates,
+    with the exact onset of the straight plate (docs/model.md, ``dtheta = 0``) drawn
+    over it; one panel per value of the other grid coordinates.
+
+    ``x`` defaults to the continued parameter (sampled at ``n`` values over the
+    members' range) and ``y`` to the first grid coordinate; when both are grid
+    coordinates, each member is classified at ``at``, a value of the continued
+    parameter. Members that failed or are missing are left white."""
+    from matplotlib.colors import BoundaryNorm, ListedColormap
+    from matplotlib.patches import Patch
+    plt = _pyplot()
+    job, grid = sw.job, sw.grid
+    param = job["param"]
+    names = list(grid)
+    x = x or param
+    y = y or next(k for k in names if k != x)
+    if y == param or y not in names:
+        raise ValueError(f"y must be a grid coordinate ({', '.join(names)}), got {y!r}")
+    if x != param and x not in names:
+        raise ValueError(f"x must be {param} or a grid coordinate ({', '.join(names)}), got {x!r}")
+    if x != param and at is None:
+        raise ValueError(f"with two grid coordinates the map needs at, a value of {param}")
+    rest = [k for k in names if k not in (x, y)]
+    panels = list(itertools_product(*(grid[k] for k in rest)))
+    fig, axes = plt.subplots(1, len(panels), figsize=(5.0 * len(panels) + 0.6, 4.4), dpi=120, squeeze=False)
+    cmap = ListedColormap(PHASE_COLORS).with_extremes(bad="white")
+    norm = BoundaryNorm(np.arange(-0.5, 4.5), cmap.N)
+    ys = np.asarray(grid[y])
+    by = {}
+    for m in sw.members:
+        by[tuple(m.coords[k] for k in names)] = m
+    if x == param:
+        vals = [v for m in sw.members if m.diagram is not None for b in m.diagram.branches for v in b.values]
+        lo, hi = (min(vals), max(vals)) if vals else (0.0, 1.0)
+        xs = np.linspace(lo, hi, n)
+    else:
+        xs = np.asarray(grid[x])
+    for ax, fixed_vals in zip(axes[0], panels):
+        fixed = dict(zip(rest, fixed_vals))
+        Z = np.full((len(ys), len(xs)), np.nan)
+        for r, yv in enumerate(ys):
+            if x == param:
+                key = tuple({**fixed, y: yv}[k] for k in names)
+                m = by.get(key)
+                if m is not None and m.diagram is not None:
+                    Z[r] = phases(m.diagram, xs)
+            else:
+                for c, xv in enumerate(xs):
+                    m = by.get(tuple({**fixed, y: yv, x: xv}[k] for k in names))
+                    if m is not None and m.diagram is not None:
+                        Z[r, c] = phases(m.diagram, [at])[0]
+        ax.pcolormesh(_edges(xs), _edges(ys), np.ma.masked_invalid(Z), cmap=cmap, norm=norm, shading="flat")
+        X, Y = np.meshgrid(np.linspace(xs.min(), xs.max(), 400), np.linspace(ys.min(), ys.max(), 400))
+        F = _onset_field(job, x, y, X, Y, {**fixed, **({param: at} if x != param else {})})
+        straight_plate = fixed.get("dtheta", job["base"].get("dtheta") or 0.0) == 0.0
+        if np.isfinite(F).any() and np.nanmin(F) < 0 < np.nanmax(F):
+            ax.contour(X, Y, F, levels=[0.0], colors="k", linewidths=1.1, linestyles="-" if straight_plate else "--")
+        ax.set_xlabel(LABELS.get(x, x))
+        ax.set_ylabel(LABELS.get(y, y))
+        ttl = ", ".join(f"{LABELS.get(k, k)} = {v:.4g}" for k, v in fixed.items())
+        if x != param:
+            ttl += (", " if ttl else "") + f"{LABELS.get(param, param)} = {at:.4g}"
+        ax.set_title(ttl, fontsize=10)
+    handles = [Patch(color=c, label=lab) for c, lab in zip(PHASE_COLORS, PHASES)]
+    handles.append(plt.Line2D([], [], color="k", lw=1.1, label=r"onset, exact ($\Delta\theta = 0$)"))
+    axes[0][-1].legend(handles=handles, fontsize=7, loc="best", framealpha=0.85)
+    if title:
+        fig.suptitle(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def itertools_product(*seqs):
+    import itertools
+    return itertools.product(*seqs) if seqs else [()]
+
+
+def _edges(c):
+    """Cell edges around the centres ``c`` (ascending)."""
+    c = np.asarray(c, dtype=float)
+    if len(c) == 1:
+        return np.array([c[0] - 0.5, c[0] + 0.5])
+    mid = 0.5 * (c[1:] + c[:-1])
+    return np.concatenate(([c[0] - (mid[0] - c[0])], mid, [c[-1] + (c[-1] - mid[-1])]))

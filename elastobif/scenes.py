@@ -64,7 +64,7 @@ from .plate.model import ALL_PARAMS, PARAMS, Plate
 
 log = logging.getLogger(__name__)
 
-KINDS = ("diagram", "onset", "threshold", "shapes", "fold")
+KINDS = ("diagram", "onset", "threshold", "shapes", "fold", "phasemap")
 TRACE_KEYS = {"id", "plate", "from", "param", "stop", "at", "switch", "depth", "tol", "basis", "N", "L",
               "eigen", "ds_max", "max_steps", "phi0_max", "panel", "style", "plot"}
 
@@ -235,12 +235,14 @@ _PLOT = {
     "asymptote": _bool, "buckling_point": _bool,
     "mode_amplitude": _positive, "z_max": _positive,
     "bent_points": lambda v, w: v if v == "auto" else _strings(v, w),
+    "x": lambda v, w: _str(v, w, ALL_PARAMS), "y": lambda v, w: _str(v, w, ALL_PARAMS), "at": value,
 }
 _PLOT_KEYS = {"diagram": ("xlim", "ylim", "xlabel", "panel_titles"),
               "onset": ("xlim", "ylim", "asymptote", "buckling_point"),
               "threshold": ("xlim", "ylim"),
               "shapes": ("mode_amplitude", "z_max", "bent_points"),
-              "fold": ("panel_titles",)}
+              "fold": ("panel_titles",),
+              "phasemap": ("x", "y", "at")}
 
 
 def _trace_id(v, where):
@@ -376,7 +378,8 @@ def _modes(v, where):
 
 #: top-level keys of each kind of scene
 _TOP = {"diagram": ("trace", "defaults"), "shapes": ("trace", "defaults"), "onset": ("curve",),
-        "threshold": ("r", "theta_range", "samples", "modes", "numeric"), "fold": ("fold",)}
+        "threshold": ("r", "theta_range", "samples", "modes", "numeric"), "fold": ("fold",),
+        "phasemap": ("sweep",)}
 
 
 def _read_toml(path):
@@ -461,6 +464,8 @@ def load_scene(path):
         _check_curves(path, raw)
     elif kind == "fold":
         _check_folds(path, raw)
+    elif kind == "phasemap":
+        _sweep_args(path, raw)
     else:
         _check_threshold(path, raw)
     return Scene(path, name, kind, raw.get("title", name), raw.get("figure", ""), raw, plot)
@@ -667,6 +672,51 @@ def _fold_scene(sc):
     return diag
 
 
+def _grid_values(v, where):
+    """A scene's grid axis: a list of numbers, or ``"start:stop:count"`` (inclusive)."""
+    if isinstance(v, str) and v.count(":") == 2:
+        a, b, c = v.split(":")
+        try:
+            count = int(c)
+        except ValueError:
+            raise SceneError(f"{where}: count must be an integer, got {c!r}") from None
+        return list(np.linspace(value(a, where), value(b, where), count))
+    return _numbers(v, where)
+
+
+def _sweep_args(path, raw):
+    """``(start, param, stop, grid, options)`` of a phasemap scene's ``[sweep]`` table, checked."""
+    where = _where(path, "sweep")
+    tbl = _table(raw.get("sweep"), where)
+    checks = {"param": lambda v, w: _str(v, w, ALL_PARAMS), "stop": value, "plate": _table, "grid": _table,
+              "workers": lambda v, w: _int(v, w, 1), **_TRACE_OPTIONS}
+    _check(tbl, where, checks, required=("param", "stop", "plate", "grid"))
+    start = {k: value(v, f"{where}.plate.{k}") for k, v in tbl["plate"].items()}
+    grid = {k: _grid_values(v, f"{where}.grid.{k}") for k, v in tbl["grid"].items()}
+    opts = {k: (value(tbl[k], f"{where}.{k}") if k in _FLOAT_OPTIONS else tbl[k])
+            for k in _TRACE_OPTIONS if k in tbl}
+    from .sweep import make_job
+    with _named(where):
+        make_job(start, tbl["param"], value(tbl["stop"], f"{where}.stop"), grid, opts)
+    return start, tbl["param"], value(tbl["stop"], f"{where}.stop"), grid, opts, tbl.get("workers")
+
+
+def _phasemap_scene(sc, progress=None):
+    """A sweep into the scene's archive (resumed when it holds the same sweep, else
+    computed anew) and its phase map."""
+    from .sweep import sweep as _sw
+    start, param, stop, grid, opts, workers = _sweep_args(sc.path, sc.raw)
+    sweep_mod = __import__("sys").modules["elastobif.sweep"]
+    if os.path.exists(sc.archive):
+        from .archive import is_sweep_archive
+        job = sweep_mod.make_job(start, param, stop, grid, opts)
+        if not is_sweep_archive(sc.archive) or sweep_mod.job_key(sweep_mod.load_sweep(sc.archive).job) != \
+                sweep_mod.job_key(job):
+            os.remove(sc.archive)
+    return _sw(start, param, stop, grid=grid, workers=workers, archive=sc.archive, progress=progress,
+               command=f"elastobif scene {sc.path}", **opts)
+
+
 @single_threaded
 def run_scene(path, progress=None):
     """Compute a scene into ``<name>.h5`` beside it and draw ``<name>.png``. Returns the Diagram."""
@@ -677,6 +727,14 @@ def run_scene(path, progress=None):
     check_writable(sc.archive)
     check_writable(sc.png)
     t0 = time.perf_counter()
+    if sc.kind == "phasemap":
+        from .plot import phasemap_figure, save_figure
+        sw = _phasemap_scene(sc, progress)
+        p = sc.plot
+        save_figure(phasemap_figure(sw, x=p.get("x"), y=p.get("y"), at=p.get("at"),
+                                    title=f"{sc.title}" + (f"  ({sc.figure})" if sc.figure else "")), sc.png)
+        log.info("scene %s: %.1f s", sc.name, time.perf_counter() - t0)
+        return sw
     if sc.kind in ("diagram", "shapes"):
         diag, _ = _run_traces(sc, progress)
     elif sc.kind == "onset":

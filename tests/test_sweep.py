@@ -193,3 +193,48 @@ def _free_port():
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         return s.getsockname()[1]
+
+
+@pytest.fixture(scope="module")
+def thickness_sweep(tmp_path_factory):
+    path = tmp_path_factory.mktemp("phase") / "pm.h5"
+    return eb.sweep({"r": 250, "theta_e": 0.1}, "theta_e", 3.0, grid={"H_over_Hc": [1.2, 1.71, 2.2],
+                                                                       "dtheta": [0.0]},
+                    workers=1, tol=1e-6, phi0_max=1.45, archive=path), path
+
+
+def test_phases_change_at_the_exact_onset(thickness_sweep):
+    from scipy import optimize
+    from elastobif.plate.linear import onset_function
+    from elastobif.plot import phases
+    sw, _ = thickness_sweep
+    for m in sw.members:
+        x = m.coords["H_over_Hc"]
+
+        T0, S0 = x ** (-7 / 3), x ** (-5 / 3) * 250 ** (1 / 7)     # docs/model.md
+
+        def f(th):
+            return onset_function(T0, S0, th)
+        grid = np.linspace(0.1, 3.0, 600)
+        k = int(np.flatnonzero(np.sign(f(grid[1:])) != np.sign(f(grid[:-1])))[0])
+        onset = optimize.brentq(f, grid[k], grid[k + 1], xtol=1e-14)
+        ph = phases(m.diagram, [0.1, onset - 1e-3, onset + 1e-3])
+        # straight (alone) from the start of the window to the onset, never after it
+        assert ph[0] == 1 and ph[1] in (1, 3) and ph[2] in (0, 2), (x, onset, ph)
+
+
+def test_phasemap_figure_and_cli_plot(thickness_sweep, tmp_path):
+    from elastobif.plot import PHASE_COLORS, phasemap_figure
+    sw, path = thickness_sweep
+    fig = phasemap_figure(eb.load(path))
+    ax = fig.axes[0]
+    mesh = ax.collections[0]
+    Z = np.ma.getdata(mesh.get_array()).reshape(3, -1)
+    assert set(np.unique(Z)) <= {0, 1, 2, 3}
+    # every thickness starts straight at theta_e = 0.1
+    assert (Z[:, 0] == 1).all()
+    assert [t.get_text() for t in ax.get_legend().get_texts()][:4] == ["none", "straight only", "bent only", "both"]
+    assert len(PHASE_COLORS) == 4
+    r = run_cli(["plot", str(path), "-o", "pm.png"], tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert (tmp_path / "pm.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
