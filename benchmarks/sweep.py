@@ -61,6 +61,7 @@ def _run(label, tmp, **kw):
     wall = time.perf_counter() - t0
     own = sum(m.seconds for m in sw.members)
     return path, {"wall": wall, "members": len(sw.members), "sum_member_seconds": own,
+                  "cpu_seconds_per_member": sw.stats["cpu_seconds_per_member"],
                   "workers": sw.stats["workers"], "engine": sw.stats["engine"],
                   "commits": sw.stats["commits"], "commit_seconds": sw.stats["commit_seconds"],
                   "load_before": os.getloadavg()[0]}
@@ -94,6 +95,18 @@ def _stop(procs):
             p.wait(timeout=20)
         except subprocess.TimeoutExpired:
             os.killpg(p.pid, signal.SIGKILL)
+
+
+def pool_start():
+    """Seconds to start a 2-process forkserver pool with elastobif preloaded and run one task."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    t0 = time.perf_counter()
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["elastobif.sweep", "elastobif.trace"])
+    with ProcessPoolExecutor(max_workers=2, mp_context=ctx) as ex:
+        list(ex.map(abs, [1, 2]))
+    return time.perf_counter() - t0
 
 
 def engines(tmp):
@@ -191,19 +204,22 @@ def main():
     tmp = tempfile.mkdtemp()
     try:
         res = {"machine": machine_info(), "load_start": os.getloadavg(), "engines": engines(tmp),
+               "pool_start_s": pool_start(),
                "archive_1000": archive_1000(tmp), "load_end": os.getloadavg()}
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
     e = res["engines"]
     for k, r in e.items():
         print(f"{k:>6}: {r['members']} members in {r['wall']:.2f} s (x{r['speedup_vs_serial']:.2f} vs serial), "
-              f"{r['seconds_per_member']:.3f} s per member, overhead {r['overhead_per_member_ms']:.1f} ms/member"
+              f"{r['seconds_per_member']:.3f} s per member ({r['cpu_seconds_per_member']:.3f} s CPU), "
+              f"overhead {r['overhead_per_member_ms']:.1f} ms/member"
               + (f", identical to serial: {r['identical_to_serial']}" if "identical_to_serial" in r else ""))
     a = res["archive_1000"]
     print(f"1000-member archive ({a['size_MB']:.0f} MB): info {a['info_new_process_s']:.2f} s (new process), "
           f"load {a['load_in_process_s']:.3f} s, xarray open+load {a['xarray_open_load_s']:.3f} s "
           f"({a['xarray_new_process_with_import_s']:.2f} s in a new process with the import), "
           f"commit of 50 members {a['commit_50_members_s']['mean']:.2f} s mean")
+    print(f"a 2-process pool starts (forkserver, elastobif preloaded) in {res['pool_start_s']:.2f} s")
     print(f"load average: {res['load_start'][0]:.2f} at the start, {res['load_end'][0]:.2f} at the end")
     out = results_dir() / "sweep.json"
     out.write_text(json.dumps(res, indent=1, default=str))

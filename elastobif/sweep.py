@@ -1,7 +1,7 @@
 """Parameter sweeps: one continuation job repeated over a grid of the other parameters.
 
-A *member* of a sweep is exactly one :func:`elastobif.trace` call, at one point
-of the grid (``{"theta_e": 0.2, "dtheta": 0.1}``). The same function,
+A *member* of a sweep is exactly one :func:`elastobif.trace` call (or, with
+``onset=...``, one :func:`elastobif.onset.trace_onset` curve), at one point of the grid (``{"theta_e": 0.2, "dtheta": 0.1}``). The same function,
 :func:`run_member`, computes a member whichever way the sweep runs: serially in
 this process, in a local pool of processes (``concurrent.futures`` with the
 ``forkserver`` context, elastobif preloaded; one BLAS thread per worker, as every
@@ -187,7 +187,9 @@ class Sweep:
         state = "complete" if self.complete else "INCOMPLETE"
         j = self.job
         lines = [f"sweep: {len(self.members)} of {self.n_members} members ({state}), "
-                 f"{len(self.failed)} failed; each a trace in {j['param']} to {j['stop']:g}"]
+                 f"{len(self.failed)} failed; " + (
+                     f"each a trace in {j['param']} to {j['stop']:g}" if j["kind"] == "trace" else
+                     f"each the onset in {j['param']} along {j['onset']['along']} to {j['stop']}")]
         fixed = ", ".join(f"{k} = {v:g}" for k, v in j["base"].items() if k not in self.grid and k != j["param"])
         if fixed:
             lines.append(f"fixed: {fixed}")
@@ -224,7 +226,12 @@ def _axis(name, values):
     return tuple(float(v) for v in arr)
 
 
-def make_job(start, param, stop, grid, options):
+#: keys of an onset member's ``onset`` table (:func:`elastobif.onset.trace_onset`)
+ONSET_OPTIONS = ("along", "search_stop", "search_param", "mode", "param_range", "tol", "basis", "N", "L",
+                 "ds_max", "max_steps")
+
+
+def make_job(start, param, stop, grid, options, onset=None):
     """The job of a sweep, checked: every grid point makes a valid plate and a valid
     trace window. Raises ValueError with one line naming the problem."""
     if param not in ALL_PARAMS:
@@ -270,10 +277,28 @@ def make_job(start, param, stop, grid, options):
     missing = [k for k in need if base[k] is None and k not in axes]
     if missing:
         raise ValueError(f"the sweep needs {' and '.join(missing)} (a value or a grid)")
-    job = {"kind": "trace", "param": param, "stop": float(stop), "coords": coords,
+    if onset is not None:
+        if options:
+            raise ValueError(f"an onset sweep takes its options in onset=..., not {', '.join(options)}")
+        unknown = [k for k in onset if k not in ONSET_OPTIONS]
+        if unknown:
+            raise ValueError(f"unknown onset option {unknown[0]!r} (known: {', '.join(ONSET_OPTIONS)})")
+        missing = [k for k in ("along", "search_stop") if k not in onset]
+        if missing:
+            raise ValueError(f"an onset sweep needs {' and '.join(missing)} in onset=...")
+        from .onset import _curve_coords
+        _curve_coords(param, onset["along"], onset.get("search_param") or param)
+        if onset["along"] in axes:
+            raise ValueError(f"grid coordinate {onset['along']!r} is the onset curve's along")
+        onset = {k: (list(v) if isinstance(v, (tuple, list)) else v) for k, v in onset.items()}
+        stop = list(stop) if isinstance(stop, (tuple, list)) else stop
+    job = {"kind": "onset" if onset is not None else "trace", "param": param,
+           "stop": [float(v) for v in stop] if isinstance(stop, list) else float(stop), "coords": coords,
            "base": {k: (None if v is None else float(v)) for k, v in base.items()},
            "options": {k: (list(v) if k == "at" else v) for k, v in options.items()},
            "grid": [[k, list(v)] for k, v in axes.items()]}
+    if onset is not None:
+        job["onset"] = onset
     for idx, point in enumerate(grid_points(job)):
         _member_plate(job, point)
     return job
@@ -293,6 +318,18 @@ def _member_plate(job, point):
         plate = Plate.from_coords(q, job["coords"])
     except ValueError as exc:
         raise ValueError(f"grid point {_fmt(point)} is outside the parameters' range: {exc}") from None
+    if job["kind"] == "onset":
+        if plate.dtheta != 0:
+            raise ValueError(f"grid point {_fmt(point)}: an onset curve is a branch point of the straight plate, "
+                             "which needs dtheta = 0")
+        along = job["onset"]["along"]
+        for v in (job["stop"] if isinstance(job["stop"], list) else [job["stop"]]):
+            try:
+                plate.with_param(along, v)
+            except ValueError as exc:
+                raise ValueError(f"grid point {_fmt(point)}: stop = {v:g} is outside the range of {along}: "
+                                 f"{exc}") from None
+        return plate
     param, stop = job["param"], job["stop"]
     if getattr(plate, param) == stop:
         raise ValueError(f"grid point {_fmt(point)}: stop ({stop:g}) equals the start value of {param}")
@@ -322,22 +359,33 @@ def run_member(job, index):
     failure of the member's trace is its one-line reason, never an exception."""
     from .trace import trace
     point = grid_points(job)[index]
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     try:
         plate = _member_plate(job, point)
-        opts = dict(job["options"])
-        if "at" in opts:
-            opts["at"] = tuple(opts["at"])
-        diag = trace(plate, job["param"], job["stop"], **opts)
+        if job["kind"] == "onset":
+            from .diagram import Diagram
+            from .onset import trace_onset
+            o = dict(job["onset"])
+            along = o.pop("along")
+            if "param_range" in o:
+                o["param_range"] = tuple(o["param_range"])
+            curve = trace_onset(plate, job["param"], along, job["stop"], **o)
+            diag = Diagram(curves=[curve], meta={"command": "onset member"})
+        else:
+            opts = dict(job["options"])
+            if "at" in opts:
+                opts["at"] = tuple(opts["at"])
+            diag = trace(plate, job["param"], job["stop"], **opts)
     except Exception as exc:  # a member that fails is recorded, the sweep goes on
         text = " ".join(str(exc).split()) or type(exc).__name__
-        return Result(index, None, "", f"{type(exc).__name__}: {text}", time.perf_counter() - t0, [], [], -1)
-    seconds = time.perf_counter() - t0
+        return Result(index, None, "", f"{type(exc).__name__}: {text}", time.perf_counter() - t0, [], [], -1,
+                      time.process_time() - c0)
+    seconds, cpu = time.perf_counter() - t0, time.process_time() - c0
     bio = io.BytesIO()
     with h5py.File(bio, "w") as f:
         content = _write(diag, f)
     return Result(index, bio.getvalue(), content, "", seconds, diag.problems(), special_rows(diag),
-                  len(diag.branches))
+                  len(diag.branches), cpu)
 
 
 @dataclasses.dataclass
@@ -352,6 +400,8 @@ class Result:
     problems: list
     rows: list
     n_branches: int
+    #: CPU time of the trace in its process (``seconds`` is its wall time)
+    cpu: float = float("nan")
 
 
 def _diagram_of(blob, where):
@@ -641,7 +691,7 @@ def _engine(workers, client, todo):
 
 
 def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, progress=None, command="",
-          commit_interval=0.5, **options):
+          commit_interval=0.5, onset=None, **options):
     """Trace ``param`` to ``stop`` at every point of ``grid``: one :func:`elastobif.trace` per member.
 
     Parameters
@@ -669,6 +719,12 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
         ``running``, ``total``, ``elapsed``, ``eta`` (seconds, None before the first).
     commit_interval : float
         Least time between two commits of finished members to the archive.
+    onset : dict, optional
+        Make every member an onset curve instead of a trace: the straight plate's
+        branch point in ``param`` continued along ``onset["along"]`` to ``stop`` (a
+        value or a pair), found by a search up to ``onset["search_stop"]``
+        (:func:`elastobif.onset.trace_onset`, whose keywords the dict may hold). The
+        member's diagram holds the curve in ``curves``.
     **options
         Passed to every trace (``tol``, ``at``, ``switch``, ``N``, ...; see :func:`elastobif.trace`).
 
@@ -676,9 +732,11 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
     -------
     Sweep
         With ``stats``: ``wall``, ``computed``, ``skipped``, ``engine``, ``workers``,
-        ``members_per_second``, ``seconds_per_member`` (mean time of a member's trace).
+        ``members_per_second``, ``seconds_per_member`` (mean wall time of a member's
+        trace where it ran), ``cpu_seconds_per_member`` (its CPU time), ``commits``,
+        ``commit_seconds``.
     """
-    job = make_job(start, param, stop, grid, options)
+    job = make_job(start, param, stop, grid, options, onset)
     if client is not None and workers is not None:
         raise ValueError("give workers or client, not both (a Dask cluster has its own workers)")
     points = grid_points(job)
@@ -714,7 +772,7 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
     results = {}
     t0 = time.perf_counter()
     state = {"done": len(done_before), "failed": sum(1 for m in done_before.values() if m.error),
-             "computed": 0, "seconds": 0.0}
+             "computed": 0, "seconds": 0.0, "cpu": 0.0}
 
     def report(running):
         if progress is None:
@@ -742,6 +800,7 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
                                     meta_branches=res.n_branches, meta_special=len(res.rows))
         state["computed"] += 1
         state["seconds"] += res.seconds
+        state["cpu"] += res.cpu
         if res.error:
             log.warning("member %d (%s) failed: %s", res.index, _fmt(points[res.index]), res.error)
         if writer is not None:
@@ -782,8 +841,9 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
                                   f"{time.time_ns()}") for i in todo]
             try:
                 with client.as_current():
-                    for fu in as_completed(futs):
-                        finished(fu.result(), running=min(nw or 1, n - state["done"] - len(pending_report)))
+                    # results come with their completion (no round trip per member)
+                    for _, res in as_completed(futs, with_results=True):
+                        finished(res, running=min(nw or 1, n - state["done"] - len(pending_report)))
             except BaseException:
                 client.cancel(futs)
                 raise
@@ -800,6 +860,7 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
     out.stats = {"wall": wall, "computed": comp, "skipped": len(done_before), "engine": engine, "workers": nw,
                  "members_per_second": comp / wall if wall > 0 and comp else float("nan"),
                  "seconds_per_member": state["seconds"] / comp if comp else float("nan"),
+                 "cpu_seconds_per_member": state["cpu"] / comp if comp else float("nan"),
                  "commits": writer.commits if writer else 0,
                  "commit_seconds": writer.commit_seconds if writer else 0.0}
     log.info("sweep: %d members in %.2f s (%s)", comp, wall, engine)

@@ -238,3 +238,19 @@ def test_phasemap_figure_and_cli_plot(thickness_sweep, tmp_path):
     r = run_cli(["plot", str(path), "-o", "pm.png"], tmp_path)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "pm.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_onset_curve_members_are_the_exact_onset(tmp_path):
+    from elastobif.plate.linear import onset_T0
+    sw = eb.sweep({"S0": 10.0}, "T0", 0.0, grid={"theta_e": [math.pi / 4, math.pi / 3]}, workers=1,
+                  archive=tmp_path / "o.h5", onset={"along": "S0", "search_stop": 10.0})
+    loaded = eb.load(tmp_path / "o.h5")
+    assert loaded.complete and "each the onset in T0 along S0" in loaded.table()
+    for m in loaded.members:
+        (cv,) = m.diagram.curves
+        assert (cv.param, cv.along) == ("T0", "S0") and len(cv) > 5
+        # the continued branch point is the Airy formula's onset (docs/model.md)
+        np.testing.assert_allclose(cv.values, onset_T0(np.asarray(cv.along_values), m.coords["theta_e"]),
+                                   rtol=0, atol=1e-8)
+    with pytest.raises(ValueError, match="needs dtheta = 0"):
+        eb.sweep({"S0": 10.0}, "T0", 0.0, grid={"dtheta": [0.1]}, onset={"along": "S0", "search_stop": 10.0})
