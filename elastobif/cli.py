@@ -158,6 +158,11 @@ def build_parser():
     w.add_argument("--phi0-max", type=number, default=None, help="largest |Phi(0)| of a branch (default 1.5)")
     w.add_argument("--dphi0-max", type=number, default=None, help="largest change of Phi(0) in one step")
     w.add_argument("--no-eigen", action="store_true", help="skip the stability computation")
+    w.add_argument("--along", default=None,
+                   help="make every member an onset curve: the straight plate's branch point in --param, "
+                        "continued along this parameter to --stop (needs --search-stop)")
+    w.add_argument("--search-stop", type=number, default=None,
+                   help="with --along: where the search for the branch point in --param ends")
 
     s = sub.add_parser("scene", help="compute a scene file (branches/NAME.toml) into NAME.h5 and NAME.png")
     s.add_argument("files", nargs="+")
@@ -622,17 +627,27 @@ def cmd_sweep(a, argv):
         raise UsageError(f"--workers must be at least 1, got {a.workers}")
     if a.workers is not None and a.scheduler:
         raise UsageError("give --workers or --scheduler, not both (a Dask cluster has its own workers)")
+    onset = None
+    if a.along is not None or a.search_stop is not None:
+        if a.along is None or a.search_stop is None:
+            raise UsageError("--along and --search-stop go together (an onset curve per member)")
+        stop = param_value(a.stop, a.along, "--stop")
+        bad = [k for k in opts if k not in ("tol", "basis", "N", "L", "ds_max", "max_steps")]
+        if bad:
+            raise UsageError(f"--{bad[0].replace('_', '-')} is an option of a trace, not of an onset curve")
+        onset = {"along": a.along, "search_stop": a.search_stop, **opts}
+        opts = {}
     check_writable(a.output)
     # every grid point is checked before anything is written
     from .sweep import make_job
-    make_job(_sweep_start(a), a.param, stop, grid, opts)
+    make_job(_sweep_start(a), a.param, stop, grid, opts, onset)
     client = None
     if a.scheduler:
         client = _dask_client(a.scheduler)
     prog = _SweepProgress(a.quiet)
     try:
         sw = eb.sweep(_sweep_start(a), a.param, stop, grid=grid, workers=a.workers, client=client,
-                      archive=a.output, progress=prog,
+                      archive=a.output, progress=prog, onset=onset,
                       command="elastobif " + " ".join(shlex.quote(v) for v in argv), **opts)
     finally:
         prog.done()
