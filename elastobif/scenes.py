@@ -704,16 +704,14 @@ def _sweep_args(path, raw):
 def _phasemap_scene(sc, progress=None):
     """A sweep into the scene's archive (resumed when it holds the same sweep, else
     computed anew) and its phase map."""
-    from .sweep import sweep as _sw
+    from .archive import is_sweep_archive
+    from .sweep import job_key, load_sweep, make_job, sweep
     start, param, stop, grid, opts, workers = _sweep_args(sc.path, sc.raw)
-    sweep_mod = __import__("sys").modules["elastobif.sweep"]
     if os.path.exists(sc.archive):
-        from .archive import is_sweep_archive
-        job = sweep_mod.make_job(start, param, stop, grid, opts)
-        if not is_sweep_archive(sc.archive) or sweep_mod.job_key(sweep_mod.load_sweep(sc.archive).job) != \
-                sweep_mod.job_key(job):
+        if not is_sweep_archive(sc.archive) or \
+                job_key(load_sweep(sc.archive).job) != job_key(make_job(start, param, stop, grid, opts)):
             os.remove(sc.archive)
-    return _sw(start, param, stop, grid=grid, workers=workers, archive=sc.archive, progress=progress,
+    return sweep(start, param, stop, grid=grid, workers=workers, archive=sc.archive, progress=progress,
                command=f"elastobif scene {sc.path}", **opts)
 
 

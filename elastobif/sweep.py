@@ -299,7 +299,7 @@ def make_job(start, param, stop, grid, options, onset=None):
            "grid": [[k, list(v)] for k, v in axes.items()]}
     if onset is not None:
         job["onset"] = onset
-    for idx, point in enumerate(grid_points(job)):
+    for point in grid_points(job):
         _member_plate(job, point)
     return job
 

@@ -4,10 +4,8 @@ resume, the summary read by xarray, bad input, failed members."""
 import json
 import math
 import os
-import subprocess
 import sys
 
-import h5py
 import numpy as np
 import pytest
 
@@ -254,3 +252,22 @@ def test_onset_curve_members_are_the_exact_onset(tmp_path):
                                    rtol=0, atol=1e-8)
     with pytest.raises(ValueError, match="needs dtheta = 0"):
         eb.sweep({"S0": 10.0}, "T0", 0.0, grid={"dtheta": [0.1]}, onset={"along": "S0", "search_stop": 10.0})
+
+
+def test_phasemap_scene(tmp_path):
+    from elastobif.scenes import SceneError, load_scene, run_scene
+    here = os.path.join(os.path.dirname(__file__), "..", "branches", "phasemap.toml")
+    sc = load_scene(here)
+    assert sc.kind == "phasemap" and sc.plot == {"x": "theta_e", "y": "H_over_Hc"}
+    p = tmp_path / "pm.toml"
+    p.write_text('kind = "phasemap"\n[sweep]\nparam = "theta_e"\nstop = 1.6\nplate = { r = 250, theta_e = 0.1 }\n'
+                 'grid = { H_over_Hc = "1.7:2.2:2", dtheta = [0.0] }\ntol = 1e-6\nworkers = 1\n')
+    sw = run_scene(str(p))
+    assert sw.complete and [m.coords["H_over_Hc"] for m in sw.members] == [1.7, 2.2]
+    assert (tmp_path / "pm.png").exists() and isinstance(eb.load(tmp_path / "pm.h5"), eb.Sweep)
+    p.write_text(p.read_text().replace("workers = 1", "colour = 1"))
+    with pytest.raises(SceneError, match="unknown keys"):
+        load_scene(str(p))
+    p.write_text(p.read_text().replace("colour = 1\n", "").replace('"1.7:2.2:2"', '"1.7:2.2:0"'))
+    with pytest.raises(SceneError, match="grid H_over_Hc is empty"):
+        load_scene(str(p))
