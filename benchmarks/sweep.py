@@ -7,7 +7,9 @@ The 64 members are the phase map's kind (benchmarks/../branches/phasemap.toml):
 at r = 250, a trace in theta_e from 0.1 to 3 at 32 thicknesses H/Hc in [0.8, 2.6]
 and dtheta = 0, 0.1 (tol 1e-6). Each engine starts cold (new processes) and its
 wall time includes its start (pool: the forkserver and its imports; Dask: the
-client connecting to an already started cluster). The overhead per member of an
+client connecting to an already started cluster). The order is serial, pool, Dask,
+Dask, pool, serial, and each engine's figure the mean of its two runs: the load of
+this shared machine drifts. The overhead per member of an
 engine is ``(W * wall - sum of the members' own trace times) / members``: the time a
 worker spent not tracing (start, transfer, the driver's commits it waited for).
 
@@ -110,11 +112,11 @@ def pool_start():
 
 
 def engines(tmp):
+    """The three engines in the order serial, pool, Dask, Dask, pool, serial (the load of
+    a shared machine drifts: each engine's figure is the mean of its two runs)."""
     from distributed import Client
-    out = {}
+    runs = {"serial": [], "pool": [], "dask": []}
     paths = {}
-    paths["serial"], out["serial"] = _run("serial", tmp, workers=1)
-    paths["pool"], out["pool"] = _run("pool", tmp, workers=2)
     address, procs, logdir = _cluster(2)
     try:
         deadline = time.monotonic() + 120
@@ -129,14 +131,25 @@ def engines(tmp):
         client.wait_for_workers(2, timeout=120)
         # the workers import elastobif on their first task: warm them, as a cluster in use would be
         client.run(lambda: __import__("elastobif.sweep"))
-        paths["dask"], out["dask"] = _run("dask", tmp, client=client)
+        kw = {"serial": {"workers": 1}, "pool": {"workers": 2}, "dask": {"client": client}}
+        for k, name in enumerate(["serial", "pool", "dask", "dask", "pool", "serial"]):
+            paths[name], r = _run(f"{name}{k}", tmp, **kw[name])
+            runs[name].append(r)
         client.close()
     finally:
         _stop(procs)
         shutil.rmtree(logdir, ignore_errors=True)
     ref = _values(paths["serial"])
-    for k in ("pool", "dask"):
-        out[k]["identical_to_serial"] = _values(paths[k]) == ref
+    out = {}
+    for name, rs in runs.items():
+        r = {key: float(np.mean([x[key] for x in rs])) for key in ("wall", "sum_member_seconds",
+                                                                   "cpu_seconds_per_member", "load_before")}
+        r.update(members=rs[0]["members"], workers=rs[0]["workers"], engine=name, walls=[x["wall"] for x in rs],
+                 loads=[x["load_before"] for x in rs], commits=rs[0]["commits"],
+                 commit_seconds=rs[0]["commit_seconds"])
+        if name != "serial":
+            r["identical_to_serial"] = _values(paths[name]) == ref
+        out[name] = r
     for k, r in out.items():
         W = r["workers"] or 1
         r["overhead_per_member_ms"] = 1e3 * (W * r["wall"] - r["sum_member_seconds"]) / r["members"]
@@ -210,7 +223,8 @@ def main():
         shutil.rmtree(tmp, ignore_errors=True)
     e = res["engines"]
     for k, r in e.items():
-        print(f"{k:>6}: {r['members']} members in {r['wall']:.2f} s (x{r['speedup_vs_serial']:.2f} vs serial), "
+        print(f"{k:>6}: {r['members']} members in {r['wall']:.2f} s (runs {r['walls'][0]:.2f}, {r['walls'][1]:.2f} "
+              f"at load {r['loads'][0]:.1f}, {r['loads'][1]:.1f}; x{r['speedup_vs_serial']:.2f} vs serial), "
               f"{r['seconds_per_member']:.3f} s per member ({r['cpu_seconds_per_member']:.3f} s CPU), "
               f"overhead {r['overhead_per_member_ms']:.1f} ms/member"
               + (f", identical to serial: {r['identical_to_serial']}" if "identical_to_serial" in r else ""))
