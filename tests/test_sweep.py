@@ -271,3 +271,17 @@ def test_phasemap_scene(tmp_path):
     p.write_text(p.read_text().replace("colour = 1\n", "").replace('"1.7:2.2:2"', '"1.7:2.2:0"'))
     with pytest.raises(SceneError, match="grid H_over_Hc is empty"):
         load_scene(str(p))
+
+
+def test_a_member_edited_after_the_run_is_refused(serial, tmp_path):
+    import h5py
+    path, _ = serial
+    copy = tmp_path / "edited.h5"
+    copy.write_bytes(path.read_bytes())
+    with h5py.File(copy, "a") as f:
+        ds = f["traces/0002/branches/000/phi0"]
+        ds[0] = ds[0] + 1e-3
+    sw = eb.load(copy)
+    assert sw.members[1].diagram is not None
+    with pytest.raises(eb.ArchiveError, match="member 2 is damaged or was edited"):
+        sw.members[2].diagram
