@@ -107,46 +107,50 @@ KILL_ARGS = ["sweep", "--param", "T0", "--stop", "6", "--S0", "10", "--grid", "t
 DONE = re.compile(r"(\d+)/(\d+) done")
 
 
+def _members_on_disk(path):
+    return len(eb.load(path).members) if path.exists() else 0
+
+
 def test_sigkill_at_random_moments(tmp_path):
+    """Seven SIGKILLs at seeded random moments: one during the start (before anything
+    is committed), six a random fraction of a second after the archive holds a
+    random number of members (ascending targets: the kills do not depend on how fast
+    the machine is). After each: the archive loads, every member in it is whole, and
+    it holds at least as many members as the progress bar had reported done."""
     rng = np.random.default_rng(20261215)
     out = tmp_path / "k.h5"
-    kills, figures = 0, []
-    for attempt in range(12):
+    targets = [None] + sorted(int(t) for t in rng.choice(np.arange(4, 72), size=6, replace=False))
+    figures = []
+    for target in targets:
         proc = subprocess.Popen([sys.executable, "-m", "elastobif", *KILL_ARGS, "-o", str(out)], cwd=tmp_path,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                                 start_new_session=True)
-        # a random moment after the run has committed its first members (or, one time in
-        # four, any moment of its start)
-        delay = float(rng.uniform(0.0, 1.2))
-        early = rng.uniform() < 0.25
-        deadline = time.monotonic() + 120
-        seen = len(eb.load(out).members) if out.exists() else 0
-        while not early and proc.poll() is None and time.monotonic() < deadline and \
-                (not out.exists() or len(eb.load(out).members) <= seen):
-            time.sleep(0.02)
+        deadline = time.monotonic() + 300
+        if target is None:
+            delay = float(rng.uniform(0.0, 0.5))
+        else:
+            while proc.poll() is None and time.monotonic() < deadline and _members_on_disk(out) < target:
+                time.sleep(0.05)
+            delay = float(rng.uniform(0.0, 0.3))
         try:
-            proc.wait(timeout=delay + (0.5 if early else 0.0))
+            proc.wait(timeout=delay)
         except subprocess.TimeoutExpired:
             # the driver, its forkserver and the workers: the whole process group
             os.killpg(proc.pid, signal.SIGKILL)
         err = proc.communicate(timeout=60)[1]
-        finished = proc.returncode in (0, 3)
+        assert proc.returncode == -signal.SIGKILL, f"the run ended before its kill (target {target})"
         reported = max((int(m.group(1)) for m in DONE.finditer(err)), default=0)
         if out.exists():
             sw = eb.load(out)
-            assert len(sw.members) >= reported, (attempt, len(sw.members), reported)
+            assert len(sw.members) >= reported, (target, len(sw.members), reported)
             assert sw.complete == (len(sw.members) == 96)
             for m in sw.members:
                 assert m.diagram is not None and m.diagram.complete
         else:
             assert reported == 0
-        if finished:
-            break
-        kills += 1
-        figures.append((round(delay, 2), reported, len(eb.load(out).members) if out.exists() else 0))
-    print("kills (delay s, reported done, in the archive):", figures)
-    assert kills >= 5, f"only {kills} kills before the sweep finished: {figures}"
-    assert any(r > 0 for _, r, _ in figures), "no kill came after a member was reported done"
+        figures.append((target, round(delay, 2), reported, _members_on_disk(out)))
+    print("kills (target, delay s, reported done, in the archive):", figures)
+    assert any(r > 0 for _, _, r, _ in figures), "no kill came after a member was reported done"
     # the rerun finishes the rest
     r = subprocess.run([sys.executable, "-m", "elastobif", *KILL_ARGS, "-o", str(out)], cwd=tmp_path,
                        capture_output=True, text=True, timeout=600)
