@@ -50,6 +50,7 @@ import os
 import shutil
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 
 import h5py
 import numpy as np
@@ -830,6 +831,10 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
                         if not ready and writer is not None and writer.due():
                             commit()
                             report(min(nw, len(futs)))
+                except BrokenProcessPool as exc:
+                    raise RuntimeError("the worker processes died (out of memory, killed, or a script without "
+                                       "the `if __name__ == \"__main__\":` guard, which every worker runs "
+                                       f"again on start: see the README); workers=1 runs serially: {exc}") from None
                 except BaseException:
                     for fu in futs:
                         fu.cancel()
