@@ -11,7 +11,10 @@ client connecting to an already started cluster). The order is serial, pool, Das
 Dask, pool, serial, and each engine's figure the mean of its two runs: the load of
 this shared machine drifts. The overhead per member of an
 engine is ``(W * wall - sum of the members' own trace times) / members``: the time a
-worker spent not tracing (start, transfer, the driver's commits it waited for).
+worker spent not tracing (start, writing the member's HDF5 image, transfer, the
+driver's commits it waited for). Two parts of it are measured on their own: the
+round trip of a no-op task through the cluster (per task and worker) and the
+writing of a member's image.
 
 Results: build/bench/sweep.json (``$ELASTOBIF_BENCH_DIR``), with the machine's load.
 """
@@ -99,6 +102,22 @@ def _stop(procs):
             os.killpg(p.pid, signal.SIGKILL)
 
 
+def _image_seconds(path):
+    """Mean time to write one member's diagram as the HDF5 image a worker returns."""
+    import io
+
+    import h5py
+
+    from elastobif.archive import _write
+    sw = eb.load(path)
+    diags = [m.diagram for m in sw.members[::8]]
+    t0 = time.perf_counter()
+    for d in diags:
+        with h5py.File(io.BytesIO(), "w") as f:
+            _write(d, f)
+    return (time.perf_counter() - t0) / len(diags)
+
+
 def pool_start():
     """Seconds to start a 2-process forkserver pool with elastobif preloaded and run one task."""
     import multiprocessing
@@ -131,6 +150,13 @@ def engines(tmp):
         client.wait_for_workers(2, timeout=120)
         # the workers import elastobif on their first task: warm them, as a cluster in use would be
         client.run(lambda: __import__("elastobif.sweep"))
+        from distributed import as_completed
+        t0 = time.perf_counter()
+        futs = [client.submit(abs, -i, pure=False) for i in range(256)]
+        with client.as_current():
+            for _ in as_completed(futs, with_results=True):
+                pass
+        noop = 2 * (time.perf_counter() - t0) / 256
         kw = {"serial": {"workers": 1}, "pool": {"workers": 2}, "dask": {"client": client}}
         for k, name in enumerate(["serial", "pool", "dask", "dask", "pool", "serial"]):
             paths[name], r = _run(f"{name}{k}", tmp, **kw[name])
@@ -140,7 +166,7 @@ def engines(tmp):
         _stop(procs)
         shutil.rmtree(logdir, ignore_errors=True)
     ref = _values(paths["serial"])
-    out = {}
+    out = {"dask_noop_task_ms": 1e3 * noop, "member_image_ms": 1e3 * _image_seconds(paths["serial"])}
     for name, rs in runs.items():
         r = {key: float(np.mean([x[key] for x in rs])) for key in ("wall", "sum_member_seconds",
                                                                    "cpu_seconds_per_member", "load_before")}
@@ -151,6 +177,8 @@ def engines(tmp):
             r["identical_to_serial"] = _values(paths[name]) == ref
         out[name] = r
     for k, r in out.items():
+        if not isinstance(r, dict):
+            continue
         W = r["workers"] or 1
         r["overhead_per_member_ms"] = 1e3 * (W * r["wall"] - r["sum_member_seconds"]) / r["members"]
         r["speedup_vs_serial"] = out["serial"]["wall"] / r["wall"]
@@ -223,11 +251,15 @@ def main():
         shutil.rmtree(tmp, ignore_errors=True)
     e = res["engines"]
     for k, r in e.items():
+        if not isinstance(r, dict):
+            continue
         print(f"{k:>6}: {r['members']} members in {r['wall']:.2f} s (runs {r['walls'][0]:.2f}, {r['walls'][1]:.2f} "
               f"at load {r['loads'][0]:.1f}, {r['loads'][1]:.1f}; x{r['speedup_vs_serial']:.2f} vs serial), "
               f"{r['seconds_per_member']:.3f} s per member ({r['cpu_seconds_per_member']:.3f} s CPU), "
               f"overhead {r['overhead_per_member_ms']:.1f} ms/member"
               + (f", identical to serial: {r['identical_to_serial']}" if "identical_to_serial" in r else ""))
+    print(f"Dask round trip of a no-op task: {e['dask_noop_task_ms']:.1f} ms per task and worker; writing a "
+          f"member's HDF5 image: {e['member_image_ms']:.1f} ms")
     a = res["archive_1000"]
     print(f"1000-member archive ({a['size_MB']:.0f} MB): info {a['info_new_process_s']:.2f} s (new process), "
           f"load {a['load_in_process_s']:.3f} s, xarray open+load {a['xarray_open_load_s']:.3f} s "
