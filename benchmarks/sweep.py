@@ -9,7 +9,9 @@ and dtheta = 0, 0.1 (tol 1e-6). Each engine starts cold (new processes) and its
 wall time includes its start (pool: the forkserver and its imports; Dask: the
 client connecting to an already started cluster). The order is serial, pool, Dask,
 Dask, pool, serial, and each engine's figure the mean of its two runs: the load of
-this shared machine drifts. The overhead per member of an
+this shared machine drifts. The scheduler and workers run in the benchmark's own
+session: Linux shares the CPU between sessions (autogroup), and workers in
+sessions of their own would get a larger share than the serial run and the pool. The overhead per member of an
 engine is ``(W * wall - sum of the members' own trace times) / members``: the time a
 worker spent not tracing (start, writing the member's HDF5 image, transfer, the
 driver's commits it waited for). Two parts of it are measured on their own: the
@@ -24,7 +26,6 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import signal
 import socket
 import subprocess
 import sys
@@ -79,27 +80,25 @@ def _cluster(n):
                                                          os.environ.get("PYTHONPATH", "")]))
     logdir = tempfile.mkdtemp()
     procs = [subprocess.Popen([str(dask), "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                               "--no-dashboard"], env=env, start_new_session=True, cwd=logdir,
+                               "--no-dashboard"], env=env, cwd=logdir,
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]
     for k in range(n):
         procs.append(subprocess.Popen([str(dask), "worker", f"tcp://127.0.0.1:{port}", "--nthreads", "1",
                                        "--nworkers", "1", "--no-dashboard", "--local-directory", logdir],
-                                      env=env, start_new_session=True, cwd=logdir,
+                                      env=env, cwd=logdir,
                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
     return f"tcp://127.0.0.1:{port}", procs, logdir
 
 
 def _stop(procs):
     for p in procs:
-        try:
-            os.killpg(p.pid, signal.SIGTERM)
-        except ProcessLookupError:
-            pass
+        p.terminate()
     for p in procs:
         try:
             p.wait(timeout=20)
         except subprocess.TimeoutExpired:
-            os.killpg(p.pid, signal.SIGKILL)
+            p.kill()
+            p.wait(timeout=20)
 
 
 def _image_seconds(path):
