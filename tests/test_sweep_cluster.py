@@ -151,10 +151,12 @@ def test_sigkill_at_random_moments(tmp_path):
         figures.append((target, round(delay, 2), reported, _members_on_disk(out)))
     print("kills (target, delay s, reported done, in the archive):", figures)
     assert any(r > 0 for _, _, r, _ in figures), "no kill came after a member was reported done"
-    # the rerun finishes the rest
+    # the rerun computes the rest, and only the rest
+    before = _members_on_disk(out)
     r = subprocess.run([sys.executable, "-m", "elastobif", *KILL_ARGS, "-o", str(out)], cwd=tmp_path,
                        capture_output=True, text=True, timeout=600)
     assert r.returncode in (0, 3), r.stderr
+    assert f"{96 - before} members computed ({before} already in the archive)" in r.stdout
     sw = eb.load(out)
     assert sw.complete and len(sw.members) == 96
     assert not [p for p in os.listdir(tmp_path) if ".part" in p], "a temporary file was left beside the archive"
