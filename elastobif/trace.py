@@ -411,6 +411,11 @@ def _note_errors(branch, basis, x, far):
 
 
 
+#: a branch on elements is meshed for ``c`` down to this factor times its present
+#: (negative) ``c``: a geometric look ahead, so that a branch whose ``c`` grows many
+#: times is re-meshed (and its points solved again) only a few times
+ELEMENT_AHEAD = 1.5
+
 #: a new element mesh is split until the branch's last profile, interpolated onto it,
 #: has every element's tail below ``SETTLE * tol`` (a margin for the branch ahead)
 SETTLE = 1e-2
@@ -463,13 +468,14 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
                 if "N too small" in why:
                     N_new = max(N_new, int(math.ceil(d.N * 1.5 / 2) * 2))
                 choice = ("global", max(N_new, d.N), max(choice[2], d.L))
-                if choice[1] + 1 > ELEMENTS_ABOVE:
-                    choice = ("elements", element_breaks(min(cs), max(cs), choice[2], kappa=_round_kappa(kappa)),
-                              choice[2])
-            elif choice[0] == "global" or choice[2] < d.L:
-                # never back from elements to one polynomial, nor to a shorter domain, along a branch
-                choice = ("elements", element_breaks(min(cs), max(cs), max(choice[2], d.L),
-                                                     kappa=_round_kappa(kappa)), max(choice[2], d.L))
+            if choice[0] == "elements" or elements or choice[1] + 1 > ELEMENTS_ABOVE:
+                # never back from elements to one polynomial, nor to a shorter domain, along
+                # a branch; the mesh looks ahead by a factor in c, not in Phi(0) (near pi/2
+                # a step in Phi(0) multiplies c, and the mesh with it)
+                c_now = min(cs[:2])
+                c_lo = ELEMENT_AHEAD * c_now if c_now < 0 else c_now
+                L_el = max(d.L, -c_lo + 14.0, domain_length(max(c_lo, -199.0), max(cs), tol))
+                choice = ("elements", element_breaks(c_lo, max(cs), L_el, kappa=_round_kappa(kappa)), L_el)
         if choice[0] == "elements":
             choice = ("elements", _settled_breaks(choice[1], basis, StartPoint(None, last.y[:-1], basis, d.N, d.L,
                                                                             breaks=_breaks(d)), tol), choice[2])
