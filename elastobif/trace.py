@@ -489,28 +489,55 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
         return None, None, f"no finer discretisation found ({why})"
     log.info("re-discretising at %s = %.6g: N %d -> %d, L %g -> %g%s", param, last.lam, d.N, disc.N, d.L, disc.L,
              f" ({len(_breaks(disc)) - 1} elements)" if _breaks(disc) else "")
-    cn2 = Continuation(disc.system, cn.p, cn.k, cn.opts)
-    cn2.disc, cn2.refine = disc, cn.refine
-    moved = []
-    for pt in points:
-        pl = plate.with_param(param, pt.lam)
-        x = _transfer(StartPoint(pl, pt.y[:-1], basis, d.N, d.L, breaks=_breaks(d)), disc)
-        tx = _transfer(StartPoint(pl, pt.t[:-1], basis, d.N, d.L, breaks=_breaks(d)), disc)
-        y = np.append(x, pt.lam)
-        t = np.append(tx, pt.t[-1])
-        t /= math.sqrt(cn2.dot(t, t))
-        if not np.any(pt.y[:-1]):
-            new = ContPoint(y, t, pt.det_sign, pt.logdet, pt.n_unstable, pt.eigs, pt.kind, 0)
-        else:
-            # stability was decided on a mesh that resolved this point: keep it
-            new, res = cn2.solve_at(y, t, cn2.row(t), cn2.row(t) @ y, eigen=False)
-            if new is None:
-                return None, None, (f"the point at {param} = {pt.lam:.6g} does not converge on N = {disc.N}, "
-                                    f"L = {disc.L:g}: {res.message}")
-            new.kind, new.n_unstable, new.eigs = pt.kind, pt.n_unstable, pt.eigs
-            new.stability_note = pt.stability_note
-        moved.append(new)
-    return cn2, moved, ""
+    def solve_all(disc):
+        cn2 = Continuation(disc.system, cn.p, cn.k, cn.opts)
+        cn2.disc, cn2.refine = disc, cn.refine
+        moved = []
+        for pt in points:
+            pl = plate.with_param(param, pt.lam)
+            x = _transfer(StartPoint(pl, pt.y[:-1], basis, d.N, d.L, breaks=_breaks(d)), disc)
+            tx = _transfer(StartPoint(pl, pt.t[:-1], basis, d.N, d.L, breaks=_breaks(d)), disc)
+            y = np.append(x, pt.lam)
+            t = np.append(tx, pt.t[-1])
+            t /= math.sqrt(cn2.dot(t, t))
+            if not np.any(pt.y[:-1]):
+                new = ContPoint(y, t, pt.det_sign, pt.logdet, pt.n_unstable, pt.eigs, pt.kind, 0)
+            else:
+                # stability was decided on a mesh that resolved this point: keep it
+                new, res = cn2.solve_at(y, t, cn2.row(t), cn2.row(t) @ y, eigen=False)
+                if new is None:
+                    return None, (f"the point at {param} = {pt.lam:.6g} does not converge on N = {disc.N}, "
+                                  f"L = {disc.L:g}: {res.message}")
+                new.kind, new.n_unstable, new.eigs = pt.kind, pt.n_unstable, pt.eigs
+                new.stability_note = pt.stability_note
+            moved.append(new)
+        return cn2, moved
+
+    out = solve_all(disc)
+    # every point of the branch, not only the last, must be resolved on the new
+    # elements: halve those on which one of them has a tail near tol, and solve again
+    for _ in range(3):
+        if out[0] is None or not _breaks(disc):
+            break
+        eb = disc.basis
+        tails = np.max([np.abs(eb.last_coefficients(q.y[:-1])).max(axis=0) for q in out[1]], axis=0)
+        if not np.any(tails > SETTLE * tol):
+            break
+        b = list(eb.breaks)
+        breaks = [b[0]]
+        for e in range(eb.K):
+            if tails[e] > SETTLE * tol:
+                breaks.append(0.5 * (b[e] + b[e + 1]))
+            breaks.append(b[e + 1])
+        try:
+            disc = _make_disc(("elements", tuple(breaks), disc.L), basis, far, tol, coords)
+        except ValueError as exc:
+            return None, None, str(exc)
+        log.info("re-discretising: %d elements, for every point of the branch", disc.basis.K)
+        out = solve_all(disc)
+    if out[0] is None:
+        return None, None, out[1]
+    return out[0], out[1], ""
 
 
 # -- error estimates that bound the true error ----------------------------------
