@@ -461,10 +461,7 @@ def load(path, verify=True):
                 expected = (None, None)
     except OSError as exc:
         raise ArchiveError(f"cannot read archive {path!r}: {exc.strerror}") from None
-    try:
-        f = h5py.File(path, "r")
-    except OSError:
-        raise ArchiveError(f"archive {path!r} is not a readable HDF5 file (truncated or corrupt?)") from None
+    f = open_hdf5(path)
     try:
         with f:
             diag = _read_diagram(f, path)
@@ -475,6 +472,14 @@ def load(path, verify=True):
         raise
     except (KeyError, OSError, ValueError, TypeError) as exc:
         raise ArchiveError(f"archive {path!r} is damaged ({type(exc).__name__}: {exc})") from None
+
+
+def open_hdf5(path):
+    """``h5py.File(path, "r")``, or one clear :class:`ArchiveError` when HDF5 cannot read it."""
+    try:
+        return h5py.File(path, "r")
+    except OSError:
+        raise ArchiveError(f"archive {path!r} is not a readable HDF5 file (truncated or corrupt?)") from None
 
 
 def _read_diagram(f, path):

@@ -195,15 +195,19 @@ class _Progress:
         now = time.perf_counter()
         if now - self.last > self.every:
             self.last = now
-            text = (f"  branch {info['branch']:>3}  point {info['points']:>5}  "
-                    f"{info['param']} = {info['value']:<14.8g} {now - self.t0:6.1f} s")
-            sys.stderr.write(("\r" + text + " ") if self.tty else (text + "\n"))
-            sys.stderr.flush()
-            self.shown = True
+            self.show(f"  branch {info['branch']:>3}  point {info['points']:>5}  "
+                      f"{info['param']} = {info['value']:<14.8g} {now - self.t0:6.1f} s")
 
-    def done(self):
+    def show(self, text):
+        """Write ``text`` over the last line on a terminal, as a new line otherwise."""
+        sys.stderr.write(("\r" + text + "  ") if self.tty else (text + "\n"))
+        sys.stderr.flush()
+        self.shown = True
+
+    def done(self, clear="\r" + " " * 72 + "\r"):
+        """End the progress line (on a terminal: ``clear`` it)."""
         if not self.quiet and self.shown and self.tty:
-            sys.stderr.write("\r" + " " * 72 + "\r")
+            sys.stderr.write(clear)
             sys.stderr.flush()
 
 
@@ -552,15 +556,14 @@ def grid_axis(text):
         raise UsageError(f"--grid {name}: {exc}") from None
 
 
-class _SweepProgress:
+class _SweepProgress(_Progress):
     """The sweep's progress bar on stderr: done, running, failed and the time left;
     redrawn in place on a terminal, otherwise a line per commit (at most one a second)."""
 
     def __init__(self, quiet):
-        self.quiet = quiet
-        self.tty = sys.stderr.isatty()
+        super().__init__(quiet)
         self.last = 0.0
-        self.shown = self.final = False
+        self.final = False
 
     def __call__(self, info):
         if self.quiet:
@@ -577,16 +580,11 @@ class _SweepProgress:
         fill = int(width * n / tot) if tot else width
         eta = info["eta"]
         left = "--" if eta is None else (f"{eta:.0f} s" if eta < 100 else f"{eta / 60:.1f} min")
-        text = (f"  [{'#' * fill}{'.' * (width - fill)}] {n}/{tot} done, {info['running']} running, "
-                f"{info['failed']} failed, {info['elapsed']:.1f} s, about {left} left")
-        sys.stderr.write(("\r" + text + "  ") if self.tty else (text + "\n"))
-        sys.stderr.flush()
-        self.shown = True
+        self.show(f"  [{'#' * fill}{'.' * (width - fill)}] {n}/{tot} done, {info['running']} running, "
+                  f"{info['failed']} failed, {info['elapsed']:.1f} s, about {left} left")
 
     def done(self):
-        if not self.quiet and self.shown and self.tty:
-            sys.stderr.write("\n")
-            sys.stderr.flush()
+        super().done(clear="\n")
 
 
 def _sweep_start(a):

@@ -55,7 +55,7 @@ from concurrent.futures.process import BrokenProcessPool
 import h5py
 import numpy as np
 
-from .archive import (SWEEP_MAGIC, USERBLOCK, ArchiveError, _content_digest, _read_diagram, _s, _write,
+from .archive import (SWEEP_MAGIC, USERBLOCK, ArchiveError, _content_digest, _read_diagram, _s, _write, open_hdf5,
                       check_writable)
 from .plate.model import ALL_PARAMS, COORDS, Plate, coords_of
 
@@ -624,10 +624,7 @@ def load_sweep(path):
     :attr:`Member.diagram`). Raises :class:`ArchiveError` with a one-line reason
     if it cannot be read."""
     path = os.fspath(path)
-    try:
-        f = h5py.File(path, "r")
-    except OSError:
-        raise ArchiveError(f"archive {path!r} is not a readable HDF5 file (truncated or corrupt?)") from None
+    f = open_hdf5(path)
     try:
         with f:
             if _s(f.attrs.get("format", "")) != FORMAT:
