@@ -23,8 +23,7 @@ from .diagram import Branch, Diagram, DiagramRecorder, StartPoint, point_flags
 from .plate.model import (ALL_PARAMS, COORDS, Plate, c_coefficient, c_range, choose_resolution, coords_of,
                           X_TAIL_MIN, domain_length, kappa_range, minimal_N, to_plate, torque_slope)
 from .plate.problem import (ELEMENT_P, ELEMENTS_ABOVE, ELEMENTS_N_MAX, choose_discretisation, discretisation,
-                            element_breaks,
-                            element_discretisation, split_breaks, split_unresolved)
+                            element_breaks, element_discretisation, split_breaks, split_unresolved)
 
 log = logging.getLogger(__name__)
 
