@@ -270,7 +270,8 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         return _refine(cn, points, plate, param, tol, basis, far, opts, why, coords)
 
     trace_diagram(cont, firsts, run_lo, run_hi, stop, recorder=rec, at=at, switch=switch, depth=depth,
-                  refine=refine, first_ds=opts.ds_max / 10, progress=progress, mirror=mirror)
+                  refine=refine, first_ds=opts.ds_max / 10, progress=progress, mirror=mirror,
+                  max_refinements=MAX_REFINEMENTS)
     diag.complete = True
     if rec.estimate_solves:
         log.info("error bounds: %d refined solves, %.3g s", rec.estimate_solves, rec.estimate_seconds)
@@ -410,6 +411,11 @@ def _note_errors(branch, basis, x, far):
 
 
 
+
+#: re-discretisations per branch: a branch on elements whose c grows or whose shape
+#: sharpens along it is re-meshed a few times more than one on a polynomial (the
+#: random benchmark's set 16 used 8 by S0 = 58.8 of its window's 60)
+MAX_REFINEMENTS = 16
 
 #: a branch on elements is meshed for ``c`` down to this factor times its present
 #: (negative) ``c``: a geometric look ahead, so that a branch whose ``c`` grows many
