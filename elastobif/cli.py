@@ -693,12 +693,17 @@ def cmd_info(a):
         w.writerow(diag.POINT_COLUMNS)
         w.writerows(diag.point_rows())  # floats as repr: they read back exactly
         return EXIT_OK
-    print(diag.table())
-    problems = diag.problems()
+    return _show_table(diag)
+
+
+def _show_table(obj):
+    """Print the table of a diagram or sweep, then its problems. ``info`` read the
+    archive as asked: its problems are shown, not an exit status."""
+    print(obj.table())
+    problems = obj.problems()
     if problems:
         print()
     report_problems(problems)
-    # info read the archive as asked: its problems are shown, not an exit status
     return EXIT_OK
 
 
@@ -723,12 +728,7 @@ def _info_sweep(a, sw):
         for m in sw.members:
             w.writerow([m.index, *(m.coords[k] for k in names), m.status, m.seconds, m.error])
         return EXIT_OK
-    print(sw.table())
-    problems = sw.problems()
-    if problems:
-        print()
-    report_problems(problems)
-    return EXIT_OK
+    return _show_table(sw)
 
 
 def _shape_picks(text, files, diags):

@@ -525,18 +525,11 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
     for _ in range(3):
         if out[0] is None or not _breaks(disc):
             break
-        eb = disc.basis
-        tails = np.max([np.abs(eb.last_coefficients(q.y[:-1])).max(axis=0) for q in out[1]], axis=0)
-        if not np.any(tails > SETTLE * tol):
+        breaks = split_breaks(disc.basis, np.column_stack([q.y[:-1] for q in out[1]]), SETTLE * tol)
+        if len(breaks) == len(disc.basis.breaks):
             break
-        b = list(eb.breaks)
-        breaks = [b[0]]
-        for e in range(eb.K):
-            if tails[e] > SETTLE * tol:
-                breaks.append(0.5 * (b[e] + b[e + 1]))
-            breaks.append(b[e + 1])
         try:
-            disc = _make_disc(("elements", tuple(breaks), disc.L), basis, far, tol, coords)
+            disc = _make_disc(("elements", breaks, disc.L), basis, far, tol, coords)
         except ValueError as exc:
             return None, None, str(exc)
         log.info("re-discretising: %d elements, for every point of the branch", disc.basis.K)

@@ -536,7 +536,8 @@ class Continuation:
             # (see core.stability.sparse_eigenvalues)
             b, bi = bound(pt.y[:-1], p)
             try:
-                pt.n_unstable, pt.eigs = sparse_eigenvalues(Jx, self.system.mass, b, bi, self.opts.n_eigs)
+                pt.n_unstable, pt.eigs = sparse_eigenvalues(Jx, self.system.mass, b, bi, self.opts.n_eigs,
+                                                            dense_max=DENSE_FALLBACK_N)
             except (ArpackNoConvergence, RuntimeError, ValueError) as exc:
                 if self.n > DENSE_FALLBACK_N:
                     pt.n_unstable, pt.eigs = -1, None

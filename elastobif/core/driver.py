@@ -264,15 +264,9 @@ def _mirror(pt):
     y, t = pt.y.copy(), pt.t.copy()
     y[:-1] *= -1.0
     t[:-1] *= -1.0
-    changes = {"y": y, "t": t, "cert": None}
-    if pt.eigs is not None:
-        changes["eigs"] = pt.eigs.copy()
-    if pt.near_vectors is not None:
-        changes["near_vectors"] = -pt.near_vectors
-    for name in ("track",):             # data in the coordinates of a continuation's own basis
-        if hasattr(pt, name):
-            changes[name] = None
-    return dataclasses.replace(pt, **changes)
+    return dataclasses.replace(pt, y=y, t=t, cert=None, track=None,
+                               eigs=None if pt.eigs is None else pt.eigs.copy(),
+                               near_vectors=None if pt.near_vectors is None else -pt.near_vectors)
 
 
 def _mirror_pair(cont, starts):

@@ -278,11 +278,11 @@ class ElementBasis:
 
     def last_coefficients(self, values, k=3):
         """The last ``k`` coefficients of every element's interpolant, shape ``(k, K)``
-        (absolute, as :meth:`Basis.last_coefficients`)."""
+        (``(k, K, m)`` for ``values`` of shape ``(N+1, m)``; as :meth:`Basis.last_coefficients`)."""
         p = self.p
         V = np.asarray(values, dtype=float)
         idx = np.arange(self.K)[None, :] * p + np.arange(p + 1)[:, None]
-        return self._ref._to_coef[-k:] @ V[idx]
+        return np.tensordot(self._ref._to_coef[-k:], V[idx], axes=(1, 0))
 
     def tails(self, values, k=3):
         """Per element: the largest of the last ``k`` coefficients of the local

@@ -97,20 +97,16 @@ def _certify(basis, coords, d00=None):
     return certify
 
 
-class PlateDiscretisation:
-    """The plate on ``basis`` with ``N`` and ``L``: nodes, compiled residual, BVP system."""
+class _PlateMesh:
+    """What the plate's discretisations share: ``basis`` (its ``N``, ``L``), ``compiled``,
+    ``system`` (the plate's BVPSystem: its monitor ``Phi(0)``, the straight plate as
+    trivial branch, odd in ``Phi``), ``coords``, ``far``."""
 
-    def __init__(self, basis, N, L, far="robin", tol=1e-10, coords="plate"):
-        self.basis = Basis(basis, N, L)
-        x, p, g, A = plate_residual(self.basis, far, coords)
-        self.coords = coords
-        self.compiled = CompiledBVP(x, p, g, name=f"plate_{basis}_{N}", linear=A)
-        mass = np.ones(N + 1)
-        mass[[0, N]] = 0.0
+    def _build(self, x, p, g, A, name, mass, far, coords, **system):
+        self.coords, self.far = coords, far
+        self.compiled = CompiledBVP(x, p, g, name=name, linear=A)
         self.system = BVPSystem(self.compiled, self.basis.w, mass, COORDS[coords], check=_domain, monitor=0,
-                                resolved=_resolved(self.basis, tol, coords), certify=_certify(self.basis, coords),
-                                trivial=_straight, odd=True)
-        self.far = far
+                                trivial=_straight, odd=True, **system)
 
     @property
     def N(self):
@@ -119,6 +115,17 @@ class PlateDiscretisation:
     @property
     def L(self):
         return self.basis.L
+
+
+class PlateDiscretisation(_PlateMesh):
+    """The plate on ``basis`` with ``N`` and ``L``: nodes, compiled residual, BVP system."""
+
+    def __init__(self, basis, N, L, far="robin", tol=1e-10, coords="plate"):
+        self.basis = Basis(basis, N, L)
+        mass = np.ones(N + 1)
+        mass[[0, N]] = 0.0
+        self._build(*plate_residual(self.basis, far, coords), f"plate_{basis}_{N}", mass, far, coords,
+                    resolved=_resolved(self.basis, tol, coords), certify=_certify(self.basis, coords))
 
 
 @lru_cache(maxsize=32)
@@ -180,7 +187,7 @@ def _stability_bound(eb, coords):
     return bound
 
 
-class PlateElements:
+class PlateElements(_PlateMesh):
     """The plate on spectral elements of degree ``p`` with break points ``breaks``.
 
     Parameters
@@ -207,25 +214,10 @@ class PlateElements:
     """
 
     def __init__(self, basis, p, breaks, far="robin", tol=1e-10, coords="plate"):
-        self.basis = ElementBasis(basis, int(p), tuple(breaks))
-        eb = self.basis
-        x, pp, g, A = plate_residual_elements(eb, far, coords)
-        self.coords = coords
-        self.compiled = CompiledBVP(x, pp, g, name=f"plate_{basis}_el{eb.K}x{eb.p}", linear=A)
-        mass = eb.interior.astype(float)
-        self.system = BVPSystem(self.compiled, eb.w, mass, COORDS[coords], check=_domain, monitor=0,
-                                resolved=_resolved_elements(eb, tol, coords),
-                                certify=_certify(eb, coords, d00=eb.D_first[0]), trivial=_straight, odd=True,
-                                stability_bound=_stability_bound(eb, coords))
-        self.far = far
-
-    @property
-    def N(self):
-        return self.basis.N
-
-    @property
-    def L(self):
-        return self.basis.L
+        self.basis = eb = ElementBasis(basis, int(p), tuple(breaks))
+        self._build(*plate_residual_elements(eb, far, coords), f"plate_{basis}_el{eb.K}x{eb.p}",
+                    eb.interior.astype(float), far, coords, resolved=_resolved_elements(eb, tol, coords),
+                    certify=_certify(eb, coords, d00=eb.D_first[0]), stability_bound=_stability_bound(eb, coords))
 
 
 def _resolved_elements(eb, tol, coords):
@@ -276,8 +268,10 @@ def split_unresolved(disc, x, tol, frac=0.25):
 
 def split_breaks(eb, x, limit):
     """The break points of the element basis ``eb`` with every element on which the
-    nodal values ``x`` have a coefficient tail above ``limit`` halved."""
-    t = np.abs(eb.last_coefficients(x)).max(axis=0)
+    nodal values ``x`` (shape ``(N+1,)``, or ``(N+1, m)`` for ``m`` profiles: the
+    largest over them) have a coefficient tail above ``limit`` halved."""
+    t = np.abs(eb.last_coefficients(x))
+    t = t.max(axis=tuple(i for i in range(t.ndim) if i != 1))
     b = list(eb.breaks)
     out = [b[0]]
     for e in range(eb.K):
