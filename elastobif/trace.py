@@ -462,6 +462,12 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
     # a look ahead towards pi/2 would multiply N for nothing (points whose layer
     # outgrows N are flagged "stability", see elastobif.plate.problem)
     kappa = max(0.0, max(-float(torque_slope(T0, th, dth, v)) for v in (0.0, ph)))
+    layer = "boundary layer" in why and cn.rejected is not None
+    if layer:
+        # the count at the next point (not stored) needs its layer resolved, and a
+        # little more for the step after it
+        T0_r, _, th_r, dth_r = (float(v) for v in to_plate(cn._params(cn.rejected.lam), coords))
+        kappa = max(kappa, 1.25 * -float(torque_slope(T0_r, th_r, dth_r, float(cn.rejected.y[0]))))
     elements = bool(_breaks(d))
     try:
         if elements and "elements too long" in why:
@@ -492,6 +498,13 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
     except ValueError as exc:
         return None, None, str(exc)
     if disc.N == d.N and _breaks(disc) == _breaks(d) and disc.L == d.L:
+        if layer:
+            # the count cannot be certified on any affordable mesh: go on, the points flagged
+            log.info("%s at %s = %.6g: no finer discretisation resolves it (points flagged)", why, param,
+                     cn.rejected.lam)
+            cn.refine_stability = False
+            cn.rejected = None
+            return cn, points, ""
         return None, None, f"no finer discretisation found ({why})"
     log.info("re-discretising at %s = %.6g: N %d -> %d, L %g -> %g%s", param, last.lam, d.N, disc.N, d.L, disc.L,
              f" ({len(_breaks(disc)) - 1} elements)" if _breaks(disc) else "")

@@ -179,3 +179,35 @@ def test_beyond_one_polynomial_goes_onto_elements():
     assert b.end_reason == "stop" and len(b.breaks) > 2
     bps = [s.value for s in diag.special if s.kind == "BP"]
     assert bps == ([pytest.approx(T0c, abs=1e-7)] if T0c > 0 else [])
+
+def test_bent_branch_layer_is_refined_not_flagged():
+    """The issue-13 sweep's member theta_e = 1.4, S0 = 10, T0 to 6: on the bent
+    branches near Phi(0) = 1.5 the meniscus layer ``1/kappa`` thins (``kappa`` grows
+    like ``1/cos(Phi(0))**2``, to ~270 there) beyond what the branch's first ``N``
+    resolves. The trace refines instead of flagging the counts; every count of the
+    last points then agrees with a dense count on a mesh 1.5 times finer, on which the
+    point is solved again by Newton from its stored profile."""
+    from elastobif.core.newton import newton
+    from elastobif.core.stability import eigenvalues
+    from elastobif.plate.problem import discretisation
+    diag = eb.trace(eb.Plate(T0=0.0, S0=10.0, theta_e=1.4), "T0", 6.0)
+    assert diag.problems() == []
+    bent = [b for b in diag.branches if b.parent]
+    assert len(bent) == 2
+    for b in bent:
+        assert b.end_reason == "phi0_max"
+        assert not any(b.flags), b.flags
+        N2 = int(math.ceil(1.5 * b.N / 2) * 2)
+        fine = discretisation(b.basis, N2, b.L, "robin", b.tol, b.coords)
+        for i in range(len(b) - 4, len(b)):
+            q = dict(b.fixed)
+            q[b.param] = b.values[i]
+            p = np.array([q[name] for name in ("T0", "S0", "theta_e", "dtheta")])
+            x0 = b.solution(i)(fine.basis.S)[0]
+            res = newton(lambda x: fine.compiled.eval(x, p)[:2], x0, 1e-12)
+            assert res.success, res.message
+            x = res.y
+            assert abs(x[0] - b.phi0[i]) < 1e-8
+            _, J, _ = fine.compiled.eval(x, p)
+            n_fine, _ = eigenvalues(np.asarray(J), fine.system.mass)
+            assert b.n_unstable[i] == n_fine, (i, b.n_unstable[i], n_fine)

@@ -253,6 +253,8 @@ class ContPoint:
     note: str = ""
     #: why the count of unstable eigenvalues is not certified ("" when it is)
     stability_note: str = ""
+    #: the system's ``certify`` gave ``stability_note`` (a finer discretisation may certify it)
+    refinable: bool = False
     #: without eigenvalues (``eigen=False``): the eigenvalues of ``(Jx, M)`` nearest
     #: zero, by magnitude (see :meth:`Continuation.add_near`); ``None``: not computed
     near: Optional[np.ndarray] = None
@@ -317,6 +319,12 @@ class Continuation:
         #: end a branch that its discretisation no longer resolves (so that the
         #: caller can refine); when False, only warn once
         self.refine = True
+        #: also end a branch (for the caller to refine) at a point whose count the
+        #: system cannot certify on this discretisation (``system.certify``); the
+        #: caller clears it where no finer discretisation would
+        self.refine_stability = True
+        #: the point that ended the last run for resolution (not stored)
+        self.rejected = None
         #: range of the monitored component (default ``+-phi0_max``) and the
         #: end reason when a branch reaches its edge
         self.monitor_bounds = None
@@ -558,6 +566,7 @@ class Continuation:
                 self._tracked_stability(pt, A)
         if self.system.certify is not None:
             pt.stability_note = self.system.certify(pt.y[:-1], p, Jx) or ""
+            pt.refinable = bool(pt.stability_note)
 
     def _tracked_stability(self, pt, A):
         """The count and leading eigenvalues of the reduced operator ``A`` of ``pt``:
@@ -1167,6 +1176,10 @@ class Continuation:
                     break
             if o.eigen:
                 self.add_eigen(b)
+                if b.stability_note and b.refinable and self.refine and self.refine_stability:
+                    self.rejected = b
+                    end = f"resolution: {b.stability_note}"
+                    break
             # events and exact parameter values between a and b
             n_notes = len(self.notes)
             try:
