@@ -778,7 +778,8 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
         el = time.perf_counter() - t0
         left = n - state["done"]
         eta = el / state["computed"] * left if state["computed"] else None
-        progress({"done": state["done"], "failed": state["failed"], "running": running, "total": n,
+        progress({"done": state["done"], "failed": state["failed"], "running": min(running, n - state["done"]),
+                  "total": n,
                   "elapsed": el, "eta": eta})
 
     def commit(final=False):

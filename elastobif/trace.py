@@ -115,22 +115,31 @@ def _transfer(sp, disc):
     if (sp.basis == disc.basis.kind and sp.N == disc.N and sp.L == disc.L
             and tuple(sp.breaks) == _breaks(disc)):
         return np.asarray(sp.profile, dtype=float).copy()
-    from .core.elements import basis_for
-    old = basis_for(sp.basis, sp.N, sp.L, sp.breaks)
-    S = disc.basis.S
-    inside = S <= sp.L
-    out = np.zeros_like(S)
-    out[inside] = old.interpolate(sp.profile, S[inside])
     p = sp.plate
     c = c_coefficient(p.S0, p.theta_e, p.dtheta, sp.profile[0])
-    x = np.maximum(S[~inside] + c, 0.0)
-    scale = special.airye(max(sp.L + c, 0.0))[0]
-    out[~inside] = sp.profile[-1] * special.airye(x)[0] / scale * np.exp(
-        -2.0 / 3.0 * (x**1.5 - max(sp.L + c, 0.0) ** 1.5))
+    return _transfer_many(sp.basis, sp.N, sp.L, sp.breaks, np.asarray(sp.profile, dtype=float)[:, None],
+                          np.array([c]), disc)[:, 0]
+
+
+def _transfer_many(kind, N, L, breaks, X, c, disc):
+    """Profiles ``X`` (shape ``(N+1, m)``, on ``basis_for(kind, N, L, breaks)``) on the
+    nodes of ``disc``: interpolated in one product, and beyond ``L`` continued by the Airy
+    tail of each column's ``c`` (shape ``(m,)``)."""
+    from .core.elements import basis_for
+    old = basis_for(kind, N, L, breaks)
+    S = disc.basis.S
+    inside = S <= L
+    out = np.zeros((S.size, X.shape[1]))
+    out[inside] = old.interpolate(X, S[inside])
+    if not inside.all():
+        for j in range(X.shape[1]):
+            x = np.maximum(S[~inside] + c[j], 0.0)
+            a = max(L + c[j], 0.0)
+            out[~inside, j] = X[-1, j] * special.airye(x)[0] / special.airye(a)[0] * np.exp(
+                -2.0 / 3.0 * (x**1.5 - a**1.5))
     return out
 
 
-@single_threaded
 def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="chebyshev",
           N=None, L=None, far="robin", eigen=True, ds=None, ds_min=1e-9, ds_max=None,
           max_steps=2000, phi0_max=1.5, dphi0_max=0.1, archive=None, progress=None, command="",
@@ -512,10 +521,15 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
         cn2 = Continuation(disc.system, cn.p, cn.k, cn.opts)
         cn2.disc, cn2.refine = disc, cn.refine
         moved = []
-        for pt in points:
-            pl = plate.with_param(param, pt.lam)
-            x = _transfer(StartPoint(pl, pt.y[:-1], basis, d.N, d.L, breaks=_breaks(d)), disc)
-            tx = _transfer(StartPoint(pl, pt.t[:-1], basis, d.N, d.L, breaks=_breaks(d)), disc)
+        # every point's profile and tangent in one interpolation (the tail beyond the
+        # old L, if the domain grew, from each point's own c)
+        c = np.array([c_coefficient(*(float(v) for v in to_plate(cn._params(pt.lam), coords)[1:]),
+                                    float(pt.y[0])) for pt in points])
+        both = _transfer_many(basis, d.N, d.L, _breaks(d),
+                              np.column_stack([pt.y[:-1] for pt in points] + [pt.t[:-1] for pt in points]),
+                              np.concatenate([c, c]), disc)
+        for j, pt in enumerate(points):
+            x, tx = both[:, j], both[:, len(points) + j]
             y = np.append(x, pt.lam)
             t = np.append(tx, pt.t[-1])
             t /= math.sqrt(cn2.dot(t, t))

@@ -368,16 +368,26 @@ def _decay_length(c, log_eps):
     """Smallest ``L`` with ``L + c >= X_TAIL_MIN`` at which ``Ai(L + c)`` is below
     ``exp(log_eps)`` times its peak over ``[c, inf)``."""
     L0 = max(X_TAIL_MIN - c, 0.0)
+    if c <= 1e3:
+        # scalar arithmetic, the peak once (this runs for every window and refinement)
+        level = _log_peak(c) + log_eps
 
-    def f(L):
-        return float(_log_ai_rel(L, c)) - log_eps
+        def f(L):
+            x = L + c
+            if x > 1e4:
+                return float(_log_ai(x)) - level
+            return math.log(abs(float(special.airye(x)[0]))) - 2.0 / 3.0 * x**1.5 - level
+    else:
+        def f(L):
+            return float(_log_ai_rel(L, c)) - log_eps
     if f(L0) <= 0:
         return L0
     # log Ai decreases on [X_TAIL_MIN, inf), at least like -sqrt(x) per unit length
     hi = L0 + 1.0
     while f(hi) > 0:
         hi = L0 + 2 * (hi - L0)
-    return optimize.brentq(f, L0, hi, xtol=1e-12 * hi, rtol=1e-10)
+    # the length is rounded up to a grid of 0.25 (_round_length): 1e-9 is plenty
+    return optimize.brentq(f, L0, hi, xtol=1e-9 * hi, rtol=1e-9)
 
 
 def _resolving_N(basis, L, mode, target, N, N_max):
@@ -385,8 +395,9 @@ def _resolving_N(basis, L, mode, target, N, N_max):
     ``mode(S)`` on ``[0, L]`` has a relative coefficient tail below ``target``."""
     from ..core.basis import cached_basis
     while True:
-        b = cached_basis(basis, N, L)
-        if b.tail(mode(b.S), k=2) < target:
+        # the coefficients do not depend on L: one basis per N on [0, 2], nodes scaled
+        b = cached_basis(basis, N, 2.0)
+        if b.tail(mode(b.S * (0.5 * L)), k=2) < target:
             return N
         if N >= N_max:
             return None
