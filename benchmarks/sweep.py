@@ -1,22 +1,33 @@
-"""Sweeps (issue 13): one 64-member sweep run serially, on a local pool of 2
-processes and on a local Dask cluster of 2 workers, in one run; the stored values
-compared bit for bit; the overhead per member; a 1000-member archive's
-``elastobif info`` and xarray open of its summary.
+"""Sweeps (issue 13): 64-member sweeps run serially, on a local pool of 2 processes
+and on a local Dask cluster of 2 workers, in one run; the stored values compared bit
+for bit; the overhead per member; a 1000-member archive's ``elastobif info`` and
+xarray open of its summary.
 
-The 64 members are the phase map's kind (benchmarks/../branches/phasemap.toml):
-at r = 250, a trace in theta_e from 0.1 to 3 at 32 thicknesses H/Hc in [0.8, 2.6]
-and dtheta = 0, 0.1 (tol 1e-6). Each engine starts cold (new processes) and its
-wall time includes its start (pool: the forkserver and its imports; Dask: the
-client connecting to an already started cluster). The order is serial, pool, Dask,
-Dask, pool, serial, and each engine's figure the mean of its two runs: the load of
-this shared machine drifts. The scheduler and workers run in the benchmark's own
-session: Linux shares the CPU between sessions (autogroup), and workers in
-sessions of their own would get a larger share than the serial run and the pool. The overhead per member of an
-engine is ``(W * wall - sum of the members' own trace times) / members``: the time a
-worker spent not tracing (start, writing the member's HDF5 image, transfer, the
-driver's commits it waited for). Two parts of it are measured on their own: the
-round trip of a no-op task through the cluster (per task and worker) and the
-writing of a member's image.
+Two sweeps of 64 members:
+
+* ``issue``: the issue's check command on a finer grid, ``elastobif sweep --param T0
+  --stop 6 --S0 10 --grid theta_e=0.2:1.4:32 --grid dtheta=0,0.1`` (default tol 1e-10);
+* ``phasemap``: the phase map's kind (branches/phasemap.toml): at r = 250, a trace in
+  theta_e from 0.1 to 3 at 32 thicknesses H/Hc in [0.8, 2.6] and dtheta = 0, 0.1
+  (tol 1e-6, cheap members: the overheads weigh most here).
+
+Every run starts cold, as a user's command would: each serial and pool run is a new
+Python process (elastobif imported before the clock starts; the pool's workers are new
+processes from a forkserver with elastobif preloaded), and before each Dask run the
+cluster's workers are restarted (``Client.restart``) and import elastobif. So no run
+inherits another's caches (compiled discretisations, resolutions): members share
+them within a process, and each worker of a pool or cluster fills its own. The order
+is serial, pool, Dask, Dask, pool, serial, and each engine's figure the mean of its
+two runs: the load of this shared machine drifts. The scheduler and workers run in
+the benchmark's own session: Linux shares the CPU between sessions (autogroup), and
+workers in sessions of their own would get a larger share than the serial run and the
+pool. The overhead per member of an engine is ``(W * wall - sum of the members' own
+trace times) / members``: the time a worker spent not tracing (start, writing the
+member's HDF5 image, transfer, the driver's commits it waited for). Two parts of it are
+measured on their own: the round trip of a no-op task through the cluster (per task and
+worker) and the writing of a member's image. As a yardstick of what the machine allows,
+the speedup of a trivially parallel CPU job (pure Python and small LAPACK solves, 2
+processes against 1) is measured at the start and the end.
 
 Results: build/bench/sweep.json (``$ELASTOBIF_BENCH_DIR``), with the machine's load.
 """
@@ -40,9 +51,13 @@ from _machine import machine_info, results_dir  # noqa: E402
 
 import elastobif as eb  # noqa: E402
 
-START = {"r": 250, "theta_e": 0.1}
-GRID = {"H_over_Hc": list(np.linspace(0.8, 2.6, 32)), "dtheta": [0.0, 0.1]}
-OPTS = dict(tol=1e-6, phi0_max=1.45)
+SWEEPS = {
+    "issue": dict(start={"S0": 10.0}, param="T0", stop=6.0,
+                  grid={"theta_e": list(np.linspace(0.2, 1.4, 32)), "dtheta": [0.0, 0.1]}, opts={}),
+    "phasemap": dict(start={"r": 250, "theta_e": 0.1}, param="theta_e", stop=3.0,
+                     grid={"H_over_Hc": list(np.linspace(0.8, 2.6, 32)), "dtheta": [0.0, 0.1]},
+                     opts=dict(tol=1e-6, phi0_max=1.45)),
+}
 
 
 def _free_port():
@@ -60,17 +75,73 @@ def _values(path):
     return out
 
 
-def _run(label, tmp, **kw):
-    path = Path(tmp) / f"{label}.h5"
+def _run_here(sweep_name, path, engine, address=None):
+    """One timed sweep in this process (the child of :func:`_run`)."""
+    spec = SWEEPS[sweep_name]
+    kw = {"workers": 1} if engine == "serial" else {"workers": 2} if engine == "pool" else {}
+    client = None
+    if engine == "dask":
+        from distributed import Client
+        client = Client(address, timeout=30, set_as_default=False)
+        client.restart()
+        client.wait_for_workers(2, timeout=120)
+        # the workers import elastobif before the clock starts, as the pool's forkserver does
+        client.run(lambda: __import__("elastobif.sweep"))
+        kw = {"client": client}
     t0 = time.perf_counter()
-    sw = eb.sweep(START, "theta_e", 3.0, grid=GRID, archive=path, **kw, **OPTS)
+    sw = eb.sweep(spec["start"], spec["param"], spec["stop"], grid=spec["grid"], archive=path, **kw,
+                  **spec["opts"])
     wall = time.perf_counter() - t0
+    if client is not None:
+        client.close()
     own = sum(m.seconds for m in sw.members)
-    return path, {"wall": wall, "members": len(sw.members), "sum_member_seconds": own,
-                  "cpu_seconds_per_member": sw.stats["cpu_seconds_per_member"],
-                  "workers": sw.stats["workers"], "engine": sw.stats["engine"],
-                  "commits": sw.stats["commits"], "commit_seconds": sw.stats["commit_seconds"],
-                  "load_before": os.getloadavg()[0]}
+    return {"wall": wall, "members": len(sw.members), "sum_member_seconds": own,
+            "cpu_seconds_per_member": sw.stats["cpu_seconds_per_member"],
+            "workers": sw.stats["workers"], "engine": sw.stats["engine"],
+            "commits": sw.stats["commits"], "commit_seconds": sw.stats["commit_seconds"],
+            "failed": len(sw.failed), "problems": len(sw.problems())}
+
+
+def _run(sweep_name, label, tmp, engine, address=None):
+    """One timed sweep in a new process: ``(archive path, figures)``."""
+    path = Path(tmp) / f"{sweep_name}-{label}.h5"
+    load = os.getloadavg()[0]
+    r = subprocess.run([sys.executable, __file__, "--one", sweep_name, str(path), engine] +
+                       ([address] if address else []), capture_output=True, text=True,
+                       env=dict(os.environ, OMP_NUM_THREADS="1", OPENBLAS_NUM_THREADS="1"))
+    if r.returncode != 0:
+        raise RuntimeError(f"{engine} run failed: {r.stderr[-2000:]}")
+    out = json.loads(r.stdout.strip().splitlines()[-1])
+    out["load_before"] = load
+    return path, out
+
+
+def _spin(_):
+    """A trivially parallel CPU job: pure Python and small LAPACK solves."""
+    t = time.perf_counter()
+    s = 0
+    for i in range(1_500_000):
+        s += i * i
+    a = np.random.default_rng(0).random((100, 100)) + 100 * np.eye(100)
+    for _ in range(300):
+        np.linalg.solve(a, a)
+    return time.perf_counter() - t
+
+
+def ideal_speedup(reps=3):
+    """Wall of 4 tasks in 1 process over their wall in a pool of 2 (median of ``reps``)."""
+    import multiprocessing
+    out = []
+    with multiprocessing.get_context("forkserver").Pool(2) as pool:
+        pool.map(_spin, [0, 0])
+        for _ in range(reps):
+            t0 = time.perf_counter()
+            [_spin(0) for _ in range(4)]
+            serial = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            pool.map(_spin, range(4), chunksize=1)
+            out.append(serial / (time.perf_counter() - t0))
+    return float(np.median(out))
 
 
 def _cluster(n):
@@ -129,49 +200,22 @@ def pool_start():
     return time.perf_counter() - t0
 
 
-def engines(tmp):
+def engines(tmp, sweep_name, address):
     """The three engines in the order serial, pool, Dask, Dask, pool, serial (the load of
     a shared machine drifts: each engine's figure is the mean of its two runs)."""
-    from distributed import Client
     runs = {"serial": [], "pool": [], "dask": []}
     paths = {}
-    address, procs, logdir = _cluster(2)
-    try:
-        deadline = time.monotonic() + 120
-        while True:
-            try:
-                client = Client(address, timeout=5, set_as_default=False)
-                break
-            except OSError:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.5)
-        client.wait_for_workers(2, timeout=120)
-        # the workers import elastobif on their first task: warm them, as a cluster in use would be
-        client.run(lambda: __import__("elastobif.sweep"))
-        from distributed import as_completed
-        t0 = time.perf_counter()
-        futs = [client.submit(abs, -i, pure=False) for i in range(256)]
-        with client.as_current():
-            for _ in as_completed(futs, with_results=True):
-                pass
-        noop = 2 * (time.perf_counter() - t0) / 256
-        kw = {"serial": {"workers": 1}, "pool": {"workers": 2}, "dask": {"client": client}}
-        for k, name in enumerate(["serial", "pool", "dask", "dask", "pool", "serial"]):
-            paths[name], r = _run(f"{name}{k}", tmp, **kw[name])
-            runs[name].append(r)
-        client.close()
-    finally:
-        _stop(procs)
-        shutil.rmtree(logdir, ignore_errors=True)
+    for k, name in enumerate(["serial", "pool", "dask", "dask", "pool", "serial"]):
+        paths[name], r = _run(sweep_name, f"{name}{k}", tmp, name, address if name == "dask" else None)
+        runs[name].append(r)
     ref = _values(paths["serial"])
-    out = {"dask_noop_task_ms": 1e3 * noop, "member_image_ms": 1e3 * _image_seconds(paths["serial"])}
+    out = {"member_image_ms": 1e3 * _image_seconds(paths["serial"])}
     for name, rs in runs.items():
         r = {key: float(np.mean([x[key] for x in rs])) for key in ("wall", "sum_member_seconds",
                                                                    "cpu_seconds_per_member", "load_before")}
         r.update(members=rs[0]["members"], workers=rs[0]["workers"], engine=name, walls=[x["wall"] for x in rs],
                  loads=[x["load_before"] for x in rs], commits=rs[0]["commits"],
-                 commit_seconds=rs[0]["commit_seconds"])
+                 commit_seconds=rs[0]["commit_seconds"], failed=rs[0]["failed"], problems=rs[0]["problems"])
         if name != "serial":
             r["identical_to_serial"] = _values(paths[name]) == ref
         out[name] = r
@@ -183,6 +227,22 @@ def engines(tmp):
         r["speedup_vs_serial"] = out["serial"]["wall"] / r["wall"]
         r["seconds_per_member"] = r["sum_member_seconds"] / r["members"]
     return out
+
+
+def noop_round_trip(address):
+    """Seconds per task and worker of a no-op task through the cluster."""
+    from distributed import Client, as_completed
+    client = Client(address, timeout=30, set_as_default=False)
+    try:
+        client.wait_for_workers(2, timeout=120)
+        t0 = time.perf_counter()
+        futs = [client.submit(abs, -i, pure=False) for i in range(256)]
+        with client.as_current():
+            for _ in as_completed(futs, with_results=True):
+                pass
+        return 2 * (time.perf_counter() - t0) / 256
+    finally:
+        client.close()
 
 
 def archive_1000(tmp):
@@ -242,23 +302,33 @@ def archive_1000(tmp):
 
 def main():
     tmp = tempfile.mkdtemp()
+    address, procs, logdir = _cluster(2)
     try:
-        res = {"machine": machine_info(), "load_start": os.getloadavg(), "engines": engines(tmp),
-               "pool_start_s": pool_start(),
-               "archive_1000": archive_1000(tmp), "load_end": os.getloadavg()}
+        res = {"machine": machine_info(), "load_start": os.getloadavg(), "ideal_speedup_start": ideal_speedup()}
+        res["dask_noop_task_ms"] = 1e3 * noop_round_trip(address)
+        res["sweeps"] = {name: engines(tmp, name, address) for name in SWEEPS}
+        res.update(ideal_speedup_end=ideal_speedup(), pool_start_s=pool_start(), archive_1000=archive_1000(tmp),
+                   load_end=os.getloadavg())
     finally:
+        _stop(procs)
+        shutil.rmtree(logdir, ignore_errors=True)
         shutil.rmtree(tmp, ignore_errors=True)
-    e = res["engines"]
-    for k, r in e.items():
-        if not isinstance(r, dict):
-            continue
-        print(f"{k:>6}: {r['members']} members in {r['wall']:.2f} s (runs {r['walls'][0]:.2f}, {r['walls'][1]:.2f} "
-              f"at load {r['loads'][0]:.1f}, {r['loads'][1]:.1f}; x{r['speedup_vs_serial']:.2f} vs serial), "
-              f"{r['seconds_per_member']:.3f} s per member ({r['cpu_seconds_per_member']:.3f} s CPU), "
-              f"overhead {r['overhead_per_member_ms']:.1f} ms/member"
-              + (f", identical to serial: {r['identical_to_serial']}" if "identical_to_serial" in r else ""))
-    print(f"Dask round trip of a no-op task: {e['dask_noop_task_ms']:.1f} ms per task and worker; writing a "
-          f"member's HDF5 image: {e['member_image_ms']:.1f} ms")
+    print(f"a trivially parallel job runs x{res['ideal_speedup_start']:.2f} faster on 2 processes at the start, "
+          f"x{res['ideal_speedup_end']:.2f} at the end (what this machine allows)")
+    for name, e in res["sweeps"].items():
+        print(f"sweep {name!r}:")
+        for k, r in e.items():
+            if not isinstance(r, dict):
+                continue
+            print(f"  {k:>6}: {r['members']} members in {r['wall']:.2f} s (runs {r['walls'][0]:.2f}, "
+                  f"{r['walls'][1]:.2f} at load {r['loads'][0]:.1f}, {r['loads'][1]:.1f}; "
+                  f"x{r['speedup_vs_serial']:.2f} vs serial), {r['seconds_per_member']:.3f} s per member "
+                  f"({r['cpu_seconds_per_member']:.3f} s CPU), overhead {r['overhead_per_member_ms']:.1f} ms/member"
+                  + (f", identical to serial: {r['identical_to_serial']}" if "identical_to_serial" in r else "")
+                  + (f", {r['failed']} failed" if r["failed"] else "")
+                  + (f", {r['problems']} problems" if r["problems"] else ""))
+        print(f"  writing a member's HDF5 image: {e['member_image_ms']:.1f} ms")
+    print(f"Dask round trip of a no-op task: {res['dask_noop_task_ms']:.1f} ms per task and worker")
     a = res["archive_1000"]
     print(f"1000-member archive ({a['size_MB']:.0f} MB): info {a['info_new_process_s']:.2f} s (new process), "
           f"load {a['load_in_process_s']:.3f} s, xarray open+load {a['xarray_open_load_s']:.3f} s "
@@ -272,4 +342,7 @@ def main():
 
 
 if __name__ == "__main__":
-    main()
+    if len(sys.argv) > 1 and sys.argv[1] == "--one":
+        print(json.dumps(_run_here(*sys.argv[2:])))
+    else:
+        main()

@@ -140,6 +140,9 @@ def build_parser():
     w.add_argument("--scheduler", default=None, metavar="tcp://HOST:PORT",
                    help="run the members on this Dask scheduler (start one with dask scheduler, dask worker)")
     w.add_argument("--quiet", action="store_true", help="no progress bar and no summary")
+    w.add_argument("--unfold", action="store_true",
+                   help="at dtheta != 0, also trace the branches disconnected from the primary one (from the "
+                        "bent branches of the symmetric plate, continued in dtheta)")
     w.add_argument("--T0", type=number, default=None, help="bending strength (default 0)")
     w.add_argument("--S0", type=number, default=None, help="buckling strength (default 0)")
     w.add_argument("--H-over-Hc", type=number, default=None, help="thickness H/Hc (with --r)")
@@ -638,14 +641,14 @@ def cmd_sweep(a, argv):
     check_writable(a.output)
     # every grid point is checked before anything is written
     from .sweep import make_job
-    make_job(_sweep_start(a), a.param, stop, grid, opts, onset)
+    make_job(_sweep_start(a), a.param, stop, grid, opts, onset, a.unfold)
     client = None
     if a.scheduler:
         client = _dask_client(a.scheduler)
     prog = _SweepProgress(a.quiet)
     try:
         sw = eb.sweep(_sweep_start(a), a.param, stop, grid=grid, workers=a.workers, client=client,
-                      archive=a.output, progress=prog, onset=onset,
+                      archive=a.output, progress=prog, onset=onset, unfold=a.unfold,
                       command="elastobif " + " ".join(shlex.quote(v) for v in argv), **opts)
     finally:
         prog.done()

@@ -689,27 +689,35 @@ def _sweep_args(path, raw):
     where = _where(path, "sweep")
     tbl = _table(raw.get("sweep"), where)
     checks = {"param": lambda v, w: _str(v, w, ALL_PARAMS), "stop": value, "plate": _table, "grid": _table,
-              "workers": lambda v, w: _int(v, w, 1), **_TRACE_OPTIONS}
+              "workers": lambda v, w: _int(v, w, 1), "unfold": _bool, **_TRACE_OPTIONS}
     _check(tbl, where, checks, required=("param", "stop", "plate", "grid"))
     start = {k: value(v, f"{where}.plate.{k}") for k, v in tbl["plate"].items()}
     grid = {k: _grid_values(v, f"{where}.grid.{k}") for k, v in tbl["grid"].items()}
     opts = {k: (value(tbl[k], f"{where}.{k}") if k in _FLOAT_OPTIONS else tbl[k])
             for k in _TRACE_OPTIONS if k in tbl}
-    from .sweep import make_job
+    if tbl.get("unfold"):
+        opts["unfold"] = True
     with _named(where):
-        make_job(start, tbl["param"], value(tbl["stop"], f"{where}.stop"), grid, opts)
+        _sweep_job(start, tbl["param"], value(tbl["stop"], f"{where}.stop"), grid, opts)
     return start, tbl["param"], value(tbl["stop"], f"{where}.stop"), grid, opts, tbl.get("workers")
+
+
+def _sweep_job(start, param, stop, grid, opts):
+    """The sweep's job (checked) from a scene's options (``unfold`` among them)."""
+    from .sweep import make_job
+    trace_opts = {k: v for k, v in opts.items() if k != "unfold"}
+    return make_job(start, param, stop, grid, trace_opts, unfold=bool(opts.get("unfold", False)))
 
 
 def _phasemap_scene(sc, progress=None):
     """A sweep into the scene's archive (resumed when it holds the same sweep, else
     computed anew) and its phase map."""
     from .archive import is_sweep_archive
-    from .sweep import job_key, load_sweep, make_job, sweep
+    from .sweep import job_key, load_sweep, sweep
     start, param, stop, grid, opts, workers = _sweep_args(sc.path, sc.raw)
     if os.path.exists(sc.archive):
         if not is_sweep_archive(sc.archive) or \
-                job_key(load_sweep(sc.archive).job) != job_key(make_job(start, param, stop, grid, opts)):
+                job_key(load_sweep(sc.archive).job) != job_key(_sweep_job(start, param, stop, grid, opts)):
             os.remove(sc.archive)
     return sweep(start, param, stop, grid=grid, workers=workers, archive=sc.archive, progress=progress,
                command=f"elastobif scene {sc.path}", **opts)

@@ -232,9 +232,14 @@ ONSET_OPTIONS = ("along", "search_stop", "search_param", "mode", "param_range", 
                  "ds_max", "max_steps")
 
 
-def make_job(start, param, stop, grid, options, onset=None):
+def make_job(start, param, stop, grid, options, onset=None, unfold=False):
     """The job of a sweep, checked: every grid point makes a valid plate and a valid
     trace window. Raises ValueError with one line naming the problem."""
+    if not isinstance(unfold, bool):
+        raise ValueError(f"unfold must be True or False, got {unfold!r}")
+    if unfold and (onset is not None or param == "dtheta"):
+        raise ValueError("unfold traces the disconnected branches of a trace in a parameter other than dtheta"
+                         + (", not of an onset curve" if onset is not None else ""))
     if param not in ALL_PARAMS:
         raise ValueError(f"param must be one of {', '.join(ALL_PARAMS)}, got {param!r}")
     if not isinstance(grid, dict) or not grid:
@@ -300,6 +305,8 @@ def make_job(start, param, stop, grid, options, onset=None):
            "grid": [[k, list(v)] for k, v in axes.items()]}
     if onset is not None:
         job["onset"] = onset
+    if unfold:
+        job["unfold"] = True
     for point in grid_points(job):
         _member_plate(job, point)
     return job
@@ -360,6 +367,7 @@ def run_member(job, index):
     failure of the member's trace is its one-line reason, never an exception."""
     from .trace import trace
     point = grid_points(job)[index]
+    extra = []
     t0, c0 = time.perf_counter(), time.process_time()
     try:
         plate = _member_plate(job, point)
@@ -377,6 +385,11 @@ def run_member(job, index):
             if "at" in opts:
                 opts["at"] = tuple(opts["at"])
             diag = trace(plate, job["param"], job["stop"], **opts)
+            if job.get("unfold") and plate.dtheta != 0:
+                from .unfold import trace_disconnected
+                more = trace_disconnected(plate, job["param"], job["stop"], known=diag, **opts)
+                diag.extend(more, group="unfold")
+                extra = [f"unfold: {n}" for n in more.meta["notes"]]
     except Exception as exc:  # a member that fails is recorded, the sweep goes on
         text = " ".join(str(exc).split()) or type(exc).__name__
         return Result(index, None, "", f"{type(exc).__name__}: {text}", time.perf_counter() - t0, [], [], -1,
@@ -385,7 +398,7 @@ def run_member(job, index):
     bio = io.BytesIO()
     with h5py.File(bio, "w") as f:
         content = _write(diag, f)
-    return Result(index, bio.getvalue(), content, "", seconds, diag.problems(), special_rows(diag),
+    return Result(index, bio.getvalue(), content, "", seconds, diag.problems() + extra, special_rows(diag),
                   len(diag.branches), cpu)
 
 
@@ -689,7 +702,7 @@ def _engine(workers, client, todo):
 
 
 def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, progress=None, command="",
-          commit_interval=0.5, onset=None, **options):
+          commit_interval=0.5, onset=None, unfold=False, **options):
     """Trace ``param`` to ``stop`` at every point of ``grid``: one :func:`elastobif.trace` per member.
 
     Parameters
@@ -723,6 +736,11 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
         value or a pair), found by a search up to ``onset["search_stop"]``
         (:func:`elastobif.onset.trace_onset`, whose keywords the dict may hold). The
         member's diagram holds the curve in ``curves``.
+    unfold : bool
+        At members with ``dtheta != 0``, also trace the branches that the primary
+        branch does not reach (:func:`elastobif.unfold.trace_disconnected`: from the
+        bent branches of the symmetric plate, continued in ``dtheta``); they join the
+        member's diagram in the group ``unfold``.
     **options
         Passed to every trace (``tol``, ``at``, ``switch``, ``N``, ...; see :func:`elastobif.trace`).
 
@@ -734,7 +752,7 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
         trace where it ran), ``cpu_seconds_per_member`` (its CPU time), ``commits``,
         ``commit_seconds``.
     """
-    job = make_job(start, param, stop, grid, options, onset)
+    job = make_job(start, param, stop, grid, options, onset, unfold)
     if client is not None and workers is not None:
         raise ValueError("give workers or client, not both (a Dask cluster has its own workers)")
     points = grid_points(job)

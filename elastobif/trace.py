@@ -140,6 +140,7 @@ def _transfer_many(kind, N, L, breaks, X, c, disc):
     return out
 
 
+@single_threaded
 def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="chebyshev",
           N=None, L=None, far="robin", eigen=True, ds=None, ds_min=1e-9, ds_max=None,
           max_steps=2000, phi0_max=1.5, dphi0_max=0.1, archive=None, progress=None, command="",
@@ -484,6 +485,9 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
             choice = ("elements", split_unresolved(d, last.y[:-1], tol, frac=SETTLE), d.L)
         else:
             choice = choose_discretisation(min(cs), max(cs), tol, basis, kappa=_round_kappa(kappa))
+            if choice[0] == "global" and not elements and choice[2] < d.L:
+                # the branch keeps its longer domain: the degree must resolve on that one
+                choice = choose_discretisation(min(cs), max(cs), tol, basis, kappa=_round_kappa(kappa), L=d.L)
             if choice[0] == "global" and not elements:
                 N_new = choice[1]
                 if "N too small" in why:

@@ -211,3 +211,29 @@ def test_bent_branch_layer_is_refined_not_flagged():
             _, J, _ = fine.compiled.eval(x, p)
             n_fine, _ = eigenvalues(np.asarray(J), fine.system.mass)
             assert b.n_unstable[i] == n_fine, (i, b.n_unstable[i], n_fine)
+
+
+def test_layer_refinement_keeps_the_branch_domain():
+    """A phase-map member (H/Hc = 0.8, r = 250, theta_e from 0.1 to 3, tol 1e-6): the
+    bent branch's layer needs a finer N on the branch's own L = 14, not on the shorter
+    domain its window alone would get (there N = 54 looked enough, and the counts near
+    phi0_max were flagged). Every count is certified; the last of the branch agrees
+    with a dense count on a mesh 1.5 times finer."""
+    from elastobif.core.newton import newton
+    from elastobif.core.stability import eigenvalues
+    from elastobif.plate.model import COORDS
+    from elastobif.plate.problem import discretisation
+    pl = eb.Plate.from_coords({"H_over_Hc": 0.8, "r": 250.0, "theta_e": 0.1, "dtheta": 0.0}, "thickness")
+    diag = eb.trace(pl, "theta_e", 3.0, tol=1e-6, phi0_max=1.45)
+    assert diag.problems() == []
+    b = diag.branches[1]
+    assert b.parent and b.end_reason == "phi0_max"
+    fine = discretisation(b.basis, int(math.ceil(1.5 * b.N / 2) * 2), b.L, "robin", b.tol, b.coords)
+    i = len(b) - 1
+    q = dict(b.fixed)
+    q[b.param] = b.values[i]
+    p = np.array([q[name] for name in COORDS[b.coords]])
+    res = newton(lambda x: fine.compiled.eval(x, p)[:2], b.solution(i)(fine.basis.S)[0], 1e-12)
+    assert res.success, res.message
+    _, J, _ = fine.compiled.eval(res.y, p)
+    assert b.n_unstable[i] == eigenvalues(np.asarray(J), fine.system.mass)[0]

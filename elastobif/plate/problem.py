@@ -292,17 +292,18 @@ def split_breaks(eb, x, limit):
 ELEMENTS_ABOVE = 401
 
 
-def choose_discretisation(c_min, c_max, tol, basis="chebyshev", kappa=0.0, N_max=400):
+def choose_discretisation(c_min, c_max, tol, basis="chebyshev", kappa=0.0, N_max=400, L=None):
     """``("global", N, L)`` or ``("elements", breaks, L)``: the cheaper resolving discretisation.
 
     The global degree is :func:`elastobif.plate.model.choose_resolution`'s; where it
     would exceed ``ELEMENTS_ABOVE`` unknowns (or ``N_max``, or ``c`` is beyond what a
     global polynomial affords) the elements of :func:`element_breaks` on the same
-    (or, for ``c_min`` below ``-C_MIN``, a longer) domain are chosen instead.
+    (or, for ``c_min`` below ``-C_MIN``, a longer) domain are chosen instead. ``L``
+    given: on that domain (the degree resolves the modes and the layer there).
     """
     from .model import choose_resolution, domain_length
     try:
-        N, L = choose_resolution(c_min, c_max, tol, basis, N_max, kappa)
+        N, L = choose_resolution(c_min, c_max, tol, basis, N_max, kappa, L)
         if N + 1 <= ELEMENTS_ABOVE:
             return "global", N, L
     except ValueError:
