@@ -267,14 +267,31 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     cont.disc = disc
     cont.refine = not user_resolution
 
+    # the first point(s)
+    x0 = _transfer(x_start, disc) if x_start is not None else np.zeros(disc.N + 1)
+    try:
+        firsts = start_points(cont, x0, v0, stop, x_start.kind if x_start is not None else "", tol)
+    except RuntimeError as exc:
+        if x_start is not None or plate.dtheta == 0 or param == "dtheta" or not str(exc).startswith("no solution"):
+            raise
+        # hysteresis, and Newton from the straight profile fails: the straight plate
+        # solves dtheta = 0 exactly, and its continuation in dtheta reaches this plate
+        # on its primary branch
+        sp = _start_by_dtheta(plate, tol, basis, far, phi0_max)
+        if sp is None:
+            raise RuntimeError(f"{exc}; nor did the continuation in dtheta from the straight plate reach "
+                               f"dtheta = {plate.dtheta:g}") from None
+        log.info("start: Newton from Phi = 0 failed (%s); reached by continuation in dtheta from the straight "
+                 "plate, Phi(0) = %.6g", exc, sp.profile[0])
+        return trace(sp, param, stop, at=at, switch=switch, depth=depth, tol=tol, basis=basis, N=N, L=L, far=far,
+                     eigen=eigen, ds=ds, ds_min=ds_min, ds_max=ds_max, max_steps=max_steps, phi0_max=phi0_max,
+                     dphi0_max=dphi0_max, archive=archive, progress=progress, command=command,
+                     estimates=estimates, mirror=mirror)
+
     meta = {"command": command, "created": _dt.datetime.now(_dt.timezone.utc).isoformat()}
     diag = Diagram(meta=meta, complete=False)
     live = LiveArchive(archive, diag) if archive is not None else None
     rec = _PlateRecorder(diag, live, plate, param, coords, basis, tol, far, shortfall, opts.n_eigs, estimates)
-
-    # the first point(s)
-    x0 = _transfer(x_start, disc) if x_start is not None else np.zeros(disc.N + 1)
-    firsts = start_points(cont, x0, v0, stop, x_start.kind if x_start is not None else "", tol)
 
     def refine(cn, points, why):
         return _refine(cn, points, plate, param, tol, basis, far, opts, why, coords)
@@ -288,6 +305,18 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     if live is not None:
         live.close(complete=True)
     return diag
+
+
+def _start_by_dtheta(plate, tol, basis, far, phi0_max):
+    """The plate's state on the continuation in ``dtheta`` of the straight plate
+    (``dtheta = 0``, the other parameters the plate's): a StartPoint, or None when that
+    branch does not reach the plate's ``dtheta`` (a fold in ``dtheta`` before it)."""
+    h = trace(plate.with_param("dtheta", 0.0), "dtheta", plate.dtheta, switch=False, tol=tol, basis=basis, far=far,
+              eigen=False, phi0_max=phi0_max)
+    b = h.branches[0]
+    if b.end_reason != "stop" or b.values[-1] != plate.dtheta:
+        return None
+    return h.point("b0:-1")
 
 
 class _PlateRecorder(DiagramRecorder):

@@ -66,3 +66,37 @@ def test_mirror_symmetry_with_hysteresis():
     ba, bb = a.branches[0], b.branches[0]
     np.testing.assert_allclose(bb.values, ba.values, rtol=0, atol=1e-10)
     np.testing.assert_allclose(np.asarray(bb.profiles), -np.asarray(ba.profiles), rtol=0, atol=1e-10)
+
+
+#: a plate with hysteresis whose state Newton does not reach from the straight profile
+#: (found by a random search: the strongly bent state, Phi(0) ~ 0.99)
+HARD_START = dict(T0=4.0459372884781555, S0=26.613867207268775, theta_e=1.0652843944919659,
+                  dtheta=-0.24222498532400324)
+
+
+def test_start_reached_by_continuation_in_dtheta():
+    """Where Newton from Phi = 0 fails, the first point is the straight plate continued
+    in dtheta: the trace starts, its first point solves the plate (residual re-check), and
+    the mirror plate (-dtheta) starts at the mirror state (MODEL.md: (Phi, dtheta) ->
+    (-Phi, -dtheta)), to 1e-9."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).parent / "stress"))
+    from _stress import residuals
+    d = eb.trace(eb.Plate(**HARD_START), "T0", HARD_START["T0"] + 0.5, switch=False, eigen=False)
+    b = d.branches[0]
+    assert b.values[0] == HARD_START["T0"] and b.end_reason == "stop"
+    assert abs(b.phi0[0]) > 0.5
+    assert residuals(b, floor=True).max() < 1e-8
+    m = eb.trace(eb.Plate(**{**HARD_START, "dtheta": -HARD_START["dtheta"]}), "T0", HARD_START["T0"] + 0.5,
+                 switch=False, eigen=False)
+    assert abs(m.branches[0].phi0[0] + b.phi0[0]) < 1e-9
+
+
+def test_no_start_says_why():
+    """Random benchmark set 28: neither Newton nor the continuation in dtheta (it folds
+    back before dtheta = -0.24) reaches a state: one error naming both."""
+    pl = eb.Plate(T0=8.553953903842563, S0=35.83408678415374, theta_e=0.8688668709721648,
+                  dtheta=-0.24165010845458632)
+    with pytest.raises(RuntimeError, match="no solution at the start.*continuation in dtheta"):
+        eb.trace(pl, "S0", 53.75113017623062)
