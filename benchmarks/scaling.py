@@ -24,7 +24,7 @@ recorded.
 
 Run:  .venv/bin/python benchmarks/scaling.py   (part of ``make bench``; about 10 minutes)
       .venv/bin/python benchmarks/scaling.py --plot-only   (the chart again from the JSON)
-      .venv/bin/python benchmarks/scaling.py --elements-only   (part 2 alone)
+      .venv/bin/python benchmarks/scaling.py --elements-only   (part 2 again, part 1 kept from the JSON)
 Writes build/bench/scaling.json, scaling_elements.json and scaling.png (make
 bench-publish copies them to benchmarks/results/).
 """
@@ -123,7 +123,11 @@ def main(argv=None):
         plot(out)
         return out
     machine = machine_info()
-    rows = [] if "--elements-only" in argv else global_rows()
+    if "--elements-only" in argv:        # keep the global rows of the last run
+        old = results_dir() / "scaling.json"
+        rows = json.loads(old.read_text())["rows"] if old.exists() else []
+    else:
+        rows = global_rows()
     el = scaling_elements.main()
     machine["loadavg_at_end"] = list(os.getloadavg())
     out = {"machine": machine, "blas_threads": os.environ.get("OPENBLAS_NUM_THREADS"), "L": L, "rows": rows}

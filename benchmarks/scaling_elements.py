@@ -11,11 +11,12 @@ on a fixed discretisation, with and without stability:
   ``L = 14 - c`` (what ``choose_discretisation`` gives beyond one polynomial), sparse
   LU (SuperLU), the stability count by shift-invert Arnoldi with the plate's bound
   (``core.stability.sparse_eigenvalues``);
-* global: one Chebyshev polynomial of the degree ``choose_resolution`` gives (it stops
-  at ``N = 400``), dense LU, the dense (tracked) count.
+* global: one Chebyshev polynomial of the degree ``choose_resolution`` gives with
+  ``N_max = 1000`` (``trace``'s limit; the automatic choice goes onto elements above
+  401 unknowns, c below about -60), dense LU, the dense (tracked) count.
 
-Both paths run on the same ``c`` from -5 to -50, so they overlap between ~70 and
-~1500 unknowns. Alongside, the kernels of one point at the straight state
+Both paths run on the same ``c`` from -5 to -120, so they overlap in n between 273
+and 961 and, at equal physics (equal ``c``), the crossover shows. Alongside, the kernels of one point at the straight state
 (``T0 = 0.5``) are timed on their own: residual + bordered Jacobian, the LU of the
 bordered matrix (``splu`` or LAPACK ``getrf``), and the stability count (shift-invert
 Arnoldi including its ``splu``, or the dense Schur-complement eigenvalues).
@@ -78,7 +79,10 @@ THETA_E = 3 * math.pi / 4
 TOL = 1e-10
 T_STOP = 1.0
 C_ELEMENTS = [-5, -10, -15, -20, -30, -50, -70, -100, -110, -150, -200, -300, -400]
-C_GLOBAL = [-5, -10, -15, -20, -30, -40, -50, -60]
+C_GLOBAL = [-5, -10, -15, -20, -30, -40, -50, -60, -70, -80, -100, -120]
+#: the global degree is choose_resolution's up to this (trace's limit on N; the
+#: automatic choice, choose_discretisation, goes onto elements above 401 unknowns)
+N_MAX_GLOBAL = 1000
 #: with stability, elements only while the count is decidable (<= k_max = 256 unstable
 #: eigenvalues: c >= -113); the kernel alone is tried once at -150 to show the failure
 C_EIGEN_MIN = -110
@@ -99,7 +103,7 @@ def make_disc(c, kind):
     L = 14.0 - c
     if kind == "elements":
         return element_discretisation("chebyshev", ELEMENT_P, element_breaks(c, c, L), tol=TOL)
-    N, L = choose_resolution(c, c, TOL, "chebyshev")
+    N, L = choose_resolution(c, c, TOL, "chebyshev", N_MAX_GLOBAL)
     return discretisation("chebyshev", N, L, tol=TOL)
 
 
