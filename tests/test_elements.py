@@ -325,3 +325,37 @@ def test_trace_refuses_beyond_the_elements():
     import elastobif as eb
     with pytest.raises(ValueError, match="no affordable discretisation"):
         eb.trace(eb.Plate(T0=0.0, S0=2e4, theta_e=0.75 * math.pi), "T0", 1.0, switch=False)
+
+
+def test_carried_counts_match_the_airy_count_across_branch_points(monkeypatch):
+    """The straight plate in pure buckling on elements (theta_e = 3pi/4, S0 from 70.5 to
+    71: c near -100, about 210 unstable modes, three branch points): the first point
+    gets a full shift-invert count, the others carry it across their steps from the
+    near-zero spectra (Continuation._carry). Every count, carried or not, equals the
+    exact one of the Airy relation (tests/test_resolution.py), and most were carried."""
+    import math
+
+    import elastobif as eb
+    from elastobif.core import continuation as C
+    from test_resolution import exact_unstable_count
+    carried = []
+    orig = C.Continuation._carry
+
+    def spy(self, pt, ref, Jx, bound):
+        ok = orig(self, pt, ref, Jx, bound)
+        carried.append(ok)
+        return ok
+    monkeypatch.setattr(C.Continuation, "_carry", spy)
+    th = 0.75 * math.pi
+    diag = eb.trace(eb.Plate(T0=0.0, S0=70.5, theta_e=th), "S0", 71.0, switch=False)
+    b = diag.branches[0]
+    assert len(b.breaks) > 2 and b.end_reason == "stop"
+    assert sum(1 for s in diag.special if s.kind == "BP") >= 2
+    checked = 0
+    for i in range(len(b)):
+        if b.kinds[i] == "BP":
+            continue
+        assert b.n_unstable[i] == exact_unstable_count(0.0, b.values[i], th), (i, b.values[i])
+        checked += 1
+    assert checked >= 10
+    assert sum(carried) >= 0.7 * len(carried) and sum(carried) >= 10, (sum(carried), len(carried))

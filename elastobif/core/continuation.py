@@ -117,7 +117,7 @@ from scipy.sparse.linalg import ArpackNoConvergence
 
 from .newton import newton, lu_factor, lu_logdet, lu_solve, splu_factor, splu_logdet
 from .stability import (SpectrumTracker, eigenvalues, gershgorin, leading, reduced_operator, refine_eigenvalue,
-                        sparse_eigenvalues, spectrum, touching, tracked_eigenvalues)
+                        sparse_eigenvalues, spectrum, top_eigenvalues, touching, tracked_eigenvalues)
 
 log = logging.getLogger(__name__)
 
@@ -129,6 +129,9 @@ NEAR, NEAR_ITER, NEAR_TOL = 6, 40, 1e-3
 NEAR_MIN_ITER = 4
 #: least |cos| between an eigenvector and its partner across a step
 NEAR_COS = 0.9
+#: sparse path with eigenvalues: carry a point's count across its step from the
+#: near-zero spectra of its ends (:meth:`Continuation._carry`) instead of a full count
+CARRY = True
 #: up to this size, the step control counts the unstable eigenvalues exactly (one
 #: dense solve, which there costs less than the subspace iteration) where the chord
 #: certificate refuses a step. Measured on the plate's bent branch, one BLAS thread:
@@ -349,6 +352,8 @@ class Continuation:
         #: steps the chord certificate settled, and steps it refused (these paid
         #: for the dense count), without eigenvalues
         self.cert_settled = 0
+        #: sparse path: points whose count was carried across their step (:meth:`_carry`)
+        self.carried = 0
         self.cert_refused = 0
         #: with eigenvalues: the eigenbasis the counts are certified in, and how many
         #: points were certified by it (``tracked``) or needed a full solve
@@ -530,10 +535,12 @@ class Continuation:
         pt.near = mu[o]
         pt.near_vectors = X[:, o] / np.linalg.norm(X[:, o], axis=0)
 
-    def add_eigen(self, pt, Jx=None):
+    def add_eigen(self, pt, Jx=None, ref=None):
         """``n_unstable`` and the leading eigenvalues of ``pt`` (``Jx`` its Jacobian, or
         evaluated here): certified in the tracker's basis where it can be (see
-        :class:`SpectrumTracker`), from a full solve (which renews the basis) where not."""
+        :class:`SpectrumTracker`), from a full solve (which renews the basis) where not.
+        On the sparse path, ``ref`` (the point before ``pt`` on its branch) offers the
+        count carried across the step (:meth:`_carry`) before a full count."""
         p = self._params(pt.lam)
         if Jx is None:
             _, Jx, _ = self.system.compiled.eval(pt.y[:-1], p)
@@ -543,6 +550,11 @@ class Continuation:
             # shift-invert Arnoldi; the count is certain given the problem's bound
             # (see core.stability.sparse_eigenvalues)
             b, bi = bound(pt.y[:-1], p)
+            if ref is not None and bi == 0 and self._carry(pt, ref, Jx, b):
+                if self.system.certify is not None:
+                    pt.stability_note = self.system.certify(pt.y[:-1], p, Jx) or ""
+                    pt.refinable = bool(pt.stability_note)
+                return
             try:
                 pt.n_unstable, pt.eigs = sparse_eigenvalues(Jx, self.system.mass, b, bi, self.opts.n_eigs,
                                                             dense_max=DENSE_FALLBACK_N)
@@ -567,6 +579,59 @@ class Continuation:
         if self.system.certify is not None:
             pt.stability_note = self.system.certify(pt.y[:-1], p, Jx) or ""
             pt.refinable = bool(pt.stability_note)
+
+    def _carry(self, pt, ref, Jx, bound):
+        """The count of ``pt`` carried from ``ref`` across the step between them (sparse
+        path, real unstable spectrum); False where it cannot be, and a full count follows.
+
+        With a real unstable spectrum (the problem's ``stability_bound`` says so:
+        ``bound_im = 0``, as :func:`sparse_eigenvalues` assumes too) the count changes
+        only where a real eigenvalue of ``Jx v = mu M v`` passes through zero. Both
+        ends get the ``NEAR`` eigenvalues nearest zero (:meth:`add_near`, linear in
+        ``n``), paired across the step through their eigenvectors exactly as the
+        step control without eigenvalues pairs them (:func:`_near_pairs`: one-to-one,
+        ``|cos| >= NEAR_COS``, no pair moving by a quarter of the radius ``r``, so that no
+        eigenvalue from beyond ``r / 2`` can have reached zero). The count is then
+        ``ref``'s plus the pairs that go from ``Re mu < 0`` to ``> 0``, minus those that go
+        back, provided that the parity agrees with the sign of ``det Jx`` (a real
+        crossing flips it). A full count is made where the pairing is not trusted, the
+        parity disagrees, ``ref`` has no certified count, or ``n <= NEAR_DENSE_N``.
+        What this adds to the full count's assumptions is what the pairing cannot see
+        (the module docstring): an eigenvalue beyond the six nearest zero moving four
+        times faster than those inside, a near-defective pair whose eigenvectors stay
+        parallel, an eigenvalue out and back within one step. The leading
+        eigenvalues of a carried point are the ``n_keep`` nearest a shift just above
+        ``ref``'s largest (:func:`top_eigenvalues`): informative, not part of the count."""
+        if not CARRY or self.n <= NEAR_DENSE_N or ref.n_unstable < 0 or getattr(ref, "eigs", None) is None:
+            return False
+        if ref.det_sign == 0 or pt.det_sign == 0:
+            return False
+        self._near_of(ref)
+        if pt.near is None:
+            self.add_near(pt)
+        pairs = _near_pairs(ref, pt)
+        if pairs is None:
+            return False
+        x, y = pairs
+        real = (np.abs(x.imag) <= 1e-8 * np.abs(x)) & (np.abs(y.imag) <= 1e-8 * np.abs(y))
+        up = int(np.count_nonzero(real & (x.real < 0) & (y.real > 0)))
+        down = int(np.count_nonzero(real & (x.real > 0) & (y.real < 0)))
+        if (up + down) % 2 != (ref.det_sign != pt.det_sign) or ref.n_unstable + up - down < 0:
+            return False
+        # the leading eigenvalues near the last point's (the bound is loose, and
+        # Arnoldi converges slowly far from its shift)
+        top = ref.eigs[np.isfinite(ref.eigs)]
+        if top.size == 0:
+            return False
+        gap = float(top[0].real - top[1].real) if top.size > 1 else 1.0
+        sigma = min(float(top[0].real) + 0.25 * max(gap, 1e-3 * abs(float(top[0].real)), 1e-6), bound)
+        try:
+            eigs = top_eigenvalues(Jx, self.system.mass, sigma, self.opts.n_eigs)
+        except (ArpackNoConvergence, RuntimeError, ValueError):
+            return False
+        pt.n_unstable, pt.eigs = ref.n_unstable + up - down, eigs
+        self.carried += 1
+        return True
 
     def _tracked_stability(self, pt, A):
         """The count and leading eigenvalues of the reduced operator ``A`` of ``pt``:
@@ -1175,7 +1240,7 @@ class Continuation:
                     end = f"resolution: {why}"
                     break
             if o.eigen:
-                self.add_eigen(b)
+                self.add_eigen(b, ref=a)
                 if b.stability_note and b.refinable and self.refine and self.refine_stability:
                     self.rejected = b
                     end = f"resolution: {b.stability_note}"
@@ -1262,6 +1327,17 @@ def _first_between(values, a, b):
 
 
 def _near_crossings(a, b):
+    """How many real eigenvalues cross zero between the near-zero spectra of ``a`` and
+    ``b`` (:func:`_near_pairs`), or ``None`` when the spectra cannot be paired."""
+    pairs = _near_pairs(a, b)
+    if pairs is None:
+        return None
+    x, y = pairs
+    real = (np.abs(x.imag) <= 1e-8 * np.abs(x)) & (np.abs(y.imag) <= 1e-8 * np.abs(y))
+    return int(np.count_nonzero(real & (np.sign(x.real) != np.sign(y.real))))
+
+
+def _near_pairs(a, b):
     """How many real eigenvalues cross zero between the near-zero spectra of the
     points ``a`` and ``b``, or ``None`` when the spectra cannot be paired across the step.
 
@@ -1276,7 +1352,7 @@ def _near_crossings(a, b):
     it is one-to-one, every pair's eigenvectors have ``|cos| >= NEAR_COS``, and
     no pair moves by ``r / 4`` or more (an eigenvalue beyond ``r / 2`` that moves no
     farther than those inside cannot reach zero). A crossing is a pair of real
-    eigenvalues of opposite signs.
+    eigenvalues of opposite signs. Returns the paired eigenvalues ``(at a, at b)``.
     """
     la, lb, va, vb = a.near, b.near, a.near_vectors, b.near_vectors
     if la is None or lb is None or va is None or vb is None or va.shape[0] != vb.shape[0]:
@@ -1296,8 +1372,7 @@ def _near_crossings(a, b):
     x, y = la[ii], lb[jj]
     if not (np.all(cos[ii, jj] >= NEAR_COS) and float(np.abs(x - y).max()) < 0.25 * r):
         return None
-    real = (np.abs(x.imag) <= 1e-8 * np.abs(x)) & (np.abs(y.imag) <= 1e-8 * np.abs(y))
-    return int(np.count_nonzero(real & (np.sign(x.real) != np.sign(y.real))))
+    return x, y
 
 
 def _spectral_crossings(a, b):

@@ -595,3 +595,27 @@ def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8
             break
         k *= 2
     return leading(lam[np.argsort(-lam.real)], n_keep)
+
+
+def top_eigenvalues(J, mass, sigma, n_keep=6):
+    """The ``n_keep`` eigenvalues of ``J v = lambda M v`` nearest ``sigma`` (shift-invert
+    Arnoldi), largest real part first and NaN-padded as :func:`leading`. With ``sigma``
+    just above the largest eigenvalue of a real spectrum (the last point's, on a
+    branch) they are the leading ones; ARPACK converges fast near ``sigma``, slowly
+    far from it (a loose bound)."""
+    import scipy.sparse as sp
+    from scipy.sparse import linalg as spla
+
+    J = sp.csc_matrix(J)
+    mass = np.asarray(mass, dtype=float)
+    n = J.shape[0]
+    sigma = float(sigma)
+    lu = spla.splu((J - sigma * sp.diags(mass)).tocsc())
+    op = spla.LinearOperator((n, n), matvec=lambda v: lu.solve(mass * v), dtype=float)
+    v0 = np.random.default_rng(0).standard_normal(n) * (mass != 0)
+    k = min(int(n_keep), int(np.count_nonzero(mass)) - 2)
+    # informative values (a count does not rest on them): 1e-8 is enough
+    nu = spla.eigs(op, k=k, which="LM", v0=v0, return_eigenvectors=False, tol=1e-8,
+                   ncv=min(max(20, 2 * k + 1), n - 1))
+    lam = sigma + 1.0 / nu
+    return leading(lam[np.argsort(-lam.real)], n_keep)[1]
