@@ -116,7 +116,7 @@ from scipy.linalg import lapack
 from scipy.sparse.linalg import ArpackNoConvergence
 
 from .newton import newton, lu_factor, lu_logdet, lu_solve, splu_factor, splu_logdet
-from .stability import (SpectrumTracker, eigenvalues, gershgorin, leading, reduced_operator, refine_eigenvalue,
+from .stability import (SpectrumTracker, axis_disc, det_sign_count, eigenvalues, gershgorin, leading, reduced_operator, refine_eigenvalue,
                         sparse_eigenvalues, spectrum, touching, tracked_eigenvalues)
 
 log = logging.getLogger(__name__)
@@ -356,6 +356,8 @@ class Continuation:
         self.tracked = 0
         self.full_solves = 0
         self.refreshed = 0
+        #: points whose count came from one disc on the axis and ``sign det``
+        self.det_certified = 0
         self._renew = True
 
     # -- small linear-algebra helpers ------------------------------------
@@ -576,6 +578,16 @@ class Continuation:
         if got is not None:
             G, margin = got
             g = gershgorin(G, margin)
+            if g is None and np.isrealobj(A):
+                # one real eigenvalue near the axis (next to a branch point or a fold,
+                # or on one: a located point), isolated in its disc: its sign from
+                # sign det A (see core.stability.axis_disc), no new basis
+                ax = axis_disc(G, margin)
+                n_u = det_sign_count(A, ax[1].c, ax[0]) if ax is not None else None
+                if n_u is not None:
+                    self._tracked_point(pt, A, G, margin, False, n_u)
+                    self.det_certified += 1
+                    return
             if g is None:
                 # a few eigenvectors that moved: renew those columns only
                 bad = touching(G, margin)
@@ -586,14 +598,7 @@ class Continuation:
                         g = gershgorin(G, margin)
                         self.refreshed += 1
             if g is not None:
-                c = g.c
-                pt.n_unstable = int(np.count_nonzero(c.real > 0))
-                idx = np.argsort(-c.real, kind="stable")[:k]
-                pt.eigs = np.full(k, np.nan + 0j)
-                lead = tracked_eigenvalues(G, idx)
-                lead = lead[np.argsort(-lead.real, kind="stable")]
-                pt.eigs[:lead.size] = lead
-                pt.track = [tr.epoch, A, G, margin, g]
+                self._tracked_point(pt, A, G, margin, g, int(np.count_nonzero(g.c.real > 0)))
                 self.tracked += 1
                 return
         self.full_solves += 1
@@ -607,6 +612,19 @@ class Continuation:
         pt.n_unstable, pt.eigs = leading(w, k)
         got = tr.discs(A)
         pt.track = [tr.epoch, A] + (list(got) if got is not None else [None, None]) + [None]
+
+    def _tracked_point(self, pt, A, G, margin, g, n_unstable):
+        """Store a count certified in the tracker's basis on ``pt``, with the leading
+        eigenvalues to second order (``g``: its :class:`Discs`, ``False`` where one disc
+        meets the axis and the count came from ``sign det``)."""
+        k = self.opts.n_eigs
+        pt.n_unstable = n_unstable
+        idx = np.argsort(-G.diagonal().real, kind="stable")[:k]
+        pt.eigs = np.full(k, np.nan + 0j)
+        lead = tracked_eigenvalues(G, idx)
+        lead = lead[np.argsort(-lead.real, kind="stable")]
+        pt.eigs[:lead.size] = lead
+        pt.track = [self._tracker.epoch, A, G, margin, g]
 
     def _retrack(self, pt):
         """``pt.track`` in the tracker's current basis (``False`` where it cannot be)."""
@@ -637,6 +655,9 @@ class Continuation:
         if not (self._retrack(a) and self._retrack(b)):
             return None
         ta, tb = a.track, b.track
+        if ta[4] is False or tb[4] is False:
+            # a disc on the axis at an end: its eigenvalue is not followed by its centre
+            return None
         ga, gb = ta[4], tb[4]
         if ga is None or gb is None or ga.key != gb.key:
             # one scaling and orientation for both ends: b's, or a's

@@ -438,6 +438,26 @@ def _offdiag_abs(G):
     return F
 
 
+def perron_scaling(F, dist):
+    """The row scaling ``d > 0`` that takes every Gershgorin disc off the axis where
+    any diagonal scaling can, or ``None``: with ``W = diag(1 / dist) F`` (``F`` the
+    off-diagonal moduli, ``dist`` each centre's distance from the axis, less the
+    margin), scaled radii ``r_i = (F d)_i / d_i`` below ``dist_i`` mean ``W d < d``,
+    which some ``d > 0`` satisfies iff the spectral radius of ``W`` is below one
+    (Perron-Frobenius); then ``d = (I - W)^-1 1 = sum_k W**k 1 > 0`` does, with
+    ``W d = d - 1``. One solve of order ``n``; the caller checks the radii of the
+    ``d`` returned afresh (what certifies is that check, not this argument).
+    ``F`` may be the elementwise maximum over several matrices (one scaling for all)."""
+    if not (dist > 0).all():
+        return None
+    M = F / -dist[:, None]
+    M.flat[::M.shape[0] + 1] += 1.0
+    _, _, d, info = lapack.dgesv(M, np.ones(dist.size))
+    if info != 0 or not (np.isfinite(d).all() and (d > 0).all()):
+        return None
+    return d
+
+
 def gershgorin(G, margin, like=None, F=None):
     """The :class:`Discs` of ``G`` (see :class:`SpectrumTracker`), or ``None`` where
     none separates every disc from the axis: with the scaling and orientation of
@@ -463,6 +483,11 @@ def gershgorin(G, margin, like=None, F=None):
     okc = rc < dist
     if okc.all():
         return Discs(c, rc, None, True)
+    d = perron_scaling(F, dist)
+    if d is not None:
+        r = (F @ d) / d
+        if (r < dist).all():
+            return Discs(c, r, d, False)
     tries = [(int(np.count_nonzero(~ok)), False, F, r), (int(np.count_nonzero(~okc)), True, F.T, rc)]
     nbad, cols, M, r = min(tries, key=lambda t: t[0])
     if nbad > 8:
@@ -490,6 +515,62 @@ def gershgorin(G, margin, like=None, F=None):
     # the radii from the final scaling, computed afresh (not accumulated)
     r = ((d @ F) if cols else (F @ d)) / d
     return Discs(c, r, d, cols) if (r < dist).all() else None
+
+
+def axis_disc(G, margin, F=None):
+    """The one Gershgorin disc of ``G`` that meets the imaginary axis, where every
+    other disc avoids it and it is isolated from them: ``(i, Discs)`` with ``i`` its
+    index (rows, else columns, unscaled), or ``None``.
+
+    Why that settles the count with ``sign det``: disc ``i``, widened to be symmetric
+    about the real axis (centre ``Re G_ii``, radius ``r_i + |Im G_ii|``) and isolated,
+    is a connected component of the union of the discs, so it holds exactly one
+    eigenvalue ``mu`` (see :class:`SpectrumTracker`); the operator is real, so
+    ``conj(mu)`` is an eigenvalue too, in the reflected disc, which is the same disc:
+    ``mu`` is real. Every other component lies in one half plane and holds as many
+    eigenvalues as discs, and a complex pair there has both members on one side; so
+    ``det A = mu prod(others)`` has the sign of ``mu`` times ``(-1)**m`` with ``m``
+    the number of the other centres in the left half plane (the complex pairs among
+    them contribute ``|.|**2 > 0`` and an even number to ``m``). See
+    :func:`det_sign_count`."""
+    c = G.diagonal()
+    dist = np.abs(c.real) - margin
+    if F is None:
+        F = _offdiag_abs(G)
+    for cols in (False, True):
+        r = F.sum(axis=0 if cols else 1)
+        bad = np.flatnonzero(r >= dist)
+        if bad.size != 1:
+            continue
+        i = int(bad[0])
+        ri = r[i] + abs(c[i].imag) + margin
+        sep = np.abs(c - c[i].real) - r - margin - ri
+        sep[i] = math.inf
+        if sep.min() > 0:
+            return i, Discs(c.copy(), r, None, cols)
+    return None
+
+
+def det_sign_count(A, c, i):
+    """``n_unstable`` of the real matrix ``A`` whose discs (centres ``c``) avoid the
+    imaginary axis but disc ``i``, which holds one real eigenvalue
+    (:func:`axis_disc`): the centres right of the axis, and disc ``i``'s eigenvalue
+    where ``sign det A (-1)**m > 0`` (``m`` the other centres left of it). ``sign
+    det A`` from its LU factorisation (partial pivoting), exact for a matrix within
+    the backward error of ``A``, as the eigenvalues of a full solve are: neither says
+    more where ``mu`` is within rounding of zero (a point located on a real
+    crossing). ``None`` where the factorisation finds ``A`` singular."""
+    lu, piv, info = lapack.dgetrf(A)
+    if info != 0:
+        return None
+    d = lu.diagonal()
+    neg = int(np.count_nonzero(d < 0)) + int(np.count_nonzero(piv != np.arange(piv.size)))
+    right = c.real > 0
+    right[i] = False
+    left = c.real < 0
+    left[i] = False
+    mu_pos = (neg + int(np.count_nonzero(left))) % 2 == 0
+    return int(np.count_nonzero(right)) + int(mu_pos)
 
 
 def touching(G, margin):
