@@ -116,8 +116,9 @@ from scipy.linalg import lapack
 from scipy.sparse.linalg import ArpackNoConvergence
 
 from .newton import newton, lu_factor, lu_logdet, lu_solve, splu_factor, splu_logdet
-from .stability import (SpectrumTracker, axis_disc, det_sign_count, eigenvalues, gershgorin, leading, reduced_operator, refine_eigenvalue,
-                        sparse_eigenvalues, spectrum, touching, tracked_eigenvalues)
+from .stability import (SpectrumTracker, axis_disc, det_sign_count, eigenvalues, gershgorin, joint_gershgorin,
+                        leading, reduced_operator, refine_eigenvalue, sparse_eigenvalues, spectrum, touching,
+                        tracked_eigenvalues)
 
 log = logging.getLogger(__name__)
 
@@ -661,16 +662,16 @@ class Continuation:
         ga, gb = ta[4], tb[4]
         if ga is None or gb is None or ga.key != gb.key:
             # one scaling and orientation for both ends: b's, or a's
-            if gb is not None and (ga := gershgorin(ta[2], ta[3], gb)) is not None:
-                pass
-            elif ga is not None and (gb := gershgorin(tb[2], tb[3], ga)) is not None:
-                pass
+            Fa, Fb = (ga.F if ga is not None else None), (gb.F if gb is not None else None)
+            if gb is not None and (g2 := gershgorin(ta[2], ta[3], gb, Fa)) is not None:
+                ga = g2
+            elif ga is not None and (g2 := gershgorin(tb[2], tb[3], ga, Fb)) is not None:
+                gb = g2
             else:
-                if gb is None:
-                    gb = gershgorin(tb[2], tb[3])
-                ga = gershgorin(ta[2], ta[3], gb) if gb is not None else None
-                if ga is None:
+                both = joint_gershgorin(ta[2], ta[3], tb[2], tb[3], Fa, Fb)
+                if both is None:
                     return None
+                ga, gb = both
         ca, ra, cb, rb = ga.c, ga.r, gb.c, gb.r
         cross = (ca.real > 0) != (cb.real > 0)
         if not cross.any():

@@ -41,14 +41,22 @@ def _split(mass):
     out = _SPLITS.get(key)
     if out is None:
         b, i = np.flatnonzero(mass == 0), np.flatnonzero(mass != 0)
-        out = _SPLITS[key] = (b, i, np.ix_(i, i), np.ix_(b, b), np.ix_(b, i), np.ix_(i, b))
+        if b.size == 2 and i.size and b[0] == 0 and b[1] == mass.size - 1:
+            # the boundary rows first and last (a collocated two-point problem):
+            # slices, no gathers
+            n = mass.size
+            s, e = slice(1, n - 1), slice(0, n, n - 1)
+            out = (b, i, (s, s), (e, e), (e, s), (s, e))
+        else:
+            out = (b, i, np.ix_(i, i), np.ix_(b, b), np.ix_(b, i), np.ix_(i, b))
+        _SPLITS[key] = out
     return out
 
 
 def schur_operator(J, mass):
     """The reduced operator whose eigenvalues are the finite ones of ``(J, M)``."""
     b, i, ii, bb, bi, ib = _split(np.asarray(mass))
-    Jii = J[ii]
+    Jii = np.array(J[ii])
     if b.size == 0:
         return Jii
     _, _, X, info = lapack.dgesv(J[bb], J[bi])
@@ -422,10 +430,12 @@ class Discs:
     ``r`` for the scaling ``d`` (``None``: none) of the rows (``cols`` False) or of the
     columns (the discs of ``G^T``, which has the same eigenvalues)."""
 
-    __slots__ = ("c", "r", "d", "cols")
+    __slots__ = ("c", "r", "d", "cols", "F")
 
-    def __init__(self, c, r, d, cols):
+    def __init__(self, c, r, d, cols, F=None):
         self.c, self.r, self.d, self.cols = c, r, d, cols
+        #: the off-diagonal moduli of ``G`` (kept for another scaling of the same discs)
+        self.F = F
 
     @property
     def key(self):
@@ -474,20 +484,20 @@ def gershgorin(G, margin, like=None, F=None):
             r = F.sum(axis=0 if like.cols else 1)
         else:
             r = ((like.d @ F) if like.cols else (F @ like.d)) / like.d
-        return Discs(c, r, like.d, like.cols) if (r < dist).all() else None
+        return Discs(c, r, like.d, like.cols, F) if (r < dist).all() else None
     r = F.sum(axis=1)
     ok = r < dist
     if ok.all():
-        return Discs(c, r, None, False)
+        return Discs(c, r, None, False, F)
     rc = F.sum(axis=0)
     okc = rc < dist
     if okc.all():
-        return Discs(c, rc, None, True)
+        return Discs(c, rc, None, True, F)
     d = perron_scaling(F, dist)
     if d is not None:
         r = (F @ d) / d
         if (r < dist).all():
-            return Discs(c, r, d, False)
+            return Discs(c, r, d, False, F)
     tries = [(int(np.count_nonzero(~ok)), False, F, r), (int(np.count_nonzero(~okc)), True, F.T, rc)]
     nbad, cols, M, r = min(tries, key=lambda t: t[0])
     if nbad > 8:
@@ -514,7 +524,28 @@ def gershgorin(G, margin, like=None, F=None):
         d[i] *= k
     # the radii from the final scaling, computed afresh (not accumulated)
     r = ((d @ F) if cols else (F @ d)) / d
-    return Discs(c, r, d, cols) if (r < dist).all() else None
+    return Discs(c, r, d, cols, F) if (r < dist).all() else None
+
+
+def joint_gershgorin(Ga, ma, Gb, mb, Fa=None, Fb=None):
+    """:class:`Discs` of ``Ga`` and ``Gb`` (margins ``ma``, ``mb``) in one row scaling,
+    each off the axis, or ``None``: the scaling of :func:`perron_scaling` for the
+    elementwise maximum of ``diag(1 / dist) F`` over the two ends (a ``d`` with
+    ``W_max d < d`` has ``W_a d < d`` and ``W_b d < d``); the radii of both ends are
+    then computed afresh with it."""
+    ca, cb = Ga.diagonal(), Gb.diagonal()
+    da, db = np.abs(ca.real) - ma, np.abs(cb.real) - mb
+    if not ((da > 0).all() and (db > 0).all()):
+        return None
+    Fa = _offdiag_abs(Ga) if Fa is None else Fa
+    Fb = _offdiag_abs(Gb) if Fb is None else Fb
+    d = perron_scaling(np.maximum(Fa / da[:, None], Fb / db[:, None]), np.ones(ca.size))
+    if d is None:
+        return None
+    ra, rb = (Fa @ d) / d, (Fb @ d) / d
+    if not ((ra < da).all() and (rb < db).all()):
+        return None
+    return Discs(ca.copy(), ra, d, False, Fa), Discs(cb.copy(), rb, d, False, Fb)
 
 
 def axis_disc(G, margin, F=None):
