@@ -14,7 +14,8 @@ import pytest
 
 import elastobif as eb
 from elastobif.core import continuation as C
-from elastobif.core.stability import SpectrumTracker, gershgorin, reduced_operator
+from elastobif.core.stability import (SpectrumTracker, axis_disc, det_sign_count, gershgorin, joint_gershgorin,
+                                      perron_scaling, reduced_operator)
 
 from _scenes import BUCKLING_PLATE, DEFAULT_PLATE
 
@@ -118,14 +119,8 @@ def _matrix(lam, X):
     return X @ D @ np.linalg.inv(X)
 
 
-@pytest.mark.parametrize("case", ["close crossings", "near equal", "pair from two real"])
-def test_discs_never_certify_a_wrong_count(case):
-    """A path A(t) = X(t) D(t) X(t)^-1 whose exact count is known at every t, its
-    eigenbasis turning with t (X(t) = X0 + t E, cond(X0) = 10): every count the
-    discs certify (in the basis of an earlier t, renewed where they cannot certify)
-    is the exact one. Crossings close together (three within 0.02), two nearly equal
-    eigenvalues crossing together, and a real pair that meets at -0.01 and leaves as
-    a complex pair that crosses at t = 0.75."""
+def _path(case):
+    """``lam(t)`` and the basis ``X0 + t E`` of the paths below (cond(X0) = 10)."""
     rng = np.random.default_rng(7)
     n = 12
     base = [-3.0, -4.5, -6.0, -8.0, -11.0, -15.0, -20.0, -30.0]
@@ -135,6 +130,9 @@ def test_discs_never_certify_a_wrong_count(case):
     elif case == "near equal":
         def lam(t):
             return [t - 0.5, t - 0.5 + 1e-7, -1.0, -1.5] + base
+    elif case == "one crossing":
+        def lam(t):
+            return [t - 0.5, -1.0, -1.5, -2.0] + base
     else:
         def lam(t):
             s = 0.5 - t
@@ -146,6 +144,116 @@ def test_discs_never_certify_a_wrong_count(case):
     Q2, _ = np.linalg.qr(rng.standard_normal((n, n)))
     X0 = Q1 @ np.diag(np.geomspace(1.0, 10.0, n)) @ Q2
     E = 0.5 * rng.standard_normal((n, n))
+    return lam, X0, E
+
+
+@pytest.mark.parametrize("case", ["close crossings", "near equal", "one crossing", "pair from two real"])
+def test_axis_disc_and_joint_scaling_never_give_a_wrong_count(case):
+    """Along the same exact paths, in the basis of t = 0 renewed only where nothing
+    certifies: every count from one disc on the axis and ``sign det A``
+    (:func:`axis_disc`, :func:`det_sign_count`) is the exact one, and so is every
+    count of two consecutive points in one joint Perron scaling; one real crossing
+    alone is settled that way next to it (within 0.01 of the crossing, where its
+    disc meets the axis)."""
+    lam, X0, E = _path(case)
+    tr = SpectrumTracker()
+    by_det, near, joint, prev = 0, 0, 0, None
+    for t in np.linspace(0.0, 1.0, 401):
+        ev = lam(t)
+        A = _matrix(ev, X0 + t * E)
+        exact = sum(1 for v in ev if np.real(v) > 0)
+        got = tr.discs(A)
+        if got is None:
+            tr.reset(A)
+            prev = None
+            continue
+        G, margin = got
+        if prev is not None and prev[0] == tr.epoch:
+            both = joint_gershgorin(prev[1], prev[2], G, margin)
+            if both is not None:
+                assert both[0].d is both[1].d
+                assert int(np.count_nonzero(both[0].c.real > 0)) == prev[3], (case, t)
+                assert int(np.count_nonzero(both[1].c.real > 0)) == exact, (case, t)
+                joint += 1
+        prev = (tr.epoch, G, margin, exact)
+        if gershgorin(G, margin) is not None:
+            continue
+        ax = axis_disc(G, margin)
+        n_u = det_sign_count(A, ax[1].c, ax[0]) if ax is not None else None
+        if n_u is not None:
+            # on the axis exactly (t = 0.5 here) either count is right
+            assert n_u == exact or min(abs(np.real(v)) for v in ev) == 0.0, (case, t)
+            by_det += 1
+            near += abs(t - 0.5) < 0.01
+        else:
+            tr.reset(A)
+            prev = None
+    assert joint > 100, joint
+    if case == "one crossing":
+        # the step onto the crossing (t = 0.5) is settled by sign det, without a new basis
+        assert near >= 1, (by_det, near)
+    if case == "near equal":
+        # two eigenvalues 1e-7 apart share every disc: never one disc alone on the axis
+        assert by_det == 0
+
+
+def test_perron_scaling_against_a_closed_form():
+    """``G = [[-1, a], [b, -1]]`` has the eigenvalues ``-1 +- sqrt(ab)``: for ``a = 10``
+    no unscaled disc avoids the axis, a scaling does iff ``ab < 1`` (both stable),
+    and where ``ab > 1`` (one unstable) nothing is certified."""
+    for a, b, stable in ((10.0, 0.01, True), (10.0, 0.099, True), (10.0, 0.11, False), (10.0, 1.0, False)):
+        G = np.array([[-1.0, a], [b, -1.0]])
+        F = np.abs(G - np.diag(np.diag(G)))
+        d = perron_scaling(F, np.ones(2))
+        g = gershgorin(G, 0.0)
+        if stable:
+            assert d is not None and g is not None
+            assert int(np.count_nonzero(g.c.real > 0)) == 0
+            assert np.all(g.r < 1.0)
+        else:
+            assert g is None
+            assert d is None or not np.all((F @ d) / d < 1.0)
+
+
+def test_det_sign_count_against_a_closed_form():
+    """One real eigenvalue ``mu`` near the axis beside a stable complex pair and a
+    stable and an unstable real one, ``A(mu) = X(mu) D X(mu)^-1`` with the basis
+    turning with ``mu``; discs in the eigenbasis of ``A(0.05)``: where no scaling takes
+    every disc off the axis (``|mu|`` small), disc 0 meets it alone and isolated, and
+    the count is ``1 + (mu > 0)`` on either side."""
+    rng = np.random.default_rng(3)
+    Q, _ = np.linalg.qr(rng.standard_normal((5, 5)))
+    E = rng.standard_normal((5, 5))
+
+    def A(mu):
+        return _matrix([mu, complex(-2.0, 3.0), complex(-2.0, -3.0), -5.0, 4.0], Q + 0.5 * (mu - 0.05) * E)
+    tr = SpectrumTracker()
+    tr.reset(A(0.05))
+    checked = 0
+    for mu in (1e-3, -1e-3, 2e-3, -2e-3, 0.01, -0.01):
+        G, margin = tr.discs(A(mu))
+        g = gershgorin(G, margin)
+        if g is not None:
+            assert int(np.count_nonzero(g.c.real > 0)) == 1 + (mu > 0)
+            continue
+        ax = axis_disc(G, margin)
+        assert ax is not None
+        i = ax[0]
+        assert abs(G[i, i].real - mu) < 0.01, "disc i is mu's"
+        assert det_sign_count(A(mu), ax[1].c, i) == 1 + (mu > 0), mu
+        checked += 1
+    assert checked >= 4, checked
+
+
+@pytest.mark.parametrize("case", ["close crossings", "near equal", "pair from two real"])
+def test_discs_never_certify_a_wrong_count(case):
+    """A path A(t) = X(t) D(t) X(t)^-1 whose exact count is known at every t, its
+    eigenbasis turning with t (X(t) = X0 + t E, cond(X0) = 10): every count the
+    discs certify (in the basis of an earlier t, renewed where they cannot certify)
+    is the exact one. Crossings close together (three within 0.02), two nearly equal
+    eigenvalues crossing together, and a real pair that meets at -0.01 and leaves as
+    a complex pair that crosses at t = 0.75."""
+    lam, X0, E = _path(case)
     tr = SpectrumTracker()
     certified = renewed = 0
     for t in np.linspace(0.0, 1.0, 401):
