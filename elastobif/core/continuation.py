@@ -359,6 +359,8 @@ class Continuation:
         self.refreshed = 0
         #: points whose count came from one disc on the axis and ``sign det``
         self.det_certified = 0
+        #: ``(epoch, Discs)`` of the last point certified by the discs
+        self._hint = None
         self._renew = True
 
     # -- small linear-algebra helpers ------------------------------------
@@ -578,7 +580,12 @@ class Continuation:
         got = tr.discs(A)
         if got is not None:
             G, margin = got
-            g = gershgorin(G, margin)
+            # first the scaling of the last point certified in this basis (usually the
+            # step's other end: then both ends share it, see _tracked_crossings)
+            hint = self._hint
+            g = gershgorin(G, margin, hint[1]) if hint is not None and hint[0] == tr.epoch else None
+            if g is None:
+                g = gershgorin(G, margin)
             if g is None and np.isrealobj(A):
                 # one real eigenvalue near the axis (next to a branch point or a fold,
                 # or on one: a located point), isolated in its disc: its sign from
@@ -600,6 +607,7 @@ class Continuation:
                         self.refreshed += 1
             if g is not None:
                 self._tracked_point(pt, A, G, margin, g, int(np.count_nonzero(g.c.real > 0)))
+                self._hint = (tr.epoch, g)
                 self.tracked += 1
                 return
         self.full_solves += 1
@@ -1197,7 +1205,13 @@ class Continuation:
                     end = f"resolution: {why}"
                     break
             if o.eigen:
-                self.add_eigen(b)
+                # the branch's last point: a full solve there renews no basis (its
+                # eigenvectors would serve no later point of this branch)
+                self._renew = end is None
+                try:
+                    self.add_eigen(b)
+                finally:
+                    self._renew = True
                 if b.stability_note and b.refinable and self.refine and self.refine_stability:
                     self.rejected = b
                     end = f"resolution: {b.stability_note}"

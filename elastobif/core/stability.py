@@ -307,19 +307,19 @@ class SpectrumTracker:
         self.X = None
         self.epoch += 1
         n = w.size
-        # LAPACK's real eigenvectors: a complex pair j, j+1 is vr[:, j] +- i vr[:, j+1]
-        X = np.empty((n, n), dtype=complex if np.any(wi != 0) else float)
+        # LAPACK's real eigenvectors: a complex pair j, j+1 (positive imaginary part
+        # first) is vr[:, j] +- i vr[:, j+1]
         partner = np.arange(n)
-        j = 0
-        while j < n:
-            if wi[j] != 0 and j + 1 < n:
-                X[:, j] = vr[:, j] + 1j * vr[:, j + 1]
-                X[:, j + 1] = vr[:, j] - 1j * vr[:, j + 1]
-                partner[j], partner[j + 1] = j + 1, j
-                j += 2
-            else:
-                X[:, j] = vr[:, j]
-                j += 1
+        p = np.flatnonzero(wi > 0)
+        if p.size:
+            if not (p[-1] + 1 < n and (wi[p + 1] < 0).all() and np.count_nonzero(wi) == 2 * p.size):
+                return w[o]
+            X = vr.astype(complex)
+            X[:, p] += 1j * vr[:, p + 1]
+            X[:, p + 1] = X[:, p].conj()
+            partner[p], partner[p + 1] = p + 1, p
+        else:
+            X = vr
         inv = np.empty(n, dtype=int)
         inv[o] = np.arange(n)
         X, w, partner = X[:, o], w[o], inv[partner[o]]
@@ -327,9 +327,12 @@ class SpectrumTracker:
         if not np.all(nrm > 0):
             return w
         X /= nrm
-        try:
-            Xi = np.linalg.inv(X)
-        except np.linalg.LinAlgError:
+        getrf, getri = (lapack.zgetrf, lapack.zgetri) if np.iscomplexobj(X) else (lapack.dgetrf, lapack.dgetri)
+        lu, piv, info = getrf(X)
+        if info != 0:
+            return w
+        Xi, info = getri(lu, piv)
+        if info != 0:
             return w
         kappa = math.sqrt(n) * float(np.linalg.norm(Xi))
         if not (math.isfinite(kappa) and kappa < 1e8):
