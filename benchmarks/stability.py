@@ -8,12 +8,16 @@ Modes, timed in one run with interleaved repeats on one BLAS thread:
 * ``tracked``: every count certified by Gershgorin discs in an old eigenbasis
   (:class:`elastobif.core.stability.SpectrumTracker`), a full solve only where they
   cannot certify (``TRACK_N = 0``);
-* ``default``: what ``eb.trace`` does (``TRACK_N = 64``: tracked from 64 unknowns on);
+* ``default``: what ``eb.trace`` does (tracked from ``TRACK_N`` unknowns on);
 * ``none``: ``eigen=False``.
 
 Per-point costs against N (straight plate, S0 = 10, theta_e = pi/4, N given): the LU
 of the bordered matrix (what a corrector iteration costs), the full solve, and the
 disc certificate of a point in the basis of its neighbour, medians over the points.
+Per job also how its counts were made (default mode, one untimed run): stored points,
+stability computations, counts certified by the discs (``tracked``), by one disc on
+the axis and ``sign det`` (``det_certified``), after renewing a few basis columns
+(``refreshed``), and full solves.
 
 Run:  .venv/bin/python benchmarks/stability.py [repeats]
 Writes build/bench/stability.json.
@@ -57,6 +61,28 @@ def jobs():
     }
 
 
+def count_job(job):
+    """One untimed run of ``job(True)`` with the default ``TRACK_N``: its stored points,
+    the stability computations (``add_eigen`` calls) and how each count was made."""
+    made, calls = [], [0]
+    init, add = C.Continuation.__init__, C.Continuation.add_eigen
+
+    def init_(self, *a, **k):
+        init(self, *a, **k)
+        made.append(self)
+
+    def add_(self, pt, Jx=None):
+        calls[0] += 1
+        return add(self, pt, Jx)
+    C.Continuation.__init__, C.Continuation.add_eigen = init_, add_
+    try:
+        d = job(True)
+    finally:
+        C.Continuation.__init__, C.Continuation.add_eigen = init, add
+    tot = {k: sum(getattr(c, k, 0) for c in made) for k in ("tracked", "det_certified", "refreshed", "full_solves")}
+    return {"stored": sum(len(b) for b in d.branches), "add_eigen": calls[0], **tot}
+
+
 def time_jobs(repeats):
     rows = {}
     for name, job in jobs().items():
@@ -80,9 +106,11 @@ def time_jobs(repeats):
                       "ratio_to_none": {k: med[k] / med["none"] for k in MODES},
                       "points": sum(len(b) for b in d.branches), "N": [b.N for b in d.branches]}
         r = rows[name]
+        r["counts"] = count_job(job)
         print(f"{name:<9} pts {r['points']:>4} N {r['N']}: " + "  ".join(
             f"{k} {r['ms'][k]:7.2f} ms" + (f" ({r['ratio_to_none'][k]:.2f}x)" if k in MODES else "")
             for k in list(MODES) + ["none"]), flush=True)
+        print("          counts (default): " + ", ".join(f"{k} {v}" for k, v in r["counts"].items()), flush=True)
     return rows
 
 

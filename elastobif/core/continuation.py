@@ -36,14 +36,27 @@ With eigenvalues, the count at every point is exact, by one of two routes:
   where no disc meets the imaginary axis, the number of eigenvalues with positive
   real part *is* the number of disc centres there (each connected union of discs
   holds as many eigenvalues as discs, and none straddles the axis), up to a
-  rounding margin that widens every disc. Where a disc meets the axis, its basis
+  rounding margin that widens every disc. The discs are taken in a diagonal
+  scaling: the last point's where it serves, else one found by a linear solve
+  wherever any scaling takes every disc off the axis (Perron-Frobenius, see
+  :func:`~elastobif.core.stability.perron_scaling`). Where only one disc meets
+  the axis and it is isolated from the rest (one real eigenvalue near zero: next
+  to or on a branch point or fold), its eigenvalue is real and its sign is
+  ``sign det A`` times ``(-1)**m``, ``m`` the other centres left of the axis (the
+  complex pairs contribute positive factors, the other real eigenvalues their
+  signs): one LU of ``A``. Where a disc meets the axis otherwise, its basis
   column is renewed by inverse iteration; where that does not separate it either,
-  the point gets a full solve, which becomes the new basis.
+  the point gets a full solve, which becomes the new basis (except at a branch's
+  last point, whose basis no later point would use). So the count at a point
+  never comes from the points before it: each is a certificate of that point's
+  operator alone, as exact as a full solve (both exact for a matrix within
+  rounding of it).
 
 Across a step every eigenvalue is followed from one end to the other, by its disc
-(two ends in one basis, one scaling: a disc that avoids the axis at both ends with
-its centre on one side at both avoids it along the whole chord between the ends'
-operators) or, where the discs cannot say, by pairing the two full spectra
+(two ends in one basis, one scaling -- either end's, or a Perron scaling of both:
+a disc that avoids the axis at both ends with its centre on one side at both avoids
+it along the whole chord between the ends' operators) or, where the discs cannot
+say, by pairing the two full spectra
 (:func:`_spectral_crossings`: mutual nearest neighbours closer than half their
 separation). The step is split until every eigenvalue that crosses is followed and
 each step holds at most one crossing: a real one where ``det Jx`` changes sign (a

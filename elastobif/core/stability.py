@@ -271,14 +271,22 @@ class SpectrumTracker:
     half plane, and the number of eigenvalues with positive real part is *exactly*
     the number of centres with positive real part: that is the certificate.
 
-    A disc that touches the axis is first offered a scaling (``d_i`` raised, which
-    shrinks its own radius and grows the others' entries in column ``i``); where no
-    scaling separates every disc from the axis, the point gets a full solve, which
-    becomes the new basis. Rounding: ``X^-1`` is computed (and updated column by
+    Where a disc touches the axis unscaled, the scaling is chosen by
+    :func:`perron_scaling`: one linear solve that finds a ``d`` taking every disc off
+    the axis wherever any diagonal scaling can (an old basis whose leading
+    eigenvector has turned couples it strongly one way to the stiff modes and weakly
+    the other: on the plate's straight branch the row of the leading disc sums to 40
+    to 300 times its distance from the axis, yet the scaled discs separate, and no
+    basis column needs renewing); then disc by disc (``d_i`` raised, which shrinks its
+    own radius and grows the others' entries in column ``i``). Where one real
+    eigenvalue alone is near the axis (its disc the only one on it, and isolated),
+    its sign is that of ``det A`` times the parity of the other left centres
+    (:func:`axis_disc`). Where none of that certifies, the point gets a full solve,
+    which becomes the new basis. Rounding: ``X^-1`` is computed (and updated column by
     column), so ``G`` is similar to ``A'`` only up to ``E = X^-1 X - I``, measured
     after every change of the basis; every disc is widened by ``margin``,
     ``(16 n eps + ||E||_F) ||X||_F ||X^-1||_F ||A'||_inf`` (a basis with ``||E||_F``
-    above ``1e-8`` is dropped).
+    above ``1e-8`` is dropped), times ``max(d) / min(d)`` in a scaling ``d``.
 
     Along a step (two points in one basis) the discs of the chord
     ``(1 - t) A_a + t A_b`` have centres on the segment between the ends' centres and
@@ -471,6 +479,15 @@ def perron_scaling(F, dist):
     return d
 
 
+def _off_axis(c, r, d, margin):
+    """Do the discs (centres ``c``, radii ``r`` in the scaling ``d``) avoid the axis
+    once widened by the rounding margin? The margin bounds the row (and column) sums
+    of the error of ``G``; in the scaling ``D`` that error is ``D^-1 dG D``, whose row
+    sums are at most ``max(d) / min(d)`` times as large."""
+    m = margin if d is None else margin * float(d.max() / d.min())
+    return bool((r < np.abs(c.real) - m).all())
+
+
 def gershgorin(G, margin, like=None, F=None):
     """The :class:`Discs` of ``G`` (see :class:`SpectrumTracker`), or ``None`` where
     none separates every disc from the axis: with the scaling and orientation of
@@ -487,7 +504,7 @@ def gershgorin(G, margin, like=None, F=None):
             r = F.sum(axis=0 if like.cols else 1)
         else:
             r = ((like.d @ F) if like.cols else (F @ like.d)) / like.d
-        return Discs(c, r, like.d, like.cols, F) if (r < dist).all() else None
+        return Discs(c, r, like.d, like.cols, F) if _off_axis(c, r, like.d, margin) else None
     r = F.sum(axis=1)
     ok = r < dist
     if ok.all():
@@ -499,7 +516,7 @@ def gershgorin(G, margin, like=None, F=None):
     d = perron_scaling(F, dist)
     if d is not None:
         r = (F @ d) / d
-        if (r < dist).all():
+        if _off_axis(c, r, d, margin):
             return Discs(c, r, d, False, F)
     tries = [(int(np.count_nonzero(~ok)), False, F, r), (int(np.count_nonzero(~okc)), True, F.T, rc)]
     nbad, cols, M, r = min(tries, key=lambda t: t[0])
@@ -527,7 +544,7 @@ def gershgorin(G, margin, like=None, F=None):
         d[i] *= k
     # the radii from the final scaling, computed afresh (not accumulated)
     r = ((d @ F) if cols else (F @ d)) / d
-    return Discs(c, r, d, cols, F) if (r < dist).all() else None
+    return Discs(c, r, d, cols, F) if _off_axis(c, r, d, margin) else None
 
 
 def joint_gershgorin(Ga, ma, Gb, mb, Fa=None, Fb=None):
@@ -546,7 +563,7 @@ def joint_gershgorin(Ga, ma, Gb, mb, Fa=None, Fb=None):
     if d is None:
         return None
     ra, rb = (Fa @ d) / d, (Fb @ d) / d
-    if not ((ra < da).all() and (rb < db).all()):
+    if not (_off_axis(ca, ra, d, ma) and _off_axis(cb, rb, d, mb)):
         return None
     return Discs(ca.copy(), ra, d, False, Fa), Discs(cb.copy(), rb, d, False, Fb)
 
