@@ -159,8 +159,11 @@ CERT_N = NEAR_DENSE_N
 #: certified by Gershgorin discs in an old eigenbasis (:class:`SpectrumTracker`)
 #: instead of a full solve at every point (below it the full solve costs less than
 #: the Python around the discs). Measured (benchmarks/stability.py, one BLAS
-#: thread): at N = 42 a full solve is about 20 LUs of the bordered matrix and a
-#: point's discs about 4; at N = 96, 90 against 4
+#: thread): a full solve is 20 LUs of the bordered matrix at N = 42, 28 at N = 96
+#: and 46 at N = 256; a point's discs (Perron scaling included) 2.2 to 3.5 LUs at
+#: every N (two products of order n and one solve: they grow as the LU does). A
+#: whole tracked point at N = 42 (reduced operator, discs, leading eigenvalues)
+#: costs about 85 us against 180 us for the full solve
 TRACK_N = 32
 #: largest ``q`` the chord certificate accepts (``q < 1`` already makes the chord
 #: regular; the rest is the margin for the branch's departure from the chord)
