@@ -37,6 +37,10 @@ _SPLITS = {}
 
 def _split(mass):
     """Index arrays of the algebraic (``b``) and differential (``i``) rows of ``mass``."""
+    # by identity first (a system's mass is one array), by value where that misses
+    hit = _SPLITS.get(id(mass))
+    if hit is not None and hit[0] is mass:
+        return hit[1]
     key = mass.tobytes()
     out = _SPLITS.get(key)
     if out is None:
@@ -50,6 +54,9 @@ def _split(mass):
         else:
             out = (b, i, np.ix_(i, i), np.ix_(b, b), np.ix_(b, i), np.ix_(i, b))
         _SPLITS[key] = out
+    if len(_SPLITS) > 256:
+        _SPLITS.clear()
+    _SPLITS[id(mass)] = (mass, out)
     return out
 
 
@@ -429,7 +436,9 @@ class SpectrumTracker:
         if self.X is None or A.shape != (self.X.shape[0],) * 2:
             return None
         G = self.Xi @ (A @ self.X)
-        if not np.all(np.isfinite(G)):
+        # one non-finite entry makes the sum non-finite (an overflowing sum of
+        # finite entries only costs a full solve)
+        if not np.isfinite(G.sum()):
             return None
         margin = (16.0 * A.shape[0] * np.finfo(float).eps + self.inv_err) * self.kappa \
             * float(np.abs(A).sum(axis=1).max())
@@ -635,12 +644,15 @@ def tracked_eigenvalues(G, idx):
     """The eigenvalues of ``G`` in the discs ``idx``, to second order in its
     off-diagonal part: ``G_ii + sum_j G_ij G_ji / (G_ii - G_jj)``."""
     idx = np.asarray(idx, dtype=int)
-    c = np.diag(G)
-    den = c[idx, None] - c[None, :]
-    den[np.arange(idx.size), idx] = 1.0
-    corr = G[idx, :] * G[:, idx].T / den
-    corr[np.arange(idx.size), idx] = 0.0
-    return c[idx] + corr.sum(axis=1)
+    c = G.diagonal()
+    ci = c[idx]
+    den = ci[:, None] - c
+    num = G[idx] * G[:, idx].T
+    at = (np.arange(idx.size), idx)
+    den[at] = 1.0
+    num[at] = 0.0
+    num /= den
+    return ci + num.sum(axis=1)
 
 
 def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8, seed=0, k_max=256,
