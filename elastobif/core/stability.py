@@ -475,17 +475,23 @@ def perron_scaling(F, dist):
     margin), scaled radii ``r_i = (F d)_i / d_i`` below ``dist_i`` mean ``W d < d``,
     which some ``d > 0`` satisfies iff the spectral radius of ``W`` is below one
     (Perron-Frobenius); then ``d = (I - W)^-1 1 = sum_k W**k 1 > 0`` does, with
-    ``W d = d - 1``. One solve of order ``n``; the caller checks the radii of the
-    ``d`` returned afresh (what certifies is that check, not this argument).
+    ``W d = d - 1``. One solve of order ``n`` (two where ``W / (1/2)`` has spectral
+    radius one or more: the scaling with radii below half the distances is tried
+    first, which the branch's next point can then share); the caller checks the
+    radii of the ``d`` returned afresh (what certifies is that check, not this
+    argument).
     ``F`` may be the elementwise maximum over several matrices (one scaling for all)."""
     if not (dist > 0).all():
         return None
-    M = F / -dist[:, None]
-    M.flat[::M.shape[0] + 1] += 1.0
-    _, _, d, info = lapack.dgesv(M, np.ones(dist.size))
-    if info != 0 or not (np.isfinite(d).all() and (d > 0).all()):
-        return None
-    return d
+    # first with room to spare, W / theta for theta = 1/2 (radii at most half the
+    # distances: the next point of the branch can take the same scaling), then tight
+    for theta in (0.5, 1.0):
+        M = F / (-theta * dist[:, None])
+        M.flat[::M.shape[0] + 1] += 1.0
+        _, _, d, info = lapack.dgesv(M, np.ones(dist.size), overwrite_a=1)
+        if info == 0 and np.isfinite(d).all() and (d > 0).all():
+            return d
+    return None
 
 
 def _off_axis(c, r, d, margin):
