@@ -36,14 +36,27 @@ With eigenvalues, the count at every point is exact, by one of two routes:
   where no disc meets the imaginary axis, the number of eigenvalues with positive
   real part *is* the number of disc centres there (each connected union of discs
   holds as many eigenvalues as discs, and none straddles the axis), up to a
-  rounding margin that widens every disc. Where a disc meets the axis, its basis
+  rounding margin that widens every disc. The discs are taken in a diagonal
+  scaling: the last point's where it serves, else one found by a linear solve
+  wherever any scaling takes every disc off the axis (Perron-Frobenius, see
+  :func:`~elastobif.core.stability.perron_scaling`). Where only one disc meets
+  the axis and it is isolated from the rest (one real eigenvalue near zero: next
+  to or on a branch point or fold), its eigenvalue is real and its sign is
+  ``sign det A`` times ``(-1)**m``, ``m`` the other centres left of the axis (the
+  complex pairs contribute positive factors, the other real eigenvalues their
+  signs): one LU of ``A``. Where a disc meets the axis otherwise, its basis
   column is renewed by inverse iteration; where that does not separate it either,
-  the point gets a full solve, which becomes the new basis.
+  the point gets a full solve, which becomes the new basis (except at a branch's
+  last point, whose basis no later point would use). So the count at a point
+  never comes from the points before it: each is a certificate of that point's
+  operator alone, as exact as a full solve (both exact for a matrix within
+  rounding of it).
 
 Across a step every eigenvalue is followed from one end to the other, by its disc
-(two ends in one basis, one scaling: a disc that avoids the axis at both ends with
-its centre on one side at both avoids it along the whole chord between the ends'
-operators) or, where the discs cannot say, by pairing the two full spectra
+(two ends in one basis, one scaling -- either end's, or a Perron scaling of both:
+a disc that avoids the axis at both ends with its centre on one side at both avoids
+it along the whole chord between the ends' operators) or, where the discs cannot
+say, by pairing the two full spectra
 (:func:`_spectral_crossings`: mutual nearest neighbours closer than half their
 separation). The step is split until every eigenvalue that crosses is followed and
 each step holds at most one crossing: a real one where ``det Jx`` changes sign (a
@@ -56,6 +69,13 @@ meeting: split). What the points cannot show, none of this can either: an
 eigenvalue that crosses the axis and back within one step, two members of one
 cluster crossing in opposite directions, and a branch that departs from the
 chord between two points so far that a disc avoided at both ends is met between.
+
+On the sparse path (spectral elements) the first point of a run gets a full count
+(shift-invert Arnoldi within the problem's bound, :func:`sparse_eigenvalues`); after
+it, a point's count is carried across its step from the near-zero spectra of its
+ends, paired as below (:meth:`Continuation._carry`), so that its cost is linear in
+``n`` however many eigenvalues are unstable; a full count is made wherever that
+pairing is not trusted.
 
 Without eigenvalues (``eigen=False``) the same subdivision runs on a cheaper
 count. Up to ``NEAR_DENSE_N`` unknowns that count is exact: one dense eigenvalue
@@ -116,8 +136,9 @@ from scipy.linalg import lapack
 from scipy.sparse.linalg import ArpackNoConvergence
 
 from .newton import newton, lu_factor, lu_logdet, lu_solve, splu_factor, splu_logdet
-from .stability import (SpectrumTracker, eigenvalues, gershgorin, leading, reduced_operator, refine_eigenvalue,
-                        sparse_eigenvalues, spectrum, top_eigenvalues, touching, tracked_eigenvalues)
+from .stability import (SpectrumTracker, axis_disc, det_sign_count, eigenvalues, gershgorin, joint_gershgorin,
+                        leading, reduced_operator, refine_eigenvalue, sparse_eigenvalues, spectrum, top_eigenvalues,
+                        touching, tracked_eigenvalues)
 
 log = logging.getLogger(__name__)
 
@@ -148,8 +169,11 @@ CERT_N = NEAR_DENSE_N
 #: certified by Gershgorin discs in an old eigenbasis (:class:`SpectrumTracker`)
 #: instead of a full solve at every point (below it the full solve costs less than
 #: the Python around the discs). Measured (benchmarks/stability.py, one BLAS
-#: thread): at N = 42 a full solve is about 20 LUs of the bordered matrix and a
-#: point's discs about 4; at N = 96, 90 against 4
+#: thread): a full solve is 20 LUs of the bordered matrix at N = 42, 28 at N = 96
+#: and 46 at N = 256; a point's discs (Perron scaling included) 2.2 to 3.5 LUs at
+#: every N (two products of order n and one solve: they grow as the LU does). A
+#: whole tracked point at N = 42 (reduced operator, discs, leading eigenvalues)
+#: costs about 85 us against 180 us for the full solve
 TRACK_N = 32
 #: largest ``q`` the chord certificate accepts (``q < 1`` already makes the chord
 #: regular; the rest is the margin for the branch's departure from the chord)
@@ -361,6 +385,10 @@ class Continuation:
         self.tracked = 0
         self.full_solves = 0
         self.refreshed = 0
+        #: points whose count came from one disc on the axis and ``sign det``
+        self.det_certified = 0
+        #: ``(epoch, Discs)`` of the last point certified by the discs
+        self._hint = None
         self._renew = True
 
     # -- small linear-algebra helpers ------------------------------------
@@ -640,7 +668,22 @@ class Continuation:
         got = tr.discs(A)
         if got is not None:
             G, margin = got
-            g = gershgorin(G, margin)
+            # first the scaling of the last point certified in this basis (usually the
+            # step's other end: then both ends share it, see _tracked_crossings)
+            hint = self._hint
+            g = gershgorin(G, margin, hint[1]) if hint is not None and hint[0] == tr.epoch else None
+            if g is None:
+                g = gershgorin(G, margin)
+            if g is None and np.isrealobj(A):
+                # one real eigenvalue near the axis (next to a branch point or a fold,
+                # or on one: a located point), isolated in its disc: its sign from
+                # sign det A (see core.stability.axis_disc), no new basis
+                ax = axis_disc(G, margin)
+                n_u = det_sign_count(A, ax[1].c, ax[0]) if ax is not None else None
+                if n_u is not None:
+                    self._tracked_point(pt, A, G, margin, False, n_u)
+                    self.det_certified += 1
+                    return
             if g is None:
                 # a few eigenvectors that moved: renew those columns only
                 bad = touching(G, margin)
@@ -651,14 +694,8 @@ class Continuation:
                         g = gershgorin(G, margin)
                         self.refreshed += 1
             if g is not None:
-                c = g.c
-                pt.n_unstable = int(np.count_nonzero(c.real > 0))
-                idx = np.argsort(-c.real, kind="stable")[:k]
-                pt.eigs = np.full(k, np.nan + 0j)
-                lead = tracked_eigenvalues(G, idx)
-                lead = lead[np.argsort(-lead.real, kind="stable")]
-                pt.eigs[:lead.size] = lead
-                pt.track = [tr.epoch, A, G, margin, g]
+                self._tracked_point(pt, A, G, margin, g, int(np.count_nonzero(g.c.real > 0)))
+                self._hint = (tr.epoch, g)
                 self.tracked += 1
                 return
         self.full_solves += 1
@@ -672,6 +709,19 @@ class Continuation:
         pt.n_unstable, pt.eigs = leading(w, k)
         got = tr.discs(A)
         pt.track = [tr.epoch, A] + (list(got) if got is not None else [None, None]) + [None]
+
+    def _tracked_point(self, pt, A, G, margin, g, n_unstable):
+        """Store a count certified in the tracker's basis on ``pt``, with the leading
+        eigenvalues to second order (``g``: its :class:`Discs`, ``False`` where one disc
+        meets the axis and the count came from ``sign det``)."""
+        k = self.opts.n_eigs
+        pt.n_unstable = n_unstable
+        idx = np.argsort(-G.diagonal().real, kind="stable")[:k]
+        pt.eigs = np.full(k, np.nan + 0j)
+        lead = tracked_eigenvalues(G, idx)
+        lead = lead[np.argsort(-lead.real, kind="stable")]
+        pt.eigs[:lead.size] = lead
+        pt.track = [self._tracker.epoch, A, G, margin, g]
 
     def _retrack(self, pt):
         """``pt.track`` in the tracker's current basis (``False`` where it cannot be)."""
@@ -702,19 +752,22 @@ class Continuation:
         if not (self._retrack(a) and self._retrack(b)):
             return None
         ta, tb = a.track, b.track
+        if ta[4] is False or tb[4] is False:
+            # a disc on the axis at an end: its eigenvalue is not followed by its centre
+            return None
         ga, gb = ta[4], tb[4]
         if ga is None or gb is None or ga.key != gb.key:
             # one scaling and orientation for both ends: b's, or a's
-            if gb is not None and (ga := gershgorin(ta[2], ta[3], gb)) is not None:
-                pass
-            elif ga is not None and (gb := gershgorin(tb[2], tb[3], ga)) is not None:
-                pass
+            Fa, Fb = (ga.F if ga is not None else None), (gb.F if gb is not None else None)
+            if gb is not None and (g2 := gershgorin(ta[2], ta[3], gb, Fa)) is not None:
+                ga = g2
+            elif ga is not None and (g2 := gershgorin(tb[2], tb[3], ga, Fb)) is not None:
+                gb = g2
             else:
-                if gb is None:
-                    gb = gershgorin(tb[2], tb[3])
-                ga = gershgorin(ta[2], ta[3], gb) if gb is not None else None
-                if ga is None:
+                both = joint_gershgorin(ta[2], ta[3], tb[2], tb[3], Fa, Fb)
+                if both is None:
                     return None
+                ga, gb = both
         ca, ra, cb, rb = ga.c, ga.r, gb.c, gb.r
         cross = (ca.real > 0) != (cb.real > 0)
         if not cross.any():
@@ -1240,7 +1293,13 @@ class Continuation:
                     end = f"resolution: {why}"
                     break
             if o.eigen:
-                self.add_eigen(b, ref=a)
+                # the branch's last point: a full solve there renews no basis (its
+                # eigenvectors would serve no later point of this branch)
+                self._renew = end is None
+                try:
+                    self.add_eigen(b, ref=a)
+                finally:
+                    self._renew = True
                 if b.stability_note and b.refinable and self.refine and self.refine_stability:
                     self.rejected = b
                     end = f"resolution: {b.stability_note}"

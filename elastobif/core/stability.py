@@ -37,18 +37,33 @@ _SPLITS = {}
 
 def _split(mass):
     """Index arrays of the algebraic (``b``) and differential (``i``) rows of ``mass``."""
+    # by identity first (a system's mass is one array), by value where that misses
+    hit = _SPLITS.get(id(mass))
+    if hit is not None and hit[0] is mass:
+        return hit[1]
     key = mass.tobytes()
     out = _SPLITS.get(key)
     if out is None:
         b, i = np.flatnonzero(mass == 0), np.flatnonzero(mass != 0)
-        out = _SPLITS[key] = (b, i, np.ix_(i, i), np.ix_(b, b), np.ix_(b, i), np.ix_(i, b))
+        if b.size == 2 and i.size and b[0] == 0 and b[1] == mass.size - 1:
+            # the boundary rows first and last (a collocated two-point problem):
+            # slices, no gathers
+            n = mass.size
+            s, e = slice(1, n - 1), slice(0, n, n - 1)
+            out = (b, i, (s, s), (e, e), (e, s), (s, e))
+        else:
+            out = (b, i, np.ix_(i, i), np.ix_(b, b), np.ix_(b, i), np.ix_(i, b))
+        _SPLITS[key] = out
+    if len(_SPLITS) > 256:
+        _SPLITS.clear()
+    _SPLITS[id(mass)] = (mass, out)
     return out
 
 
 def schur_operator(J, mass):
     """The reduced operator whose eigenvalues are the finite ones of ``(J, M)``."""
     b, i, ii, bb, bi, ib = _split(np.asarray(mass))
-    Jii = J[ii]
+    Jii = np.array(J[ii])
     if b.size == 0:
         return Jii
     _, _, X, info = lapack.dgesv(J[bb], J[bi])
@@ -263,14 +278,22 @@ class SpectrumTracker:
     half plane, and the number of eigenvalues with positive real part is *exactly*
     the number of centres with positive real part: that is the certificate.
 
-    A disc that touches the axis is first offered a scaling (``d_i`` raised, which
-    shrinks its own radius and grows the others' entries in column ``i``); where no
-    scaling separates every disc from the axis, the point gets a full solve, which
-    becomes the new basis. Rounding: ``X^-1`` is computed (and updated column by
+    Where a disc touches the axis unscaled, the scaling is chosen by
+    :func:`perron_scaling`: one linear solve that finds a ``d`` taking every disc off
+    the axis wherever any diagonal scaling can (an old basis whose leading
+    eigenvector has turned couples it strongly one way to the stiff modes and weakly
+    the other: on the plate's straight branch the row of the leading disc sums to 40
+    to 300 times its distance from the axis, yet the scaled discs separate, and no
+    basis column needs renewing); then disc by disc (``d_i`` raised, which shrinks its
+    own radius and grows the others' entries in column ``i``). Where one real
+    eigenvalue alone is near the axis (its disc the only one on it, and isolated),
+    its sign is that of ``det A`` times the parity of the other left centres
+    (:func:`axis_disc`). Where none of that certifies, the point gets a full solve,
+    which becomes the new basis. Rounding: ``X^-1`` is computed (and updated column by
     column), so ``G`` is similar to ``A'`` only up to ``E = X^-1 X - I``, measured
     after every change of the basis; every disc is widened by ``margin``,
     ``(16 n eps + ||E||_F) ||X||_F ||X^-1||_F ||A'||_inf`` (a basis with ``||E||_F``
-    above ``1e-8`` is dropped).
+    above ``1e-8`` is dropped), times ``max(d) / min(d)`` in a scaling ``d``.
 
     Along a step (two points in one basis) the discs of the chord
     ``(1 - t) A_a + t A_b`` have centres on the segment between the ends' centres and
@@ -299,19 +322,19 @@ class SpectrumTracker:
         self.X = None
         self.epoch += 1
         n = w.size
-        # LAPACK's real eigenvectors: a complex pair j, j+1 is vr[:, j] +- i vr[:, j+1]
-        X = np.empty((n, n), dtype=complex if np.any(wi != 0) else float)
+        # LAPACK's real eigenvectors: a complex pair j, j+1 (positive imaginary part
+        # first) is vr[:, j] +- i vr[:, j+1]
         partner = np.arange(n)
-        j = 0
-        while j < n:
-            if wi[j] != 0 and j + 1 < n:
-                X[:, j] = vr[:, j] + 1j * vr[:, j + 1]
-                X[:, j + 1] = vr[:, j] - 1j * vr[:, j + 1]
-                partner[j], partner[j + 1] = j + 1, j
-                j += 2
-            else:
-                X[:, j] = vr[:, j]
-                j += 1
+        p = np.flatnonzero(wi > 0)
+        if p.size:
+            if not (p[-1] + 1 < n and (wi[p + 1] < 0).all() and np.count_nonzero(wi) == 2 * p.size):
+                return w[o]
+            X = vr.astype(complex)
+            X[:, p] += 1j * vr[:, p + 1]
+            X[:, p + 1] = X[:, p].conj()
+            partner[p], partner[p + 1] = p + 1, p
+        else:
+            X = vr
         inv = np.empty(n, dtype=int)
         inv[o] = np.arange(n)
         X, w, partner = X[:, o], w[o], inv[partner[o]]
@@ -319,9 +342,12 @@ class SpectrumTracker:
         if not np.all(nrm > 0):
             return w
         X /= nrm
-        try:
-            Xi = np.linalg.inv(X)
-        except np.linalg.LinAlgError:
+        getrf, getri = (lapack.zgetrf, lapack.zgetri) if np.iscomplexobj(X) else (lapack.dgetrf, lapack.dgetri)
+        lu, piv, info = getrf(X)
+        if info != 0:
+            return w
+        Xi, info = getri(lu, piv)
+        if info != 0:
             return w
         kappa = math.sqrt(n) * float(np.linalg.norm(Xi))
         if not (math.isfinite(kappa) and kappa < 1e8):
@@ -410,7 +436,9 @@ class SpectrumTracker:
         if self.X is None or A.shape != (self.X.shape[0],) * 2:
             return None
         G = self.Xi @ (A @ self.X)
-        if not np.all(np.isfinite(G)):
+        # one non-finite entry makes the sum non-finite (an overflowing sum of
+        # finite entries only costs a full solve)
+        if not np.isfinite(G.sum()):
             return None
         margin = (16.0 * A.shape[0] * np.finfo(float).eps + self.inv_err) * self.kappa \
             * float(np.abs(A).sum(axis=1).max())
@@ -422,10 +450,12 @@ class Discs:
     ``r`` for the scaling ``d`` (``None``: none) of the rows (``cols`` False) or of the
     columns (the discs of ``G^T``, which has the same eigenvalues)."""
 
-    __slots__ = ("c", "r", "d", "cols")
+    __slots__ = ("c", "r", "d", "cols", "F")
 
-    def __init__(self, c, r, d, cols):
+    def __init__(self, c, r, d, cols, F=None):
         self.c, self.r, self.d, self.cols = c, r, d, cols
+        #: the off-diagonal moduli of ``G`` (kept for another scaling of the same discs)
+        self.F = F
 
     @property
     def key(self):
@@ -436,6 +466,41 @@ def _offdiag_abs(G):
     F = np.abs(G)
     F.flat[::G.shape[0] + 1] = 0.0
     return F
+
+
+def perron_scaling(F, dist):
+    """The row scaling ``d > 0`` that takes every Gershgorin disc off the axis where
+    any diagonal scaling can, or ``None``: with ``W = diag(1 / dist) F`` (``F`` the
+    off-diagonal moduli, ``dist`` each centre's distance from the axis, less the
+    margin), scaled radii ``r_i = (F d)_i / d_i`` below ``dist_i`` mean ``W d < d``,
+    which some ``d > 0`` satisfies iff the spectral radius of ``W`` is below one
+    (Perron-Frobenius); then ``d = (I - W)^-1 1 = sum_k W**k 1 > 0`` does, with
+    ``W d = d - 1``. One solve of order ``n`` (two where ``W / (1/2)`` has spectral
+    radius one or more: the scaling with radii below half the distances is tried
+    first, which the branch's next point can then share); the caller checks the
+    radii of the ``d`` returned afresh (what certifies is that check, not this
+    argument).
+    ``F`` may be the elementwise maximum over several matrices (one scaling for all)."""
+    if not (dist > 0).all():
+        return None
+    # first with room to spare, W / theta for theta = 1/2 (radii at most half the
+    # distances: the next point of the branch can take the same scaling), then tight
+    for theta in (0.5, 1.0):
+        M = F / (-theta * dist[:, None])
+        M.flat[::M.shape[0] + 1] += 1.0
+        _, _, d, info = lapack.dgesv(M, np.ones(dist.size), overwrite_a=1)
+        if info == 0 and np.isfinite(d).all() and (d > 0).all():
+            return d
+    return None
+
+
+def _off_axis(c, r, d, margin):
+    """Do the discs (centres ``c``, radii ``r`` in the scaling ``d``) avoid the axis
+    once widened by the rounding margin? The margin bounds the row (and column) sums
+    of the error of ``G``; in the scaling ``D`` that error is ``D^-1 dG D``, whose row
+    sums are at most ``max(d) / min(d)`` times as large."""
+    m = margin if d is None else margin * float(d.max() / d.min())
+    return bool((r < np.abs(c.real) - m).all())
 
 
 def gershgorin(G, margin, like=None, F=None):
@@ -454,15 +519,20 @@ def gershgorin(G, margin, like=None, F=None):
             r = F.sum(axis=0 if like.cols else 1)
         else:
             r = ((like.d @ F) if like.cols else (F @ like.d)) / like.d
-        return Discs(c, r, like.d, like.cols) if (r < dist).all() else None
+        return Discs(c, r, like.d, like.cols, F) if _off_axis(c, r, like.d, margin) else None
     r = F.sum(axis=1)
     ok = r < dist
     if ok.all():
-        return Discs(c, r, None, False)
+        return Discs(c, r, None, False, F)
     rc = F.sum(axis=0)
     okc = rc < dist
     if okc.all():
-        return Discs(c, rc, None, True)
+        return Discs(c, rc, None, True, F)
+    d = perron_scaling(F, dist)
+    if d is not None:
+        r = (F @ d) / d
+        if _off_axis(c, r, d, margin):
+            return Discs(c, r, d, False, F)
     tries = [(int(np.count_nonzero(~ok)), False, F, r), (int(np.count_nonzero(~okc)), True, F.T, rc)]
     nbad, cols, M, r = min(tries, key=lambda t: t[0])
     if nbad > 8:
@@ -489,7 +559,84 @@ def gershgorin(G, margin, like=None, F=None):
         d[i] *= k
     # the radii from the final scaling, computed afresh (not accumulated)
     r = ((d @ F) if cols else (F @ d)) / d
-    return Discs(c, r, d, cols) if (r < dist).all() else None
+    return Discs(c, r, d, cols, F) if _off_axis(c, r, d, margin) else None
+
+
+def joint_gershgorin(Ga, ma, Gb, mb, Fa=None, Fb=None):
+    """:class:`Discs` of ``Ga`` and ``Gb`` (margins ``ma``, ``mb``) in one row scaling,
+    each off the axis, or ``None``: the scaling of :func:`perron_scaling` for the
+    elementwise maximum of ``diag(1 / dist) F`` over the two ends (a ``d`` with
+    ``W_max d < d`` has ``W_a d < d`` and ``W_b d < d``); the radii of both ends are
+    then computed afresh with it."""
+    ca, cb = Ga.diagonal(), Gb.diagonal()
+    da, db = np.abs(ca.real) - ma, np.abs(cb.real) - mb
+    if not ((da > 0).all() and (db > 0).all()):
+        return None
+    Fa = _offdiag_abs(Ga) if Fa is None else Fa
+    Fb = _offdiag_abs(Gb) if Fb is None else Fb
+    d = perron_scaling(np.maximum(Fa / da[:, None], Fb / db[:, None]), np.ones(ca.size))
+    if d is None:
+        return None
+    ra, rb = (Fa @ d) / d, (Fb @ d) / d
+    if not (_off_axis(ca, ra, d, ma) and _off_axis(cb, rb, d, mb)):
+        return None
+    return Discs(ca.copy(), ra, d, False, Fa), Discs(cb.copy(), rb, d, False, Fb)
+
+
+def axis_disc(G, margin, F=None):
+    """The one Gershgorin disc of ``G`` that meets the imaginary axis, where every
+    other disc avoids it and it is isolated from them: ``(i, Discs)`` with ``i`` its
+    index (rows, else columns, unscaled), or ``None``.
+
+    Why that settles the count with ``sign det``: disc ``i``, widened to be symmetric
+    about the real axis (centre ``Re G_ii``, radius ``r_i + |Im G_ii|``) and isolated,
+    is a connected component of the union of the discs, so it holds exactly one
+    eigenvalue ``mu`` (see :class:`SpectrumTracker`); the operator is real, so
+    ``conj(mu)`` is an eigenvalue too, in the reflected disc, which is the same disc:
+    ``mu`` is real. Every other component lies in one half plane and holds as many
+    eigenvalues as discs, and a complex pair there has both members on one side; so
+    ``det A = mu prod(others)`` has the sign of ``mu`` times ``(-1)**m`` with ``m``
+    the number of the other centres in the left half plane (the complex pairs among
+    them contribute ``|.|**2 > 0`` and an even number to ``m``). See
+    :func:`det_sign_count`."""
+    c = G.diagonal()
+    dist = np.abs(c.real) - margin
+    if F is None:
+        F = _offdiag_abs(G)
+    for cols in (False, True):
+        r = F.sum(axis=0 if cols else 1)
+        bad = np.flatnonzero(r >= dist)
+        if bad.size != 1:
+            continue
+        i = int(bad[0])
+        ri = r[i] + abs(c[i].imag) + margin
+        sep = np.abs(c - c[i].real) - r - margin - ri
+        sep[i] = math.inf
+        if sep.min() > 0:
+            return i, Discs(c.copy(), r, None, cols)
+    return None
+
+
+def det_sign_count(A, c, i):
+    """``n_unstable`` of the real matrix ``A`` whose discs (centres ``c``) avoid the
+    imaginary axis but disc ``i``, which holds one real eigenvalue
+    (:func:`axis_disc`): the centres right of the axis, and disc ``i``'s eigenvalue
+    where ``sign det A (-1)**m > 0`` (``m`` the other centres left of it). ``sign
+    det A`` from its LU factorisation (partial pivoting), exact for a matrix within
+    the backward error of ``A``, as the eigenvalues of a full solve are: neither says
+    more where ``mu`` is within rounding of zero (a point located on a real
+    crossing). ``None`` where the factorisation finds ``A`` singular."""
+    lu, piv, info = lapack.dgetrf(A)
+    if info != 0:
+        return None
+    d = lu.diagonal()
+    neg = int(np.count_nonzero(d < 0)) + int(np.count_nonzero(piv != np.arange(piv.size)))
+    right = c.real > 0
+    right[i] = False
+    left = c.real < 0
+    left[i] = False
+    mu_pos = (neg + int(np.count_nonzero(left))) % 2 == 0
+    return int(np.count_nonzero(right)) + int(mu_pos)
 
 
 def touching(G, margin):
@@ -503,12 +650,15 @@ def tracked_eigenvalues(G, idx):
     """The eigenvalues of ``G`` in the discs ``idx``, to second order in its
     off-diagonal part: ``G_ii + sum_j G_ij G_ji / (G_ii - G_jj)``."""
     idx = np.asarray(idx, dtype=int)
-    c = np.diag(G)
-    den = c[idx, None] - c[None, :]
-    den[np.arange(idx.size), idx] = 1.0
-    corr = G[idx, :] * G[:, idx].T / den
-    corr[np.arange(idx.size), idx] = 0.0
-    return c[idx] + corr.sum(axis=1)
+    c = G.diagonal()
+    ci = c[idx]
+    den = ci[:, None] - c
+    num = G[idx] * G[:, idx].T
+    at = (np.arange(idx.size), idx)
+    den[at] = 1.0
+    num[at] = 0.0
+    num /= den
+    return ci + num.sum(axis=1)
 
 
 def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8, seed=0, k_max=256,
