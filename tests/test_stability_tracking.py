@@ -28,8 +28,8 @@ def checked(monkeypatch):
     seen = []
     orig = C.Continuation.add_eigen
 
-    def add_eigen(self, pt, Jx=None):
-        orig(self, pt, Jx)
+    def add_eigen(self, pt, Jx=None, ref=None):
+        orig(self, pt, Jx, ref)
         if self.sparse or pt.n_unstable < 0:
             return
         _, J, _ = self.system.compiled.eval(pt.y[:-1], self._params(pt.lam))
