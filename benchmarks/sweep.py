@@ -117,8 +117,14 @@ def _run(sweep_name, label, tmp, engine, address=None):
 
 
 def _spin(_):
-    """A trivially parallel CPU job: pure Python and small LAPACK solves."""
+    """A trivially parallel CPU job: pure Python and small LAPACK solves (one BLAS thread)."""
+    from threadpoolctl import threadpool_limits
     t = time.perf_counter()
+    with threadpool_limits(1, user_api="blas"):
+        return _spin_body(t)
+
+
+def _spin_body(t):
     s = 0
     for i in range(1_500_000):
         s += i * i
@@ -188,16 +194,22 @@ def _image_seconds(path):
     return (time.perf_counter() - t0) / len(diags)
 
 
-def pool_start():
-    """Seconds to start a 2-process forkserver pool with elastobif preloaded and run one task."""
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
-    t0 = time.perf_counter()
-    ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["elastobif.sweep", "elastobif.trace"])
-    with ProcessPoolExecutor(max_workers=2, mp_context=ctx) as ex:
-        list(ex.map(abs, [1, 2]))
-    return time.perf_counter() - t0
+def pool_start(kind):
+    """Seconds to start a 2-process pool and run one task on each, in a new process that
+    has imported elastobif: ``fork`` (what a sweep uses where it can) or a
+    ``forkserver`` with elastobif preloaded (the fallback)."""
+    code = ("import time, multiprocessing, elastobif.sweep, elastobif.trace\n"
+            "from concurrent.futures import ProcessPoolExecutor\n"
+            "if __name__ == '__main__':\n"
+            "    t0 = time.perf_counter()\n"
+            f"    ctx = multiprocessing.get_context({kind!r})\n"
+            "    if ctx.get_start_method() == 'forkserver':\n"
+            "        ctx.set_forkserver_preload(['elastobif.sweep', 'elastobif.trace'])\n"
+            "    with ProcessPoolExecutor(max_workers=2, mp_context=ctx) as ex:\n"
+            "        list(ex.map(abs, [1, 2]))\n"
+            "    print(time.perf_counter() - t0)\n")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    return float(r.stdout.strip().splitlines()[-1])
 
 
 def engines(tmp, sweep_name, address):
@@ -307,7 +319,8 @@ def main():
         res = {"machine": machine_info(), "load_start": os.getloadavg(), "ideal_speedup_start": ideal_speedup()}
         res["dask_noop_task_ms"] = 1e3 * noop_round_trip(address)
         res["sweeps"] = {name: engines(tmp, name, address) for name in SWEEPS}
-        res.update(ideal_speedup_end=ideal_speedup(), pool_start_s=pool_start(), archive_1000=archive_1000(tmp),
+        res.update(ideal_speedup_end=ideal_speedup(), pool_start_s={k: pool_start(k) for k in ("fork", "forkserver")},
+                   archive_1000=archive_1000(tmp),
                    load_end=os.getloadavg())
     finally:
         _stop(procs)
@@ -334,7 +347,8 @@ def main():
           f"load {a['load_in_process_s']:.3f} s, xarray open+load {a['xarray_open_load_s']:.3f} s "
           f"({a['xarray_new_process_with_import_s']:.2f} s in a new process with the import), "
           f"commit of 50 members {a['commit_50_members_s']['mean']:.2f} s mean")
-    print(f"a 2-process pool starts (forkserver, elastobif preloaded) in {res['pool_start_s']:.2f} s")
+    print(f"a 2-process pool starts in {res['pool_start_s']['fork']:.3f} s forked (what a sweep uses), "
+          f"{res['pool_start_s']['forkserver']:.2f} s from a forkserver with elastobif preloaded")
     print(f"load average: {res['load_start'][0]:.2f} at the start, {res['load_end'][0]:.2f} at the end")
     out = results_dir() / "sweep.json"
     out.write_text(json.dumps(res, indent=1, default=str))

@@ -3,9 +3,9 @@
 A *member* of a sweep is exactly one :func:`elastobif.trace` call (or, with
 ``onset=...``, one :func:`elastobif.onset.trace_onset` curve), at one point of the grid (``{"theta_e": 0.2, "dtheta": 0.1}``). The same function,
 :func:`run_member`, computes a member whichever way the sweep runs: serially in
-this process, in a local pool of processes (``concurrent.futures`` with the
-``forkserver`` context, elastobif preloaded; one BLAS thread per worker, as every
-entry point), or on a Dask cluster (``dask.distributed.Client.submit``). The
+this process, in a local pool of processes (``concurrent.futures``; forked from
+this process where it runs no other thread, else from a ``forkserver`` with elastobif
+preloaded; one BLAS thread per worker, as every entry point), or on a Dask cluster (``dask.distributed.Client.submit``). The
 stored values are therefore the same bit for bit.
 
 Archive layout (``format = "elastobif-sweep"``, schema 1)::
@@ -48,6 +48,8 @@ import math
 import multiprocessing
 import os
 import shutil
+import sys
+import threading
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
@@ -690,6 +692,18 @@ def read_member(path, index):
 
 # -- the driver -----------------------------------------------------------------
 
+def _pool_context():
+    """The processes of a local pool: forked from this one where that is safe (Linux,
+    no other thread in this process: the workers start in milliseconds, elastobif
+    imported and its caches warm), else from a ``forkserver`` with elastobif preloaded
+    (its start imports elastobif once more, about half a second)."""
+    if sys.platform.startswith("linux") and threading.active_count() == 1:
+        return multiprocessing.get_context("fork")
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["elastobif.sweep", "elastobif.trace"])
+    return ctx
+
+
 def _engine(workers, client, todo):
     if client is not None:
         return "dask", None
@@ -835,8 +849,7 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
             for i in todo:
                 finished(run_member(job, i), running=1)
         elif engine == "pool":
-            ctx = multiprocessing.get_context("forkserver")
-            ctx.set_forkserver_preload(["elastobif.sweep", "elastobif.trace"])
+            ctx = _pool_context()
             with ProcessPoolExecutor(max_workers=nw, mp_context=ctx, initializer=_quiet_worker) as ex:
                 futs = {ex.submit(run_member, job, i) for i in todo}
                 try:
