@@ -341,8 +341,8 @@ def test_carried_counts_match_the_airy_count_across_branch_points(monkeypatch):
     carried = []
     orig = C.Continuation._carry
 
-    def spy(self, pt, ref, Jx, bound):
-        ok = orig(self, pt, ref, Jx, bound)
+    def spy(self, *args):
+        ok = orig(self, *args)
         carried.append(ok)
         return ok
     monkeypatch.setattr(C.Continuation, "_carry", spy)

@@ -578,7 +578,7 @@ class Continuation:
             # shift-invert Arnoldi; the count is certain given the problem's bound
             # (see core.stability.sparse_eigenvalues)
             b, bi = bound(pt.y[:-1], p)
-            if ref is not None and bi == 0 and self._carry(pt, ref, Jx, b):
+            if ref is not None and self._carry(pt, ref, Jx, b, bi):
                 if self.system.certify is not None:
                     pt.stability_note = self.system.certify(pt.y[:-1], p, Jx) or ""
                     pt.refinable = bool(pt.stability_note)
@@ -608,22 +608,25 @@ class Continuation:
             pt.stability_note = self.system.certify(pt.y[:-1], p, Jx) or ""
             pt.refinable = bool(pt.stability_note)
 
-    def _carry(self, pt, ref, Jx, bound):
+    def _carry(self, pt, ref, Jx, bound, bound_im=0.0):
         """The count of ``pt`` carried from ``ref`` across the step between them (sparse
-        path, real unstable spectrum); False where it cannot be, and a full count follows.
+        path); False where it cannot be, and a full count follows.
 
-        With a real unstable spectrum (the problem's ``stability_bound`` says so:
-        ``bound_im = 0``, as :func:`sparse_eigenvalues` assumes too) the count changes
-        only where a real eigenvalue of ``Jx v = mu M v`` passes through zero. Both
-        ends get the ``NEAR`` eigenvalues nearest zero (:meth:`add_near`, linear in
-        ``n``), paired across the step through their eigenvectors exactly as the
-        step control without eigenvalues pairs them (:func:`_near_pairs`: one-to-one,
-        ``|cos| >= NEAR_COS``, no pair moving by a quarter of the radius ``r``, so that no
-        eigenvalue from beyond ``r / 2`` can have reached zero). The count is then
-        ``ref``'s plus the pairs that go from ``Re mu < 0`` to ``> 0``, minus those that go
-        back, provided that the parity agrees with the sign of ``det Jx`` (a real
-        crossing flips it). A full count is made where the pairing is not trusted, the
-        parity disagrees, ``ref`` has no certified count, or ``n <= NEAR_DENSE_N``.
+        The problem's ``stability_bound`` bounds ``|Im mu|`` of the eigenvalues near the
+        imaginary axis by ``bound_im`` (as :func:`sparse_eigenvalues` assumes too), so
+        an eigenvalue of ``Jx v = mu M v`` changes half plane only within ``bound_im``
+        of zero. Both ends get the ``NEAR`` eigenvalues nearest zero (:meth:`add_near`,
+        linear in ``n``), paired across the step through their eigenvectors exactly as
+        the step control without eigenvalues pairs them (:func:`_near_pairs`:
+        one-to-one, ``|cos| >= NEAR_COS``, no pair moving by a quarter of the radius
+        ``r``, so that no eigenvalue from beyond ``r / 2`` can have reached the axis).
+        With ``bound_im < r / 2`` every crossing is among the pairs; the count is then
+        ``ref``'s plus the pairs that go from ``Re mu < 0`` to ``> 0`` (a real one, or
+        each member of a complex pair: a Hopf crossing), minus those that go back,
+        provided that the parity agrees with the sign of ``det Jx`` (a real crossing
+        flips it, a complex pair does not). A full count is made where the pairing is
+        not trusted, ``r / 2 <= bound_im``, the parity disagrees, ``ref`` has no
+        certified count, or ``n <= NEAR_DENSE_N``.
         What this adds to the full count's assumptions is what the pairing cannot see
         (the module docstring): an eigenvalue beyond the six nearest zero moving four
         times faster than those inside, a near-defective pair whose eigenvectors stay
@@ -640,11 +643,16 @@ class Continuation:
         pairs = _near_pairs(ref, pt)
         if pairs is None:
             return False
+        r = min(float(np.abs(ref.near).max()), float(np.abs(pt.near).max()))
+        if not bound_im < 0.5 * r:
+            return False
         x, y = pairs
         real = (np.abs(x.imag) <= 1e-8 * np.abs(x)) & (np.abs(y.imag) <= 1e-8 * np.abs(y))
-        up = int(np.count_nonzero(real & (x.real < 0) & (y.real > 0)))
-        down = int(np.count_nonzero(real & (x.real > 0) & (y.real < 0)))
-        if (up + down) % 2 != (ref.det_sign != pt.det_sign) or ref.n_unstable + up - down < 0:
+        up_all = (x.real < 0) & (y.real > 0)
+        down_all = (x.real > 0) & (y.real < 0)
+        up, down = int(np.count_nonzero(up_all)), int(np.count_nonzero(down_all))
+        n_real = int(np.count_nonzero(real & (up_all | down_all)))
+        if n_real % 2 != (ref.det_sign != pt.det_sign) or (up + down - n_real) % 2 or ref.n_unstable + up - down < 0:
             return False
         # the leading eigenvalues near the last point's (the bound is loose, and
         # Arnoldi converges slowly far from its shift)
@@ -986,7 +994,12 @@ class Continuation:
         elif fold and not det_change:
             self._note(f"a fold without a sign change of det Jx between {name} = {a.lam:.8g} and "
                        f"{b.lam:.8g}: a branch point next to it is not located")
-        if self.opts.eigen and unpaired and (dn > n_sign or crossings is not None):
+        if self.opts.eigen and unpaired and crossings is None and dn == 2 and not det_change:
+            # the sparse path: two eigenvalues cross without a sign change of det Jx
+            self._note(f"n_unstable changes by 2 near {name} = {b.lam:.6g} without a sign change of det Jx: "
+                       "a complex pair crosses the imaginary axis (a Hopf point), not located on spectral "
+                       "elements")
+        elif self.opts.eigen and unpaired and (dn > n_sign or crossings is not None):
             self._note(f"n_unstable changes by {dn} near {name} = {b.lam:.6g} without a matching crossing "
                        "(eigenvalues not followed across the step, or a point not located)")
         elif not self.opts.eigen and split:

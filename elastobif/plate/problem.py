@@ -183,8 +183,15 @@ def _stability_bound(eb, coords):
         c = c_coefficient(float(S0), float(th), float(dth), float(x[0]), lib=math)
         q = float(np.max(-(S + c) * np.cos(x[eb.interior])))
         kappa = max(0.0, -float(torque_slope(float(T0), float(th), float(dth), float(x[0]))))
-        return max(q, 0.0) + 1.5 * kappa**2 + 1.0, 0.0
+        # the straight plate's linearisation is self-adjoint (c does not vary with
+        # Phi(0) to first order there): a real spectrum; a bent one's is not (see Notes)
+        return max(q, 0.0) + 1.5 * kappa**2 + 1.0, (0.0 if not np.any(x) else BENT_IM)
     return bound
+
+
+#: the bound on ``|Im lambda|`` of the unstable and near-axis eigenvalues of a bent plate
+#: (a heuristic, see :class:`PlateElements`)
+BENT_IM = 0.5
 
 
 class PlateElements(_PlateMesh):
@@ -211,6 +218,10 @@ class PlateElements(_PlateMesh):
     boundary-layer eigenvalue was measured 5-10% above ``max q + kappa**2`` (607 against
     582 at ``kappa = 24``), so ``kappa**2`` enters with a factor 1.5. A heuristic
     margin, checked against the dense count (benchmarks/elements.py), not a proof.
+    On the straight plate the spectrum is real (``b_im = 0``). A bent plate's is not:
+    on random-benchmark set 16 a complex pair crosses the imaginary axis at ``+-0.26 i``
+    (a Hopf point, near ``S0 = 37.468``, dense count 17 -> 15), which a disk for a real
+    spectrum leaves out; there ``b_im = BENT_IM = 0.5`` (twice that), again a heuristic, not a proof.
     """
 
     def __init__(self, basis, p, breaks, far="robin", tol=1e-10, coords="plate"):
