@@ -13,7 +13,7 @@ import datetime as _dt
 import logging
 import math
 import numpy as np
-from scipy import special
+from scipy import optimize, special
 
 from .archive import LiveArchive
 from .core.continuation import ContPoint, ContinuationOptions, Continuation
@@ -358,10 +358,7 @@ class _PlateRecorder(DiagramRecorder):
         super().rewrite(branch, cont, points)
 
     def end_branch(self, branch, end_reason, notes):
-        if self.estimates and len(self.cpts[branch]) and _breaks(self.conts[branch].disc):
-            notes = list(notes) + ["no error bounds on spectral elements (estimates=True covers one polynomial "
-                                   "only): the errors are the tail estimates"]
-        elif self.estimates and len(self.cpts[branch]):
+        if self.estimates and len(self.cpts[branch]):
             notes = list(notes) + self.bound_errors(branch)
         super().end_branch(branch, end_reason, notes)
 
@@ -398,9 +395,9 @@ class _PlateRecorder(DiagramRecorder):
         out = []
         if rnd > self.tol:
             d = cn.disc
+            d2 = refined_discretisation(d.basis.kind, d.N, d.L, self.far, self.tol, d.coords, _breaks(d))
             out.append(f"tol = {self.tol:g} is below what double precision allows here: the collocation's "
-                       f"rounding at N = {refined_discretisation(d.basis.kind, d.N, d.L, self.far, self.tol, d.coords).N} "
-                       f"is ~{rnd:.1e} in Phi(0)")
+                       f"rounding at N = {d2.N} is ~{rnd:.1e} in Phi(0)")
             if not self.warned:
                 self.warned = True
                 log.warning("branch %d: %s", branch, out[-1])
@@ -616,18 +613,35 @@ ROUNDING = 1.0
 #: solution's own error (spectrally smaller, but not zero) and the rounding of both
 SAFETY = 2.0
 _EPS = float(np.finfo(float).eps)
+#: the least bound on a located branch point, in ulps of its value (the bordered
+#: determinant's root is found to a few ulps; measured: 12 ulps off the exact Airy
+#: onset on elements at S0 = 70.7, where both meshes agree to the last bit)
+BP_ULPS = 32
 
 
-def refined_discretisation(basis, N, L, far, tol, coords="plate"):
-    """The discretisation on which a point of ``(basis, N, L)`` is solved again for its estimate."""
+def refined_discretisation(basis, N, L, far, tol, coords="plate", breaks=()):
+    """The discretisation on which a point of ``(basis, N, L)`` is solved again for its
+    estimate. On spectral elements (``breaks``): every element halved, and the domain
+    extended to ``REFINE_L * L`` by elements as long as the last halved one."""
     L2 = L * REFINE_L
+    if len(breaks):
+        p = N // (len(breaks) - 1)
+        b = list(breaks)
+        new = sorted(b + [0.5 * (b[i] + b[i + 1]) for i in range(len(b) - 1)])
+        h = new[-1] - new[-2]
+        while new[-1] < L2 - 1e-9 * L2:
+            new.append(min(new[-1] + h, L2))
+        return element_discretisation(basis, p, tuple(new), far, tol, coords)
     N2 = max(N + 8, int(math.ceil(N * REFINE_N * REFINE_L / 2) * 2))
     return discretisation(basis, N2, L2, far, tol, coords)
 
 
-def rounding_level(N, x):
-    """``eps * N**2 * max|Phi|``: below this no collocation on ``N`` can resolve ``x``."""
-    return ROUNDING * _EPS * N**2 * max(float(np.abs(x).max()), 1e-300)
+def rounding_level(N, x, p=None):
+    """``eps * N**2 * max|Phi|`` (one polynomial of degree ``N``) or ``eps * p * N *
+    max|Phi|`` (``N / p`` elements of degree ``p``: the rounding of each element's
+    ``p**2``, accumulated over the elements): below this no collocation resolves ``x``."""
+    scale = N**2 if p is None else p * N
+    return ROUNDING * _EPS * scale * max(float(np.abs(x).max()), 1e-300)
 
 
 def _bp_shift(cn2, base, lam0, tol):
@@ -643,10 +657,12 @@ def _bp_shift(cn2, base, lam0, tol):
         if q is None:
             raise ArithmeticError
         return q.det_sign * math.exp(min(q.logdet - base.logdet, 700.0)), q
+    seen = []
     try:
         s0, s1 = 0.0, h
         f0, _ = f(s0)
         f1, q = f(s1)
+        seen += [(s0, f0), (s1, f1)]
         for _ in range(30):
             if f1 == f0:
                 break
@@ -654,10 +670,22 @@ def _bp_shift(cn2, base, lam0, tol):
             s0, f0 = s1, f1
             s1 = s2
             f1, q = f(s1)
+            seen.append((s1, f1))
             if abs(s1 - s0) <= 1e-13 * max(1.0, abs(base.lam)):
                 return q.lam - lam0
     except (ArithmeticError, OverflowError, ValueError):
         pass
+    # the secant stalled (a determinant that changes by many orders over the step, as
+    # on spectral elements): bisect a sign change it has seen, if any
+    seen.sort()
+    for (sa, fa), (sb, fb) in zip(seen, seen[1:]):
+        if fa * fb < 0:
+            try:
+                root = optimize.brentq(lambda v: f(v)[0], sa, sb, xtol=1e-13 * max(1.0, abs(base.lam)),
+                                       maxiter=100)
+                return f(root)[1].lam - lam0
+            except (ArithmeticError, OverflowError, ValueError, RuntimeError):
+                break
     return float("nan")
 
 
@@ -669,21 +697,22 @@ def refined_errors(cn, pt, kind, far, tol, cache):
     is the shift of its located value. ``rounding`` is the rounding level of the
     refined solve. ``cache`` keeps a continuation per refined discretisation."""
     d = cn.disc
-    d2 = refined_discretisation(d.basis.kind, d.N, d.L, far, tol, d.coords)
-    key = (d2.N, d2.L, tuple(cn.p), cn.k)
+    br = _breaks(d)
+    d2 = refined_discretisation(d.basis.kind, d.N, d.L, far, tol, d.coords, br)
+    key = (d2.N, d2.L, _breaks(d2), tuple(cn.p), cn.k)
     cn2 = cache.get(key)
     if cn2 is None:
         opts = ContinuationOptions(tol=max(tol * 1e-2, 1e-14), eigen=False, max_newton=30)
         cn2 = cache[key] = Continuation(d2.system, cn.p, cn.k, opts)
     x = pt.y[:-1]
-    rnd = rounding_level(d2.N, x)
+    rnd = rounding_level(d2.N, x, (d2.N // (len(_breaks(d2)) - 1)) if br else None)
     if not np.any(x) and kind != "BP":
         return 0.0, 0.0, 0.0
     plate = to_plate(cn._params(pt.lam), d.coords)
     pl = Plate(*(float(v) for v in plate))
-    sp = StartPoint(pl, x, d.basis.kind, d.N, d.L)
+    sp = StartPoint(pl, x, d.basis.kind, d.N, d.L, breaks=br)
     x2 = _transfer(sp, d2)
-    t2 = np.append(_transfer(StartPoint(pl, pt.t[:-1], d.basis.kind, d.N, d.L), d2), pt.t[-1])
+    t2 = np.append(_transfer(StartPoint(pl, pt.t[:-1], d.basis.kind, d.N, d.L, breaks=br), d2), pt.t[-1])
     t2 /= math.sqrt(cn2.dot(t2, t2))
     y2 = np.append(x2, pt.lam)
     row = cn2.row(t2)
@@ -712,7 +741,9 @@ def refined_errors(cn, pt, kind, far, tol, cache):
     e_lam = (max(SAFETY * e_lam, rnd * abs(tl / tp)) + tail * abs(tl / tp)) if tp != 0 else math.inf
     if kind == "BP":
         q = cn2.finish(res, t2, eigen=False)
-        e_lam = SAFETY * abs(_bp_shift(cn2, q, pt.lam, tol))
+        # where both meshes locate it alike (the straight plate's, whose modes both
+        # resolve), the shift is rounding: the floor is BP_ULPS ulps of the value
+        e_lam = max(SAFETY * abs(_bp_shift(cn2, q, pt.lam, tol)), BP_ULPS * _EPS * max(1.0, abs(pt.lam)))
         if not math.isfinite(e_lam):
             e_lam = math.inf
     return e_phi, e_lam, rnd

@@ -359,3 +359,28 @@ def test_carried_counts_match_the_airy_count_across_branch_points(monkeypatch):
         checked += 1
     assert checked >= 10
     assert sum(carried) >= 0.7 * len(carried) and sum(carried) >= 10, (sum(carried), len(carried))
+
+
+def test_error_bounds_on_elements_cover_the_airy_branch_points():
+    """estimates=True on spectral elements (every element halved and the domain
+    lengthened for the refined solve): the bounds of the straight plate's branch points
+    at theta_e = 3pi/4, S0 from 70.5 to 71, are never below their true errors against the
+    zeros of Ai', and every stored point gets a finite bound below tol."""
+    import math
+
+    from scipy.special import ai_zeros
+
+    import elastobif as eb
+    th = 0.75 * math.pi
+    k = -2 * math.cos(th)
+    diag = eb.trace(eb.Plate(T0=0.0, S0=70.5, theta_e=th), "S0", 71.0, switch=False, eigen=False,
+                    estimates=True)
+    b = diag.branches[0]
+    assert len(b.breaks) > 2 and diag.problems() == []
+    assert any(b.estimated) and all(np.isfinite(b.errors)) and max(b.errors) <= b.tol
+    ap = ai_zeros(400)[1]
+    expect = sorted(-ap[(-ap > k * 70.5) & (-ap < k * 71.0)] / k)
+    bps = sorted((s for s in diag.special if s.kind == "BP"), key=lambda s: s.value)
+    assert len(bps) == len(expect) >= 2
+    for s, e in zip(bps, expect):
+        assert b.errors[s.index] >= abs(s.value - e), (s.value, e, b.errors[s.index])
