@@ -384,3 +384,35 @@ def test_error_bounds_on_elements_cover_the_airy_branch_points():
     assert len(bps) == len(expect) >= 2
     for s, e in zip(bps, expect):
         assert b.errors[s.index] >= abs(s.value - e), (s.value, e, b.errors[s.index])
+
+
+def test_hopf_points_on_elements_match_one_polynomial(monkeypatch):
+    """The mirror bent half of the default scene continued in theta_e crosses two Hopf
+    points (tests/test_stability_tracking.py). Restarted on 14 spectral elements (the
+    sparse path: shift-invert counts with the bent plate's bound on |Im|, the pair found
+    among the leading eigenvalues and located by shift-invert at a complex shift), the
+    Hopf points and their frequencies agree with those of one polynomial (dense path),
+    a different discretisation and a different eigenvalue solver: to 1e-9 in theta_e and
+    1e-7 relative in omega. The pairs are at omega = 46.6 and 512: the count needs the
+    bound b_im = b (BENT_IM = None), beyond the default heuristic 0.5."""
+    import math
+
+    import elastobif as eb
+    from elastobif.plate import problem
+    monkeypatch.setattr(problem, "BENT_IM", None)
+    from elastobif.diagram import StartPoint
+    from elastobif.plate.problem import element_discretisation
+    from elastobif.trace import _transfer
+    d0 = eb.trace(eb.Plate(T0=0.0, S0=10.0, theta_e=math.pi / 4), "T0", 6.0, at=(4.0,), switch=True)
+    at = next(s.label for s in d0.special if s.kind == "AT" and abs(s.value - 4.0) < 1e-12 and s.phi0 > 0)
+    sp = d0.point(at)
+    glob = sorted((s.value, s.omega) for s in eb.trace(sp, "theta_e", 0.1).special if s.kind == "HB")
+    breaks = tuple(np.linspace(0.0, sp.L, 15))
+    disc = element_discretisation(sp.basis, 16, breaks, "robin", 1e-10, "plate")
+    spe = StartPoint(sp.plate, _transfer(sp, disc), sp.basis, disc.N, disc.L, kind=sp.kind, breaks=breaks)
+    de = eb.trace(spe, "theta_e", 0.1)
+    assert all(len(b.breaks) > 2 for b in de.branches)
+    el = sorted((s.value, s.omega) for s in de.special if s.kind == "HB")
+    assert len(glob) == len(el) == 2 and de.problems() == []
+    for (vg, wg), (ve, we) in zip(glob, el):
+        assert abs(vg - ve) < 1e-9 and abs(wg - we) < 1e-7 * wg, ((vg, wg), (ve, we))

@@ -137,7 +137,8 @@ from scipy.sparse.linalg import ArpackNoConvergence
 
 from .newton import newton, lu_factor, lu_logdet, lu_solve, splu_factor, splu_logdet
 from .stability import (SpectrumTracker, axis_disc, det_sign_count, eigenvalues, gershgorin, joint_gershgorin,
-                        leading, reduced_operator, refine_eigenvalue, sparse_eigenvalues, spectrum, top_eigenvalues,
+                        leading, nearest_eigenvalues, reduced_operator, refine_eigenvalue, sparse_eigenvalues,
+                        spectrum, top_eigenvalues,
                         touching, tracked_eigenvalues)
 
 log = logging.getLogger(__name__)
@@ -945,9 +946,15 @@ class Continuation:
                 self._full_spectrum(a), self._full_spectrum(b)
                 crossings = _spectral_crossings(a, b)
             if crossings is None:
-                # no full spectra (the sparse path): the counts and det Jx only
+                # no full spectra (the sparse path): the counts and det Jx only; a
+                # count changed by two without det Jx is a complex pair, located when
+                # it is among the eigenvalues nearest zero at both ends
                 split = dn > n_sign
                 unpaired = split
+                if self.sparse and dn == 2 and not det_change and not fold:
+                    pair = self._near_hopf(a, b)
+                    if pair is not None:
+                        hopf, split, unpaired = [pair], False, False
             else:
                 # every eigenvalue followed across the step (see _spectral_crossings):
                 # one event a step, the real crossings as many as det Jx says
@@ -1035,7 +1042,15 @@ class Continuation:
         ``guess`` (from the full spectrum), polished by :func:`refine_eigenvalue`."""
         _, Jx, _ = self.system.compiled.eval(pt.y[:-1], self._params(pt.lam))
         if self.sparse:
-            Jx = Jx.toarray()
+            # shift-invert Arnoldi at the guess (complex shift): the few eigenvalues nearest it
+            try:
+                lam = nearest_eigenvalues(Jx, self.system.mass, guess, 4)
+            except (ArpackNoConvergence, RuntimeError, ValueError) as exc:
+                raise _LocateError(f"no eigenvalue near {guess:.4g}: {exc}") from None
+            up = lam[lam.imag > 0]
+            if not up.size:
+                raise _LocateError("no complex eigenvalue left near the tracked pair")
+            return up[np.argmin(np.abs(up - guess))]
         lam = pt.spectrum if pt.spectrum is not None else spectrum(Jx, self.system.mass)
         up = lam[lam.imag > 0]
         if not up.size:
@@ -1084,6 +1099,34 @@ class Continuation:
             log.info("Hopf point at %s = %.12g, omega = %.10g", self.system.param_names[self.k], pt.lam,
                      pt.omega)
         return pt
+
+    def _near_hopf(self, a, b):
+        """``(la, lb)``: the member in the upper half plane of a complex pair that
+        crosses the imaginary axis between ``a`` and ``b``, at each end: from their
+        near-zero spectra paired across the step (:func:`_near_pairs`), or from their
+        leading eigenvalues; None where there is not exactly one such pair."""
+        self._near_of(a), self._near_of(b)
+        pairs = _near_pairs(a, b)
+        if pairs is not None:
+            x, y = pairs
+            cross = (np.sign(x.real) != np.sign(y.real)) & (x.imag > 1e-8 * np.abs(x)) & (y.imag > 1e-8 * np.abs(y))
+            if np.count_nonzero(cross) == 1:
+                k = int(np.flatnonzero(cross)[0])
+                return complex(x[k]), complex(y[k])
+        # a pair far from zero: among the leading eigenvalues of both ends (their
+        # largest real parts), paired by value when each is the other's nearest
+        ea, eb_ = (np.asarray(p.eigs) if p.eigs is not None else np.zeros(0) for p in (a, b))
+        ua = ea[np.isfinite(ea) & (ea.imag > 0)]
+        ub = eb_[np.isfinite(eb_) & (eb_.imag > 0)]
+        found = []
+        for la in ua:
+            lb = ub[np.argmin(np.abs(ub - la))] if ub.size else None
+            if lb is None or np.sign(la.real) == np.sign(lb.real):
+                continue
+            back = ua[np.argmin(np.abs(ua - lb))]
+            if back == la and abs(lb - la) < 0.25 * abs(la.imag):
+                found.append((complex(la), complex(lb)))
+        return found[0] if len(found) == 1 else None
 
     def _near_of(self, pt):
         """Compute the near-zero spectrum of ``pt`` (factorising ``Jx``) where it has none."""

@@ -769,3 +769,20 @@ def top_eigenvalues(J, mass, sigma, n_keep=6):
                    ncv=min(max(20, 2 * k + 1), n - 1))
     lam = sigma + 1.0 / nu
     return leading(lam[np.argsort(-lam.real)], n_keep)[1]
+
+
+def nearest_eigenvalues(J, mass, sigma, k=4):
+    """The ``k`` eigenvalues of ``J v = lambda M v`` nearest the (complex) ``sigma``:
+    shift-invert Arnoldi on ``(J - sigma M)^-1 M`` in complex arithmetic (one sparse LU)."""
+    import scipy.sparse as sp
+    from scipy.sparse import linalg as spla
+
+    J = sp.csc_matrix(J)
+    mass = np.asarray(mass, dtype=float)
+    n = J.shape[0]
+    sigma = complex(sigma)
+    lu = spla.splu((J.astype(complex) - sigma * sp.diags(mass.astype(complex))).tocsc())
+    op = spla.LinearOperator((n, n), matvec=lambda v: lu.solve((mass * v).astype(complex)), dtype=complex)
+    v0 = (np.random.default_rng(0).standard_normal(n) * (mass != 0)).astype(complex)
+    nu = spla.eigs(op, k=min(int(k), n - 2), which="LM", v0=v0, return_eigenvectors=False, tol=1e-13)
+    return sigma + 1.0 / nu

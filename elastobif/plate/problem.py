@@ -185,12 +185,16 @@ def _stability_bound(eb, coords):
         kappa = max(0.0, -float(torque_slope(float(T0), float(th), float(dth), float(x[0]))))
         # the straight plate's linearisation is self-adjoint (c does not vary with
         # Phi(0) to first order there): a real spectrum; a bent one's is not (see Notes)
-        return max(q, 0.0) + 1.5 * kappa**2 + 1.0, (0.0 if not np.any(x) else BENT_IM)
+        b = max(q, 0.0) + 1.5 * kappa**2 + 1.0
+        return b, (0.0 if not np.any(x) else (b if BENT_IM is None else BENT_IM))
     return bound
 
 
 #: the bound on ``|Im lambda|`` of the unstable and near-axis eigenvalues of a bent plate
-#: (a heuristic, see :class:`PlateElements`)
+#: (a heuristic, see :class:`PlateElements`); ``None``: the bound on ``Re lambda`` itself
+#: (a square, which holds the Hopf pairs seen at omega = 46.6 and 512 on the default
+#: scene's bent branch, but whose disk holds hundreds of eigenvalues on a strongly bent
+#: buckled plate: a count there costs a dense solve)
 BENT_IM = 0.5
 
 
@@ -222,6 +226,9 @@ class PlateElements(_PlateMesh):
     on random-benchmark set 16 a complex pair crosses the imaginary axis at ``+-0.26 i``
     (a Hopf point, near ``S0 = 37.468``, dense count 17 -> 15), which a disk for a real
     spectrum leaves out; there ``b_im = BENT_IM = 0.5`` (twice that), again a heuristic, not a proof.
+    It is not enough everywhere: the default scene's mirror bent branch, continued in
+    ``theta_e``, has Hopf pairs at ``omega = 46.6`` and ``512``, which a count on elements
+    sees only with ``BENT_IM = None`` (``b_im = b``; tests/test_elements.py).
     """
 
     def __init__(self, basis, p, breaks, far="robin", tol=1e-10, coords="plate"):
