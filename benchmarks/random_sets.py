@@ -49,6 +49,9 @@ from _machine import machine_info, results_dir  # noqa: E402
 TOL = 1e-10
 LIMIT = 60            # seconds per set (trace)
 LIMIT_ELEMENTS = 150  # the same for the elements prototype (no stability there)
+#: seconds for one point's truth (compare): the shooting from the Airy tail can take
+#: minutes on strongly bent states (set 0's branch to |Phi(0)| = 1.26 at S0 ~ 30)
+LIMIT_POINT = int(__import__("os").environ.get("RANDOM_SETS_POINT_LIMIT", 90))
 SEED = 11011
 N_SETS = 50
 #: the truth is used only where its own uncertainty is below this
@@ -327,6 +330,8 @@ def compare_point(b, i):
          "bound_phi0": float(b.error_phi0[i]), "bound_param": float(b.error_param[i]),
          "bound_point": float(b.errors[i]), "estimated": bool(b.estimated[i]), "flags": b.flags[i]}
     t = time.perf_counter()
+    signal.signal(signal.SIGALRM, _alarm)
+    signal.alarm(LIMIT_POINT)
     try:
         if kind == "BP":
             if pl.dtheta == 0.0 and abs(p) < 1e-6:
@@ -350,6 +355,10 @@ def compare_point(b, i):
                 r["fail_param"] = str(exc)
     except (ArithmeticError, ValueError) as exc:
         r["fail"] = f"{type(exc).__name__}: {exc}"
+    except _Timeout:
+        r["fail"] = f"time limit: the truth took over {LIMIT_POINT} s"
+    finally:
+        signal.alarm(0)
     r["time"] = time.perf_counter() - t
     return r
 
