@@ -1,11 +1,12 @@
 """Parameter sweeps: one continuation job repeated over a grid of the other parameters.
 
 A *member* of a sweep is exactly one :func:`elastobif.trace` call (or, with
-``onset=...``, one :func:`elastobif.onset.trace_onset` curve), at one point of the grid (``{"theta_e": 0.2, "dtheta": 0.1}``). The same function,
-:func:`run_member`, computes a member whichever way the sweep runs: serially in
-this process, in a local pool of processes (``concurrent.futures``; forked from
-this process where it runs no other thread, else from a ``forkserver`` with elastobif
-preloaded; one BLAS thread per worker, as every entry point), or on a Dask cluster (``dask.distributed.Client.submit``). The
+``onset=...``, one :func:`elastobif.onset.trace_onset` curve), at one point of the
+grid (``{"theta_e": 0.2, "dtheta": 0.1}``). The same function, :func:`run_member`,
+computes a member whichever way the sweep runs: serially in this process, in a
+local pool of processes (``concurrent.futures``; forked from this process where it
+runs no other thread, else from a ``forkserver`` with elastobif preloaded; one BLAS
+thread per worker, as every entry point), or on a Dask cluster (``dask.distributed.Client.submit``). The
 stored values are therefore the same bit for bit.
 
 Archive layout (``format = "elastobif-sweep"``, schema 1)::

@@ -579,21 +579,17 @@ class Continuation:
             # shift-invert Arnoldi; the count is certain given the problem's bound
             # (see core.stability.sparse_eigenvalues)
             b, bi = bound(pt.y[:-1], p)
-            if ref is not None and self._carry(pt, ref, Jx, b, bi):
-                if self.system.certify is not None:
-                    pt.stability_note = self.system.certify(pt.y[:-1], p, Jx) or ""
-                    pt.refinable = bool(pt.stability_note)
-                return
-            try:
-                pt.n_unstable, pt.eigs = sparse_eigenvalues(Jx, self.system.mass, b, bi, self.opts.n_eigs,
-                                                            dense_max=DENSE_FALLBACK_N)
-            except (ArpackNoConvergence, RuntimeError, ValueError) as exc:
-                if self.n > DENSE_FALLBACK_N:
-                    pt.n_unstable, pt.eigs = -1, None
-                    pt.stability_note = f"stability not decided: shift-invert Arnoldi failed ({exc})"
-                    return
-                log.debug("shift-invert Arnoldi failed (%s): a dense solve instead", exc)
-                pt.n_unstable, pt.eigs = eigenvalues(Jx.toarray(), self.system.mass, self.opts.n_eigs)
+            if ref is None or not self._carry(pt, ref, Jx, b, bi):
+                try:
+                    pt.n_unstable, pt.eigs = sparse_eigenvalues(Jx, self.system.mass, b, bi, self.opts.n_eigs,
+                                                                dense_max=DENSE_FALLBACK_N)
+                except (ArpackNoConvergence, RuntimeError, ValueError) as exc:
+                    if self.n > DENSE_FALLBACK_N:
+                        pt.n_unstable, pt.eigs = -1, None
+                        pt.stability_note = f"stability not decided: shift-invert Arnoldi failed ({exc})"
+                        return
+                    log.debug("shift-invert Arnoldi failed (%s): a dense solve instead", exc)
+                    pt.n_unstable, pt.eigs = eigenvalues(Jx.toarray(), self.system.mass, self.opts.n_eigs)
         else:
             Jd = Jx.toarray() if self.sparse else Jx
             A = None if self.sparse else reduced_operator(Jd, self.system.mass)
@@ -648,7 +644,7 @@ class Continuation:
         if not bound_im < 0.5 * r:
             return False
         x, y = pairs
-        real = (np.abs(x.imag) <= 1e-8 * np.abs(x)) & (np.abs(y.imag) <= 1e-8 * np.abs(y))
+        real = _is_real(x) & _is_real(y)
         up_all = (x.real < 0) & (y.real > 0)
         down_all = (x.real > 0) & (y.real < 0)
         up, down = int(np.count_nonzero(up_all)), int(np.count_nonzero(down_all))
@@ -1109,7 +1105,8 @@ class Continuation:
         pairs = _near_pairs(a, b)
         if pairs is not None:
             x, y = pairs
-            cross = (np.sign(x.real) != np.sign(y.real)) & (x.imag > 1e-8 * np.abs(x)) & (y.imag > 1e-8 * np.abs(y))
+            upper = ~_is_real(x) & ~_is_real(y) & (x.imag > 0) & (y.imag > 0)
+            cross = upper & (np.sign(x.real) != np.sign(y.real))
             if np.count_nonzero(cross) == 1:
                 k = int(np.flatnonzero(cross)[0])
                 return complex(x[k]), complex(y[k])
@@ -1441,6 +1438,11 @@ def _first_between(values, a, b):
     return inside[0] if b > a else inside[-1]
 
 
+def _is_real(z):
+    """Entries of ``z`` real to rounding (an imaginary part below 1e-8 of the modulus)."""
+    return np.abs(z.imag) <= 1e-8 * np.abs(z)
+
+
 def _near_crossings(a, b):
     """How many real eigenvalues cross zero between the near-zero spectra of ``a`` and
     ``b`` (:func:`_near_pairs`), or ``None`` when the spectra cannot be paired."""
@@ -1448,7 +1450,7 @@ def _near_crossings(a, b):
     if pairs is None:
         return None
     x, y = pairs
-    real = (np.abs(x.imag) <= 1e-8 * np.abs(x)) & (np.abs(y.imag) <= 1e-8 * np.abs(y))
+    real = _is_real(x) & _is_real(y)
     return int(np.count_nonzero(real & (np.sign(x.real) != np.sign(y.real))))
 
 

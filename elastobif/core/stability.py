@@ -747,42 +747,32 @@ def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8
     return leading(lam[np.argsort(-lam.real)], n_keep)
 
 
-def top_eigenvalues(J, mass, sigma, n_keep=6):
-    """The ``n_keep`` eigenvalues of ``J v = lambda M v`` nearest ``sigma`` (shift-invert
-    Arnoldi), largest real part first and NaN-padded as :func:`leading`. With ``sigma``
-    just above the largest eigenvalue of a real spectrum (the last point's, on a
-    branch) they are the leading ones; ARPACK converges fast near ``sigma``, slowly
-    far from it (a loose bound)."""
+def nearest_eigenvalues(J, mass, sigma, k=4, tol=1e-13):
+    """The ``k`` eigenvalues of ``J v = lambda M v`` nearest ``sigma``: shift-invert
+    Arnoldi on ``(J - sigma M)^-1 M`` with one sparse LU, in complex arithmetic only
+    for a complex ``sigma``."""
     import scipy.sparse as sp
     from scipy.sparse import linalg as spla
 
     J = sp.csc_matrix(J)
     mass = np.asarray(mass, dtype=float)
     n = J.shape[0]
-    sigma = float(sigma)
-    lu = spla.splu((J - sigma * sp.diags(mass)).tocsc())
-    op = spla.LinearOperator((n, n), matvec=lambda v: lu.solve(mass * v), dtype=float)
-    v0 = np.random.default_rng(0).standard_normal(n) * (mass != 0)
-    k = min(int(n_keep), int(np.count_nonzero(mass)) - 2)
-    # informative values (a count does not rest on them): 1e-8 is enough
-    nu = spla.eigs(op, k=k, which="LM", v0=v0, return_eigenvectors=False, tol=1e-8,
+    dtype = complex if np.iscomplexobj(sigma) and complex(sigma).imag != 0 else float
+    sigma = dtype(sigma)
+    lu = spla.splu((J.astype(dtype) - sigma * sp.diags(mass)).tocsc())
+    op = spla.LinearOperator((n, n), matvec=lambda v: lu.solve((mass * v).astype(dtype)), dtype=dtype)
+    v0 = (np.random.default_rng(0).standard_normal(n) * (mass != 0)).astype(dtype)
+    k = min(int(k), int(np.count_nonzero(mass)) - 2)
+    nu = spla.eigs(op, k=k, which="LM", v0=v0, return_eigenvectors=False, tol=tol,
                    ncv=min(max(20, 2 * k + 1), n - 1))
-    lam = sigma + 1.0 / nu
-    return leading(lam[np.argsort(-lam.real)], n_keep)[1]
-
-
-def nearest_eigenvalues(J, mass, sigma, k=4):
-    """The ``k`` eigenvalues of ``J v = lambda M v`` nearest the (complex) ``sigma``:
-    shift-invert Arnoldi on ``(J - sigma M)^-1 M`` in complex arithmetic (one sparse LU)."""
-    import scipy.sparse as sp
-    from scipy.sparse import linalg as spla
-
-    J = sp.csc_matrix(J)
-    mass = np.asarray(mass, dtype=float)
-    n = J.shape[0]
-    sigma = complex(sigma)
-    lu = spla.splu((J.astype(complex) - sigma * sp.diags(mass.astype(complex))).tocsc())
-    op = spla.LinearOperator((n, n), matvec=lambda v: lu.solve((mass * v).astype(complex)), dtype=complex)
-    v0 = (np.random.default_rng(0).standard_normal(n) * (mass != 0)).astype(complex)
-    nu = spla.eigs(op, k=min(int(k), n - 2), which="LM", v0=v0, return_eigenvectors=False, tol=1e-13)
     return sigma + 1.0 / nu
+
+
+def top_eigenvalues(J, mass, sigma, n_keep=6):
+    """The ``n_keep`` eigenvalues nearest ``sigma`` (:func:`nearest_eigenvalues`),
+    largest real part first and NaN-padded as :func:`leading`. With ``sigma`` just above
+    the largest eigenvalue of a real spectrum (the last point's, on a branch) they are
+    the leading ones; ARPACK converges fast near ``sigma``, slowly far from it (a loose
+    bound). Informative values (a count does not rest on them): to 1e-8."""
+    lam = nearest_eigenvalues(J, mass, float(sigma), n_keep, tol=1e-8)
+    return leading(lam[np.argsort(-lam.real)], n_keep)[1]
