@@ -751,7 +751,7 @@ def refined_errors(cn, pt, kind, far, tol, cache):
 
 def newton_at(cn2, y, row, tol):
     from .core.newton import newton
-    res = newton(cn2._bordered(row, row @ y), y, tol, 30, check=cn2._check)
+    res = newton(cn2._bordered(row, row @ y), y, tol, 30, check=cn2._check, sparse=cn2.sparse)
     return res if res.success else None
 
 

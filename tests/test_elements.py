@@ -416,3 +416,22 @@ def test_hopf_points_on_elements_match_one_polynomial(monkeypatch):
     assert len(glob) == len(el) == 2 and de.problems() == []
     for (vg, wg), (ve, we) in zip(glob, el):
         assert abs(vg - ve) < 1e-9 and abs(wg - we) < 1e-7 * wg, ((vg, wg), (ve, we))
+
+
+def test_refined_fallback_newton_on_elements():
+    """The refined solve's fallback Newton (at the trace's own tol) on a sparse
+    continuation: it factorises the sparse bordered Jacobian (it once passed it to the
+    dense LU and raised), and from a perturbed point of the Airy branch it returns to
+    the straight plate, which is exact on any mesh."""
+    from elastobif.core.continuation import Continuation, ContinuationOptions
+    from elastobif.trace import newton_at
+    pe = _plate_elements()
+    cn = Continuation(pe.system, np.array([0.25, 0.0, 2 * np.pi / 3, 0.0]), 1,
+                      ContinuationOptions(tol=1e-10, eigen=False))
+    assert cn.sparse
+    n = pe.N + 1
+    y = np.append(1e-3 * np.exp(-pe.basis.S), 1.0)      # S0 = 1: below the first onset
+    row = _unit(n + 1, n)
+    res = newton_at(cn, y, row, 1e-10)
+    assert res is not None
+    assert np.abs(res.y[:-1]).max() < 1e-12 and res.y[-1] == 1.0
