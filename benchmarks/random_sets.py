@@ -317,9 +317,65 @@ def tail_point(b, i, level=1e-4):
     return float(S[k]), float(x[k])
 
 
-def compare_point(b, i):
+#: a truth of ``Phi(0)`` farther than this from the stored point is checked by
+#: continuing the truth from the branch's last point that agreed (see ``continued_truth``)
+SUSPECT = 1e-6
+#: the continued truth's largest step in the parameter
+CONT_STEP = 0.04
+
+
+def continued_truth(plate, q, prev, v, p_prev, deadline):
+    """The truth of ``Phi(0)`` at ``q = v``, continued in ``q`` from the branch's last
+    compared point that agreed with its direct truth (``prev = (value, tail)``,
+    ``p_prev`` its ``Phi(0)``): steps of at most ``CONT_STEP``, each Newton started
+    from the secant predictor of ``(Phi(0), a)``, and a step whose ``Phi(0)`` lands
+    farther from the predictor than a tenth of the step's change (or 1e-6) is halved.
+    On strongly oscillatory branches (set 10: 14 unstable eigenvalues, ``S + c < 0``
+    over 28 of the 39 units of the domain) the shooting from a guess can land on
+    another solution at the same parameter; the continued one stays on the stored
+    point's branch, or fails. Returns ``(truth, uncertainty)`` or raises."""
+    import _shooting as sh
+    T0, S0, th, dth = plate
+    v0, tail = prev
+
+    def solve(w, p, a, rtol=sh.RTOL):
+        """``(Phi(0), a, dPhi(0)/dq, da/dq)`` at ``q = w``: the tangent from the
+        shooting's own Jacobian, ``[F_a F_p] (da, dp) = -F_q``."""
+        args = {"T0": T0, "S0": S0, q: w}
+        p, a, shooter = sh.solve_phi0(args["T0"], args["S0"], th, dth, p, q, rtol=rtol, a_guess=a,
+                                      tail=tail if a is None else None)
+        _, Fa, Fp, Fq = shooter.residual(a, p)
+        da, dp = np.linalg.solve(np.column_stack((Fa, Fp)), -Fq)
+        return p, a, float(dp), float(da)
+
+    p, a, dp, da = solve(v0, p_prev, None)
+    w, h = v0, math.copysign(min(CONT_STEP, abs(v - v0)), v - v0)
+    while abs(v - w) > 0:
+        if time.perf_counter() > deadline:
+            raise ArithmeticError(f"continued truth: out of time at {q} = {w:.8g}")
+        h = math.copysign(min(abs(h), abs(v - w)), v - w)
+        pp, ap = p + dp * h, a + da * h          # Euler predictor
+        try:
+            pn, an, dpn, dan = solve(w + h, pp, ap)
+            ok = abs(pn - pp) <= max(0.1 * abs(pn - p), 1e-6)
+        except (ArithmeticError, np.linalg.LinAlgError):
+            ok = False
+        if not ok:
+            h /= 2
+            if abs(h) < 1e-4:
+                raise ArithmeticError(f"continued truth: the step fell below 1e-4 at {q} = {w:.8g}")
+            continue
+        w, p, a, dp, da = w + h, pn, an, dpn, dan
+        h *= 1.5
+    p2 = solve(v, p, a, rtol=1e-13)[0]
+    return p, abs(p2 - p)
+
+
+def compare_point(b, i, prev=None):
     """The stored point ``i`` of branch ``b`` against the truth: a dict of true
-    errors, their uncertainties and the stored bounds."""
+    errors, their uncertainties and the stored bounds. ``prev``: ``(value, tail,
+    phi0)`` of the branch's last compared point that agreed with its truth, for
+    :func:`continued_truth`."""
     import _shooting as sh
     q = b.param
     pl = b.plate_at(i)
@@ -348,6 +404,18 @@ def compare_point(b, i):
                 r.update(true_phi0=tv, err_phi0=abs(p - tv), unc_phi0=u)
             except (ArithmeticError, ValueError) as exc:
                 r["fail_phi0"] = str(exc)
+            if r.get("err_phi0", 0.0) > SUSPECT and prev is not None:
+                # another solution at the same parameter, or a wrong stored point:
+                # the truth continued along the branch decides, or the point is excluded
+                r["direct_phi0"] = r.pop("true_phi0")
+                r.pop("err_phi0"), r.pop("unc_phi0")
+                try:
+                    tv, u = continued_truth(plate, q, prev[:2], v, prev[2], t + LIMIT_POINT - 5)
+                    r.update(true_phi0=tv, err_phi0=abs(p - tv), unc_phi0=u, how="continued from "
+                             f"{q} = {prev[0]:.10g}")
+                except (ArithmeticError, ValueError) as exc:
+                    r["fail_phi0"] = (f"truth ambiguous: the direct shooting lands {abs(p - r['direct_phi0']):.2g} "
+                                      f"away and its continuation failed ({exc})")
             try:
                 tv, u = sh.truth("param", plate, q, v, p, tail)
                 r.update(true_param=tv, err_param=abs(v - tv), unc_param=u)
@@ -457,10 +525,13 @@ def phase_compare(elements=False, deadline=None, resume=True):
         picks, straight = pick_points(d, MAX_POINTS)
         s["points_total"] = sum(len(b) for b in d.branches)
         s["points_straight"] = straight
-        rows = []
+        rows, prev = [], {}
         for j, i in picks:
-            r = compare_point(d.branches[j], i)
+            r = compare_point(d.branches[j], i, prev.get(j))
             r["branch"], r["index"] = j, i
+            if r.get("err_phi0", 1.0) <= 1e-8 and r.get("unc_phi0", 1.0) <= U_MAX and not r["kind"]:
+                b = d.branches[j]
+                prev[j] = (float(b.values[i]), tail_point(b, i), float(b.phi0[i]))
             rows.append(r)
         s["points"] = rows
         set_stats(s)
