@@ -179,7 +179,10 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         When a branch ends, bound the error of its points by solving a sample of
         them again on a refined discretisation (``Branch.error_phi0``,
         ``Branch.error_param``); without, ``errors`` holds the tail estimates.
-        Off by default: the bounds are not yet within 10 times the true error
+        Where a bound is above ``tol`` (and the rounding allows ``tol``), the branch is
+        solved again on the bounds' refined discretisation and bounded again, at most
+        ``MAX_BOUND_REFINEMENTS`` times (not on a resolution the user fixed); points
+        still above ``tol`` are flagged ``unresolved``. Off by default: the bounds are not yet within 10 times the true error
         everywhere, a branch point exact to rounding can get an infinite bound, and
         a cold run pays for compiling the finer meshes (work in progress, issue 11).
     mirror : bool
@@ -291,7 +294,8 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
     meta = {"command": command, "created": _dt.datetime.now(_dt.timezone.utc).isoformat()}
     diag = Diagram(meta=meta, complete=False)
     live = LiveArchive(archive, diag) if archive is not None else None
-    rec = _PlateRecorder(diag, live, plate, param, coords, basis, tol, far, shortfall, opts.n_eigs, estimates)
+    rec = _PlateRecorder(diag, live, plate, param, coords, basis, tol, far, shortfall, opts.n_eigs, estimates,
+                         refine_bounds=not user_resolution)
 
     def refine(cn, points, why):
         return _refine(cn, points, plate, param, tol, basis, far, opts, why, coords)
@@ -326,7 +330,8 @@ class _PlateRecorder(DiagramRecorder):
     sample of its points is solved again on a refined discretisation and every
     point gets bounds in ``Phi(0)`` and in the parameter (:meth:`bound_errors`)."""
 
-    def __init__(self, diag, live, plate, param, coords, basis, tol, far, shortfall, n_eigs, estimates=True):
+    def __init__(self, diag, live, plate, param, coords, basis, tol, far, shortfall, n_eigs, estimates=True,
+                 refine_bounds=True):
         super().__init__(diag, live, tol, n_eigs, note=shortfall)
         self.plate, self.param, self.coords = plate, param, coords
         self.basis, self.far = basis, far
@@ -334,6 +339,13 @@ class _PlateRecorder(DiagramRecorder):
         self.conts, self.cpts = [], []
         self.cache = {}
         self.warned = False
+        #: per branch: the notes of its bounds, computed for ``unresolved`` and not
+        #: changed since (a rewrite drops them)
+        self.bounded = {}
+        #: refine where the bounds are above tol (not on a resolution the user fixed),
+        #: at most MAX_BOUND_REFINEMENTS times per branch
+        self.refine_bounds = refine_bounds
+        self.bound_refinements = {}
         #: seconds spent on the refined solves, and how many there were
         self.estimate_seconds = 0.0
         self.estimate_solves = 0
@@ -355,11 +367,36 @@ class _PlateRecorder(DiagramRecorder):
 
     def rewrite(self, branch, cont, points):
         self.conts[branch], self.cpts[branch] = cont, list(points)
+        self.bounded.pop(branch, None)
         super().rewrite(branch, cont, points)
+
+    def unresolved(self, branch):
+        """The driver's question at a branch's end (see
+        :class:`elastobif.core.driver.Recorder`): with ``estimates``, the branch's
+        bounds, and a reason to refine when a point's is above tol where the
+        rounding allows tol (otherwise the points stay flagged, and the notes say so)."""
+        if not (self.estimates and len(self.cpts[branch])):
+            return ""
+        notes, rnd = self.bound_errors(branch)
+        self.bounded[branch] = notes
+        b = self.diag.branches[branch]
+        worst = max(range(len(b)), key=lambda i: b.errors[i])
+        if not b.errors[worst] > self.tol or SAFETY * rnd > self.tol or not self.refine_bounds:
+            return ""
+        self.bound_refinements[branch] = self.bound_refinements.get(branch, 0) + 1
+        if self.bound_refinements[branch] > MAX_BOUND_REFINEMENTS:
+            notes.append(f"error bounds above tol after {MAX_BOUND_REFINEMENTS} refinements for them: "
+                         "the points are flagged")
+            return ""
+        return (f"error bound {b.errors[worst]:.2g} above tol at {self.param} = {b.values[worst]:.8g} "
+                f"(N = {b.N}, L = {b.L:g})")
 
     def end_branch(self, branch, end_reason, notes):
         if self.estimates and len(self.cpts[branch]):
-            notes = list(notes) + self.bound_errors(branch)
+            more = self.bounded.pop(branch, None)
+            if more is None:
+                more = self.bound_errors(branch)[0]
+            notes = list(notes) + [n for n in more if n not in notes]
         super().end_branch(branch, end_reason, notes)
 
     def bound_errors(self, branch):
@@ -370,7 +407,7 @@ class _PlateRecorder(DiagramRecorder):
         fold the error of its located parameter value, otherwise the smaller of the
         two (its ``Phi(0)`` at its parameter value, or its parameter at its
         ``Phi(0)``: the first is large where the branch is steep, the second where
-        it is flat). Returns the branch's notes."""
+        it is flat). Returns the branch's notes and the collocation's rounding level."""
         import time
         t0 = time.perf_counter()
         b, cn, pts = self.diag.branches[branch], self.conts[branch], self.cpts[branch]
@@ -401,7 +438,7 @@ class _PlateRecorder(DiagramRecorder):
             if not self.warned:
                 self.warned = True
                 log.warning("branch %d: %s", branch, out[-1])
-        return out
+        return out, rnd
 
     def estimate(self, b, disc, x):
         return _note_errors(b, disc.basis, x, self.far)
@@ -447,6 +484,10 @@ def _note_errors(branch, basis, x, far):
 
 
 
+
+#: re-discretisations per branch driven by its error bounds (a branch whose bounds are
+#: above tol is solved again on the bounds' refined discretisation)
+MAX_BOUND_REFINEMENTS = 2
 
 #: re-discretisations per branch: a branch on elements whose c grows or whose shape
 #: sharpens along it is re-meshed a few times more than one on a polynomial (the
@@ -505,37 +546,52 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
         T0_r, _, th_r, dth_r = (float(v) for v in to_plate(cn._params(cn.rejected.lam), coords))
         kappa = max(kappa, 1.25 * -float(torque_slope(T0_r, th_r, dth_r, float(cn.rejected.y[0]))))
     elements = bool(_breaks(d))
-    try:
-        if elements and "elements too long" in why:
-            # h-refinement: halve the elements whose tail is large (the mesh is right elsewhere)
-            choice = ("elements", split_unresolved(d, last.y[:-1], tol, frac=SETTLE), d.L)
-        else:
-            choice = choose_discretisation(min(cs), max(cs), tol, basis, kappa=_round_kappa(kappa))
-            if choice[0] == "global" and not elements and choice[2] < d.L:
-                # the branch keeps its longer domain: the degree must resolve on that one
-                choice = choose_discretisation(min(cs), max(cs), tol, basis, kappa=_round_kappa(kappa), L=d.L)
-            if choice[0] == "global" and not elements:
-                N_new = choice[1]
-                if "N too small" in why:
-                    N_new = max(N_new, int(math.ceil(d.N * 1.5 / 2) * 2))
-                choice = ("global", max(N_new, d.N), max(choice[2], d.L))
-            if choice[0] == "elements" or elements or choice[1] + 1 > ELEMENTS_ABOVE:
-                # never back from elements to one polynomial, nor to a shorter domain, along
-                # a branch; the mesh looks ahead by a factor in c, not in Phi(0) (near pi/2
-                # a step in Phi(0) multiplies c, and the mesh with it)
-                c_now = min(cs[:2])
-                c_lo = ELEMENT_AHEAD * c_now if c_now < 0 else c_now
-                L_el = max(d.L, -c_lo + 14.0, domain_length(max(c_lo, -199.0), max(cs), tol))
-                choice = ("elements", element_breaks(c_lo, max(cs), L_el, kappa=_round_kappa(kappa)), L_el)
-        if choice[0] == "elements":
-            choice = ("elements", _settled_breaks(choice[1], basis, StartPoint(None, last.y[:-1], basis, d.N, d.L,
-                                                                            breaks=_breaks(d)), tol), choice[2])
-    except ValueError as exc:
-        return None, None, str(exc)
-    try:
-        disc = _make_disc(choice, basis, far, tol, coords)
-    except ValueError as exc:
-        return None, None, str(exc)
+    disc = None
+    if why.startswith("error bound"):
+        # the bounds found points above tol: the branch goes on the bounds' own refined
+        # discretisation (more N or halved elements, and a longer domain), whose
+        # solution they were measured against; one polynomial too long for it goes to
+        # elements by the choice below
+        try:
+            disc = refined_discretisation(basis, d.N, d.L, far, tol, coords, _breaks(d))
+        except ValueError as exc:
+            return None, None, str(exc)
+        if elements and ELEMENT_P * (len(_breaks(disc)) - 1) > ELEMENTS_N_MAX:
+            return None, None, f"{len(_breaks(disc)) - 1} elements exceed {ELEMENTS_N_MAX} unknowns"
+        if not elements and disc.N + 1 > ELEMENTS_ABOVE:
+            disc, why = None, why + ", N too small"
+    if disc is None:
+        try:
+            if elements and "elements too long" in why:
+                # h-refinement: halve the elements whose tail is large (the mesh is right elsewhere)
+                choice = ("elements", split_unresolved(d, last.y[:-1], tol, frac=SETTLE), d.L)
+            else:
+                choice = choose_discretisation(min(cs), max(cs), tol, basis, kappa=_round_kappa(kappa))
+                if choice[0] == "global" and not elements and choice[2] < d.L:
+                    # the branch keeps its longer domain: the degree must resolve on that one
+                    choice = choose_discretisation(min(cs), max(cs), tol, basis, kappa=_round_kappa(kappa), L=d.L)
+                if choice[0] == "global" and not elements:
+                    N_new = choice[1]
+                    if "N too small" in why:
+                        N_new = max(N_new, int(math.ceil(d.N * 1.5 / 2) * 2))
+                    choice = ("global", max(N_new, d.N), max(choice[2], d.L))
+                if choice[0] == "elements" or elements or choice[1] + 1 > ELEMENTS_ABOVE:
+                    # never back from elements to one polynomial, nor to a shorter domain, along
+                    # a branch; the mesh looks ahead by a factor in c, not in Phi(0) (near pi/2
+                    # a step in Phi(0) multiplies c, and the mesh with it)
+                    c_now = min(cs[:2])
+                    c_lo = ELEMENT_AHEAD * c_now if c_now < 0 else c_now
+                    L_el = max(d.L, -c_lo + 14.0, domain_length(max(c_lo, -199.0), max(cs), tol))
+                    choice = ("elements", element_breaks(c_lo, max(cs), L_el, kappa=_round_kappa(kappa)), L_el)
+            if choice[0] == "elements":
+                choice = ("elements", _settled_breaks(choice[1], basis, StartPoint(None, last.y[:-1], basis, d.N, d.L,
+                                                                                breaks=_breaks(d)), tol), choice[2])
+        except ValueError as exc:
+            return None, None, str(exc)
+        try:
+            disc = _make_disc(choice, basis, far, tol, coords)
+        except ValueError as exc:
+            return None, None, str(exc)
     if disc.N == d.N and _breaks(disc) == _breaks(d) and disc.L == d.L:
         if layer:
             # the count cannot be certified on any affordable mesh: go on, the points flagged

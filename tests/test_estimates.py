@@ -189,3 +189,22 @@ def test_info_shows_the_bounds(tmp_path, issue_branch, capsys):
     rows = list(csv.DictReader(io.StringIO(capsys.readouterr().out)))
     assert [float(r["error_phi0"]) for r in rows] == [float(v) for v in b.error_phi0]
     assert [r["estimated"] for r in rows] == [str(bool(v)) for v in b.estimated]
+
+
+def test_bounds_above_tol_refine_the_branch():
+    """Random set 11 of the benchmark (T0 from 2.38 to 3.57 at S0 = 9.4687): on the
+    automatic resolution its bounds were 1.2e-10, above tol = 1e-10, and every point was
+    flagged. The bounds now drive a refinement of the branch: no point is flagged, and
+    the true errors (the shooting of benchmarks/_shooting.py from the Airy tail, not
+    the collocation) are below tol and below each point's bound."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import _shooting as sh
+    q = dict(S0=9.468718791458684, theta_e=2.0399577506035067, dtheta=0.19609429105278797)
+    d = eb.trace(eb.Plate(T0=2.3824082997057365, **q), "T0", 3.5736124495586052, tol=1e-10, estimates=True)
+    b = d.branches[0]
+    assert d.problems() == [] and not b.flagged and max(b.errors) <= b.tol
+    for i in (1, len(b) // 2, len(b) - 1):
+        true = sh.solve_phi0(b.values[i], q["S0"], q["theta_e"], q["dtheta"], b.phi0[i], "T0")[0]
+        assert abs(true - b.phi0[i]) <= min(b.tol, b.error_phi0[i]), (i, true - b.phi0[i], b.error_phi0[i])

@@ -73,6 +73,12 @@ class Recorder(Protocol):
         not settle on it (messages, each once)."""
         ...
 
+    # optional: ``unresolved(branch) -> str``, called when a branch has ended and
+    # before ``end_branch``: a reason (``"error bound ..."``) when its stored points
+    # are not resolved to tol, and the driver then solves them again on a finer
+    # discretisation (``refine``, then ``rewrite``) and asks again; ``""`` when
+    # they are (or nothing finer would help)
+
     def update(self, force: bool = False) -> None:
         """A chance to write a live archive (``force``: now, the run is failing)."""
         ...
@@ -335,6 +341,24 @@ class _Driver:
         """Every branch point labelled so far, as :meth:`Continuation.run` takes them."""
         return [known_entry(cont, self.points[bi][i]) for bi, i in self.bps]
 
+    def _resolve(self, bi, cn, refinements, notes):
+        """The ended branch ``bi`` solved again on finer discretisations while the
+        recorder finds its points above tol (``unresolved``); its continuation."""
+        unresolved = getattr(self.recorder, "unresolved", None)
+        while unresolved is not None and self.refine is not None and refinements < self.max_refinements:
+            why = unresolved(bi)
+            if not why:
+                break
+            refinements += 1
+            cn2, moved, why_not = self.refine(cn, self.points[bi], why)
+            if cn2 is None:
+                notes.append(f"{why}: no finer discretisation ({why_not})")
+                break
+            cn = cn2
+            self.points[bi] = list(moved)
+            self.recorder.rewrite(bi, cn, self.points[bi])
+        return cn
+
     def run_branch(self, cn, first, parent, skip_first, known, first_ds=None, label_first=True):
         """One branch from ``first``; when it outgrows its discretisation, every point
         so far is solved again on a finer one (``refine``) and the branch goes on
@@ -369,6 +393,7 @@ class _Driver:
             self.points[bi] = list(moved)
             self.recorder.rewrite(bi, cn, self.points[bi])
             first, skip_first, first_ds = self.points[bi][-1], False, None
+        cn = self._resolve(bi, cn, refinements, notes)
         log.debug("branch %d: %d points, ended: %s", bi, len(self.points[bi]), end)
         self.recorder.end_branch(bi, end, notes)
         self.recorder.update()
