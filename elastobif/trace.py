@@ -504,6 +504,16 @@ ELEMENT_AHEAD = 1.5
 SETTLE = 1e-2
 
 
+def _nested(d, disc):
+    """``disc`` has ``d``'s elements, some halved: same degree, same domain, every old
+    element end among the new ones (a function of ``d`` is one of ``disc``)."""
+    b0, b1 = _breaks(d), _breaks(disc)
+    if not b0 or not b1 or disc.L != d.L or d.N * (len(b1) - 1) != disc.N * (len(b0) - 1):
+        return False
+    new = np.asarray(b1)
+    return all(np.min(np.abs(new - v)) <= 1e-12 * max(1.0, d.L) for v in b0)
+
+
 def _settled_breaks(breaks, basis, sp, tol, rounds=4):
     """``breaks`` with the elements that would not resolve the profile of ``sp`` halved
     (the wavelength sizing does not see a nonlinear boundary layer or a sharp bend)."""
@@ -614,13 +624,20 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
         both = _transfer_many(basis, d.N, d.L, _breaks(d),
                               np.column_stack([pt.y[:-1] for pt in points] + [pt.t[:-1] for pt in points]),
                               np.concatenate([c, c]), disc)
+        nested = _nested(d, disc)
         for j, pt in enumerate(points):
             x, tx = both[:, j], both[:, len(points) + j]
             y = np.append(x, pt.lam)
             t = np.append(tx, pt.t[-1])
             t /= math.sqrt(cn2.dot(t, t))
-            if not np.any(pt.y[:-1]):
+            if not np.any(pt.y[:-1]) or (nested and j < len(points) - 1):
+                # the straight plate is exact on any mesh; on halved elements of the same
+                # degree and domain the old piecewise polynomial is the same function
+                # (the interpolation is exact): the point, resolved on the old mesh,
+                # stays as it was (its bounds come at the branch's end). The last point
+                # is solved again: the branch goes on from it on the new mesh
                 new = ContPoint(y, t, pt.det_sign, pt.logdet, pt.n_unstable, pt.eigs, pt.kind, 0)
+                new.stability_note = pt.stability_note
             else:
                 # stability was decided on a mesh that resolved this point: keep it
                 new, res = cn2.solve_at(y, t, cn2.row(t), cn2.row(t) @ y, eigen=False)
@@ -673,6 +690,13 @@ _EPS = float(np.finfo(float).eps)
 #: determinant's root is found to a few ulps; measured: 12 ulps off the exact Airy
 #: onset on elements at S0 = 70.7, where both meshes agree to the last bit)
 BP_ULPS = 32
+
+
+#: Newton iterations of a refined solve at 1e-2 tol: from the interpolated point it
+#: converges in a few; where it has not by then it stalls at the finer mesh's rounding
+#: (30 cost 0.6 s a point on random set 32's 9000 unknowns), and the solve at the
+#: trace's own tol follows
+REFINED_NEWTON = 10
 
 
 def refined_discretisation(basis, N, L, far, tol, coords="plate", breaks=()):
@@ -758,7 +782,7 @@ def refined_errors(cn, pt, kind, far, tol, cache):
     key = (d2.N, d2.L, _breaks(d2), tuple(cn.p), cn.k)
     cn2 = cache.get(key)
     if cn2 is None:
-        opts = ContinuationOptions(tol=max(tol * 1e-2, 1e-14), eigen=False, max_newton=30)
+        opts = ContinuationOptions(tol=max(tol * 1e-2, 1e-14), eigen=False, max_newton=REFINED_NEWTON)
         cn2 = cache[key] = Continuation(d2.system, cn.p, cn.k, opts)
     x = pt.y[:-1]
     rnd = rounding_level(d2.N, x, (d2.N // (len(_breaks(d2)) - 1)) if br else None)

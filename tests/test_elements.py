@@ -327,7 +327,48 @@ def test_trace_refuses_beyond_the_elements():
         eb.trace(eb.Plate(T0=0.0, S0=2e4, theta_e=0.75 * math.pi), "T0", 1.0, switch=False)
 
 
-def test_carried_counts_match_the_airy_count_across_branch_points(monkeypatch):
+def test_sparse_newton_stalled_at_rounding_is_said(kind="chebyshev"):
+    """A step noise of 1e-10 (max ~3e-10 over the unknowns: the rounding of a solve at tens of thousands of
+    unknowns, above tol = 1e-10): the steps stall at that level, and the sparse Newton
+    returns the iterate with status "rounding" and a message, not "no convergence"; a
+    noise below tol converges as before."""
+    L = 30.0
+    eb = ElementBasis(kind, 14, tuple(np.linspace(0.0, L, 16)))
+    n = eb.N + 1
+    A = eb.operator(_unit(n, 0), _unit(n, n - 1))
+    m = eb.interior.astype(float)
+    ue = 0.5 * np.sin(eb.S)
+    f = m * (-ue + np.sin(ue))
+    rhs = np.zeros(n)
+    rhs[-1] = ue[-1]
+    J0 = A + sp.diags(m * np.cos(ue))
+    rng = np.random.default_rng(1)
+
+    def noisy(level):
+        def fun(u):
+            noise = J0 @ (level * rng.standard_normal(n))      # a step error of ~level
+            return A @ u + m * np.sin(u) - f - rhs + noise, A + sp.diags(m * np.cos(u))
+        return fun
+    res = newton(noisy(1e-10), np.zeros(n), 1e-10, max_iter=20, sparse=True)
+    assert res.success and res.status == "rounding" and "stall" in res.message
+    assert np.abs(res.y - ue).max() < 1e-8
+    quiet = newton(noisy(1e-16), np.zeros(n), 1e-10, max_iter=20, sparse=True)
+    assert quiet.success and quiet.status == "converged"
+
+
+def test_nested_elements_are_recognised():
+    from elastobif.plate.problem import PlateElements, element_breaks
+    from elastobif.trace import _nested
+    br = element_breaks(-8.0, 0.0, 20.0, kappa=2.0)
+    a = PlateElements("chebyshev", 16, br, tol=1e-10)
+    half = tuple(sorted(set(br) | {0.5 * (br[0] + br[1]), 0.5 * (br[-2] + br[-1])}))
+    assert _nested(a, PlateElements("chebyshev", 16, half, tol=1e-10))
+    assert not _nested(a, PlateElements("chebyshev", 16, tuple(np.linspace(0.0, 20.0, len(br) + 2)), tol=1e-10))
+    assert not _nested(a, PlateElements("chebyshev", 16, br[:-1] + (25.0,), tol=1e-10))
+
+
+@pytest.mark.parametrize("near", [6, 2])
+def test_carried_counts_match_the_airy_count_across_branch_points(monkeypatch, near):
     """The straight plate in pure buckling on elements (theta_e = 3pi/4, S0 from 70.5 to
     71: c near -100, about 210 unstable modes, three branch points): the first point
     gets a full shift-invert count, the others carry it across their steps from the
@@ -341,11 +382,19 @@ def test_carried_counts_match_the_airy_count_across_branch_points(monkeypatch):
     carried = []
     orig = C.Continuation._carry
 
-    def spy(self, *args):
-        ok = orig(self, *args)
+    widened = []
+
+    def spy(self, pt, ref, Jx, b, bi):
+        # the straight plate's spectrum is real, so any bound on |Im mu| holds; 0.4
+        # (as the bent plate's) makes the two nearest zero too few to reach past it
+        ok = orig(self, pt, ref, Jx, b, max(bi, 0.4) if near == 2 else bi)
         carried.append(ok)
+        widened.append(self.near_m)
         return ok
     monkeypatch.setattr(C.Continuation, "_carry", spy)
+    # near = 2: too few near-zero eigenvalues at first; the carried count widens them
+    # (Continuation.near_m) instead of making a full count
+    monkeypatch.setattr(C, "NEAR", near)
     th = 0.75 * math.pi
     diag = eb.trace(eb.Plate(T0=0.0, S0=70.5, theta_e=th), "S0", 71.0, switch=False)
     b = diag.branches[0]
@@ -359,6 +408,8 @@ def test_carried_counts_match_the_airy_count_across_branch_points(monkeypatch):
         checked += 1
     assert checked >= 10
     assert sum(carried) >= 0.7 * len(carried) and sum(carried) >= 10, (sum(carried), len(carried))
+    if near == 2:
+        assert max(widened) > 2
 
 
 def test_error_bounds_on_elements_cover_the_airy_branch_points():

@@ -146,6 +146,11 @@ log = logging.getLogger(__name__)
 #: near-zero spectrum without eigenvalues: how many eigenvalues, at most how many
 #: subspace iterations, and their relative residual
 NEAR, NEAR_ITER, NEAR_TOL = 6, 40, 1e-3
+#: the carried count widens its near-zero spectra (doubling ``NEAR``) up to this many
+#: eigenvalues where the ``NEAR`` nearest do not reach twice the problem's bound on
+#: ``|Im mu|`` (a dense spectrum near zero: set 32 of the random benchmark, 45
+#: unstable eigenvalues within a radius of 1 of zero)
+NEAR_WIDE = 24
 #: fewest subspace iterations: the random half of the block must grow where an
 #: eigenvalue nearer zero than the warm start's lies
 NEAR_MIN_ITER = 4
@@ -371,6 +376,8 @@ class Continuation:
         self._B = None if self.sparse else np.zeros((self.n + 1, self.n + 1), order="F")
         #: last subspace of the near-zero spectrum (warm start of add_near)
         self._near_V = None
+        #: how many near-zero eigenvalues a point gets (widened by the carried count)
+        self.near_m = NEAR
         self._rng = np.random.default_rng(0)
         #: subspace iterations of every near-zero spectrum (a measure of its cost)
         self.near_iterations = []
@@ -460,6 +467,8 @@ class Continuation:
         if t_ref is not None and np.dot(t_ref, wz) < 0:
             scale = -scale
         pt = ContPoint(res.y, z * scale, det_sign, logdet, iterations=res.iterations)
+        if res.status == "rounding":
+            pt.note = res.message
         if eigen and self.opts.eigen:
             # the corrector's Jx (at its last iterate, within tol of the point)
             self.add_eigen(pt, None if self.sparse else self._B[:self.n, :self.n])
@@ -472,11 +481,12 @@ class Continuation:
                 self.add_near(pt, res.lu, z)
         return pt
 
-    def add_near(self, pt, lu=None, z=None):
-        """The ``NEAR`` eigenvalues of ``Jx v = mu M v`` nearest zero, on ``pt.near``.
+    def add_near(self, pt, lu=None, z=None, m=None):
+        """The ``m`` (default: this continuation's ``near_m``, at first ``NEAR``)
+        eigenvalues of ``Jx v = mu M v`` nearest zero, on ``pt.near``.
 
         Subspace iteration with Rayleigh-Ritz on ``Jx^-1 M`` (block size
-        ``2 NEAR``), warm-started from the last point's subspace: one iteration at
+        ``2 m``), warm-started from the last point's subspace: one iteration at
         most points. ``Jx^-1`` comes from the bordered LU of the corrector (``lu``,
         with ``z = B^-1 e_last``): ``B [U; m] = [W; 0]`` gives
         ``Jx^-1 W = U - z_x m / z_lam``. Without ``lu`` (a point built elsewhere),
@@ -525,12 +535,13 @@ class Continuation:
 
             def solve(W):
                 return lapack.dgetrs(LU, piv, W)[0]
-        m = min(NEAR, n // 2)
+        m = min(m or self.near_m, n // 2)
         # the last point's m Ritz vectors and m fresh random ones: a warm start alone
         # converges to eigenpairs it already holds, not necessarily the nearest zero
         V = self._rng.standard_normal((n, 2 * m))
         if self._near_V is not None and self._near_V.shape[0] == n:
-            V[:, :m] = self._near_V[:, :m]
+            k = min(m, self._near_V.shape[1])
+            V[:, :k] = self._near_V[:, :k]
         mu = None
         with np.errstate(all="ignore"):
             for it in range(NEAR_ITER):
@@ -637,12 +648,21 @@ class Continuation:
         self._near_of(ref)
         if pt.near is None:
             self.add_near(pt)
-        pairs = _near_pairs(ref, pt)
-        if pairs is None:
-            return False
-        r = min(float(np.abs(ref.near).max()), float(np.abs(pt.near).max()))
-        if not bound_im < 0.5 * r:
-            return False
+        while True:
+            pairs = _near_pairs(ref, pt) if ref.near is not None and pt.near is not None else None
+            if pairs is None:
+                return False
+            r = min(float(np.abs(ref.near).max()), float(np.abs(pt.near).max()))
+            if bound_im < 0.5 * r:
+                break
+            # too few eigenvalues to reach beyond the bound: more of them at both ends
+            # (and from here on along the branch)
+            m = 2 * max(len(ref.near), len(pt.near))
+            if m > NEAR_WIDE or m > self.n // 2:
+                return False
+            self.near_m = max(self.near_m, m)
+            self.add_near(ref, m=m)
+            self.add_near(pt, m=m)
         x, y = pairs
         real = _is_real(x) & _is_real(y)
         up_all = (x.real < 0) & (y.real > 0)

@@ -35,7 +35,8 @@ class NewtonResult:
     success : bool
     status : str
         ``"converged"``, ``"no convergence"``, ``"no contraction"``,
-        ``"singular Jacobian"``, ``"non-finite values"`` or ``"domain"``.
+        ``"singular Jacobian"``, ``"non-finite values"`` or ``"domain"``; on the sparse
+        path also ``"rounding"`` (a success: the steps stalled within ``FLOOR * tol``).
     message : str
     iterations : int
     residual : float
@@ -270,12 +271,19 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, 
     return _no_convergence(y, max_iter, res, step_norm)
 
 
+#: sparse Newton: steps that stop shrinking (by half or more) while within this factor
+#: of ``tol`` are the solve's rounding; the iterate is returned with status
+#: ``"rounding"`` (a success, which the caller flags) instead of "no convergence"
+FLOOR = 10.0
+
+
 def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract):
     """:func:`newton` with a sparse Jacobian: the same criteria, step by step."""
     y = np.array(y0, dtype=float)
     if not math.isfinite(y.sum()):
         return NewtonResult(y, False, "non-finite values", "non-finite iterate", 0, math.nan)
     step_norm = last_step = math.inf
+    band = 0
     for k in range(max_iter + 1):
         if check is not None:
             msg = check(y)
@@ -300,9 +308,18 @@ def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract):
         if contract and step_norm > last_step and step_norm > tol:
             return NewtonResult(y, False, "no contraction",
                                 f"Newton step grew from {last_step:.3g} to {step_norm:.3g}", k, res)
+        # within FLOOR * tol and not shrinking (by half), or there three times
+        band = band + 1 if tol < step_norm <= FLOOR * tol else 0
+        stalled = k >= 2 and band and (step_norm >= 0.5 * last_step or band >= 3)
         last_step = step_norm
         if step_norm <= tol and (res <= tol or bool(np.all(np.abs(F) <= tol + _EPS8 * (abs(J) @ np.abs(y))))):
             return NewtonResult(y - dy, True, "converged", "converged", k, res, lu)
+        if stalled:
+            # the steps no longer shrink, within FLOOR * tol: they are the rounding of
+            # the solve (tens of thousands of unknowns), not convergence still to come
+            return NewtonResult(y - dy, True, "rounding",
+                                f"Newton steps stall at {step_norm:.2g}, above tol = {tol:g}: the rounding "
+                                f"of the linear solve at n = {len(y)}", k, res, lu)
         if k == max_iter:
             break
         y = _next_iterate(fun, y, dy, res, tol, check, damped)
