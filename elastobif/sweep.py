@@ -405,6 +405,25 @@ def run_member(job, index):
                   len(diag.branches), cpu)
 
 
+def run_members(job, indices):
+    """:func:`run_member` for each of ``indices``: one Dask task for a few members."""
+    return [run_member(job, i) for i in indices]
+
+
+#: a Dask task carries a few members where there are many per worker: a task's round
+#: trip (scheduling, serialisation: ~15 ms measured on a local cluster) is paid once
+#: for the chunk; at least CHUNK_TASKS tasks per worker are left for the balance
+CHUNK_MAX, CHUNK_TASKS = 8, 6
+
+
+def _chunks(todo, workers):
+    """``todo`` in consecutive chunks of up to ``CHUNK_MAX`` members, at least
+    ``CHUNK_TASKS`` chunks per worker."""
+    todo = list(todo)
+    k = max(1, min(CHUNK_MAX, len(todo) // (CHUNK_TASKS * max(workers, 1))))
+    return [todo[i:i + k] for i in range(0, len(todo), k)]
+
+
 @dataclasses.dataclass
 class Result:
     """What a member's computation returns to the driver."""
@@ -872,13 +891,15 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
         else:
             from distributed import as_completed
             nw = len(client.scheduler_info().get("workers", {})) or None
-            futs = [client.submit(run_member, job, i, pure=False, key=f"elastobif-member-{i}-{os.getpid()}-"
-                                  f"{time.time_ns()}") for i in todo]
+            chunks = _chunks(todo, nw or 1)
+            futs = [client.submit(run_members, job, c, pure=False, key=f"elastobif-members-{c[0]}-{os.getpid()}-"
+                                  f"{time.time_ns()}") for c in chunks]
             try:
                 with client.as_current():
                     # results come with their completion (no round trip per member)
-                    for _, res in as_completed(futs, with_results=True):
-                        finished(res, running=min(nw or 1, n - state["done"] - len(pending_report)))
+                    for _, batch in as_completed(futs, with_results=True):
+                        for res in batch:
+                            finished(res, running=min(nw or 1, n - state["done"] - len(pending_report)))
             except BaseException:
                 client.cancel(futs)
                 raise

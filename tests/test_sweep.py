@@ -285,3 +285,13 @@ def test_a_member_edited_after_the_run_is_refused(serial, tmp_path):
     assert sw.members[1].diagram is not None
     with pytest.raises(eb.ArchiveError, match="member 2 is damaged or was edited"):
         sw.members[2].diagram
+
+
+@pytest.mark.parametrize("n, workers", [(1, 2), (7, 2), (64, 2), (1000, 4), (30, 1)])
+def test_dask_chunks_cover_every_member_once(n, workers):
+    from elastobif.sweep import CHUNK_MAX, CHUNK_TASKS, _chunks
+    todo = list(range(3, 3 + n))
+    ch = _chunks(todo, workers)
+    assert [i for c in ch for i in c] == todo
+    assert all(1 <= len(c) <= CHUNK_MAX for c in ch)
+    assert len(ch) >= min(n, CHUNK_TASKS * workers)
