@@ -181,6 +181,11 @@ def curves(out):
                 rk = [r for r in rs if key in r["kernels_s"]]
                 cv[f"straight plate, {path}: kernel {key}"] = ([r["n"] for r in rk],
                                                                  [r["kernels_s"][key] for r in rk])
+        rc = [r for r in el["rows"] if r["path"] == "elements"
+              and (r.get("eigen") or {}).get("carried_kernel") and r["eigen"]["carried_kernel"]["carried"]]
+        if rc:
+            cv["straight plate, elements: kernel stability, carried"] = (
+                [r["n"] for r in rc], [r["eigen"]["carried_kernel"]["seconds"] for r in rc])
         mo = el.get("model_operator") or []
         if mo:
             cv["model operator (1 unstable), elements: kernel stability"] = (
@@ -210,7 +215,7 @@ def plot(out):
              "model operator (1 unstable), elements": dict(ls="-.", marker="x", ms=5)}
     colour = {"point, no eigenvalues": "C0", "point, with eigenvalues": "C3", "kernel residual+Jacobian": "C2",
               "kernel LU": "C1", "kernel eigenvalues": "C4", "kernel stability": "C4",
-              "kernel stability, sliced (experiment)": "C5"}
+              "kernel stability, sliced (experiment)": "C5", "kernel stability, carried": "C6"}
     for name, (n, t) in cv.items():
         if not len(n):
             continue

@@ -118,7 +118,38 @@ def branch_time(disc, c, eigen):
     t0 = time.perf_counter()
     first = start_points(cont, np.zeros(disc.N + 1), 0.0, T_STOP, "", TOL)
     res = cont.run(first[0], 0.0, T_STOP, T_STOP)
+    branch_time.last = cont
     return (time.perf_counter() - t0) / len(res.points), res
+
+
+@single_threaded
+def carried_kernel(cont, res):
+    """Seconds of one carried count (``Continuation._carry``: the near-zero spectrum of
+    the new point, paired with its predecessor's, and the leading eigenvalues near the
+    last ones) in the middle of the branch, and whether it carried."""
+    import copy
+    carried = int(cont.carried)
+    pts = res.points
+    j = len(pts) // 2
+    if j < 1:
+        return None
+    # the predecessor's near-zero eigenvectors are dropped once its step is done: its
+    # spectrum again (in a run the step before computed it), outside the timing
+    ref = copy.copy(pts[j - 1])
+    ref.near = ref.near_vectors = None
+    cont.add_near(ref)
+    if ref.near is None:
+        return None
+    p = cont._params(pts[j].lam)
+    _, Jx, _ = cont.system.compiled.eval(pts[j].y[:-1], p)
+    b, bi = cont.system.stability_bound(pts[j].y[:-1], p)
+
+    def once():
+        q = copy.copy(pts[j])
+        q.near = q.near_vectors = None
+        return cont._carry(q, ref, Jx, b, bi)
+    t, ok = _med(once, budget=2.0)
+    return {"seconds": t, "carried": bool(ok), "points_carried": carried, "points": len(pts)}
 
 
 def curve_point(disc, c, eigen):
@@ -130,9 +161,19 @@ def curve_point(disc, c, eigen):
         t, res = branch_time(disc, c, eigen)
         ts.append(t)
     nu = [q.n_unstable for q in res.points]
-    return {"per_point_s": statistics.median(ts), "repeats": len(ts), "points": len(res.points),
-            "end_reason": res.end_reason, "n_unstable": sorted(set(nu)),
-            "decided": bool(eigen) and all(v >= 0 for v in nu)}
+    out = {"per_point_s": statistics.median(ts), "repeats": len(ts), "points": len(res.points),
+           "end_reason": res.end_reason, "n_unstable": sorted(set(nu)),
+           "decided": bool(eigen) and all(v >= 0 for v in nu)}
+    if eigen and disc.system.compiled is not None and getattr(disc.system.compiled, "sparse", False):
+        out["carried_kernel"] = carried_kernel(branch_time.last, res)
+    return out
+
+
+def _carried_text(e):
+    ck = e.get("carried_kernel")
+    if not ck:
+        return "-"
+    return f"{ck['points_carried']}/{ck['points']} points, one {1e3 * ck['seconds']:.2f} ms"
 
 
 def wkb_unstable(c):
@@ -273,7 +314,8 @@ def run(log_lines=print):
             e = row.get("eigen", {})
             log_lines(f"{kind:8s} c = {c:5d}: n = {row['n']:6d}, {row['no_eigen']['points']:3d} pts, per point "
                       f"{1e3 * row['no_eigen']['per_point_s']:8.2f} ms (no eigen), "
-                      f"{1e3 * e.get('per_point_s', math.nan):9.2f} ms (eigen, unstable {e.get('n_unstable')}); "
+                      f"{1e3 * e.get('per_point_s', math.nan):9.2f} ms (eigen, unstable {e.get('n_unstable')}, "
+                      f"carried {_carried_text(e)}); "
                       f"r+J {1e3 * kk['residual+Jacobian']:7.3f} ms, LU {1e3 * kk['LU']:7.3f} ms, "
                       f"stab {1e3 * kk.get('stability', math.nan):9.2f} ms, sliced "
                       f"{1e3 * kk.get('stability_sliced', math.nan):9.2f} ms ({kk.get('n_unstable_sliced')} in "

@@ -381,7 +381,10 @@ class _PlateRecorder(DiagramRecorder):
         self.bounded[branch] = notes
         b = self.diag.branches[branch]
         worst = max(range(len(b)), key=lambda i: b.errors[i])
-        if not b.errors[worst] > self.tol or SAFETY * rnd > self.tol or not self.refine_bounds:
+        # the bounds of the refined branch would be measured on a mesh finer still,
+        # whose rounding grows with it (rounding_level: N**2, or p N on elements)
+        growth = 2.0 * REFINE_L if b.breaks else (REFINE_N * REFINE_L) ** 2
+        if not b.errors[worst] > self.tol or SAFETY * rnd * growth > self.tol or not self.refine_bounds:
             return ""
         self.bound_refinements[branch] = self.bound_refinements.get(branch, 0) + 1
         if self.bound_refinements[branch] > MAX_BOUND_REFINEMENTS:
