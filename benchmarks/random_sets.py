@@ -68,7 +68,8 @@ def draw_sets(n=N_SETS, seed=SEED, n_sym=N_SYMMETRIC):
     """``n`` parameter sets in the issue's ranges (then ``n_sym`` more with ``dtheta = 0``),
     and a window per set in ``S0`` or ``T0`` (alternately): ``+-20 %`` around the drawn
     value, at least ``+-1`` (``S0``) or ``+-0.5`` (``T0``), clipped to the range. The
-    trace starts at the lower edge."""
+    trace starts at the window's middle and goes both ways (``eb.trace`` covers as much
+    behind its start as ahead), to its edges."""
     rng = np.random.default_rng(seed)
     out = []
     for j in range(n + n_sym):
@@ -97,7 +98,11 @@ def _alarm(*_):
 def run_trace(s, outdir):
     import elastobif as eb
     rec = dict(s)
-    pl = eb.Plate(T0=s["T0"], S0=s["S0"], theta_e=s["theta_e"], dtheta=s["dtheta"]).with_param(s["param"], s["lo"])
+    # from the middle of the window: eb.trace goes both ways, to the stop and as far
+    # behind the start, so that it covers [lo, hi] and no more (until 2026-12-15 20:10
+    # the trace started at lo and covered [2 lo - hi, hi], twice the window)
+    mid = 0.5 * (s["lo"] + s["hi"])
+    pl = eb.Plate(T0=s["T0"], S0=s["S0"], theta_e=s["theta_e"], dtheta=s["dtheta"]).with_param(s["param"], mid)
     signal.signal(signal.SIGALRM, _alarm)
     signal.alarm(LIMIT)
     t = time.perf_counter()
