@@ -640,7 +640,7 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
                 # stays as it was (its bounds come at the branch's end). The last point
                 # is solved again: the branch goes on from it on the new mesh
                 new = ContPoint(y, t, pt.det_sign, pt.logdet, pt.n_unstable, pt.eigs, pt.kind, 0)
-                new.stability_note = pt.stability_note
+                new.stability_note, new.note = pt.stability_note, pt.note
             else:
                 # stability was decided on a mesh that resolved this point: keep it
                 new, res = cn2.solve_at(y, t, cn2.row(t), cn2.row(t) @ y, eigen=False)
