@@ -486,3 +486,20 @@ def test_refined_fallback_newton_on_elements():
     res = newton_at(cn, y, row, 1e-10)
     assert res is not None
     assert np.abs(res.y[:-1]).max() < 1e-12 and res.y[-1] == 1.0
+
+
+def test_leading_eigenvalues_with_an_isolated_top():
+    """The carried count's leading eigenvalues where the largest lies far above the
+    rest (the meniscus layer's ~kappa**2 on strongly bent plates): split shifts give
+    the same six as a dense solve."""
+    from elastobif.core.continuation import _leading_near
+    rng = np.random.default_rng(3)
+    n = 600
+    d = np.concatenate([[12648.0], -np.linspace(0.85, 400.0, n - 1)])
+    J = sp.diags(d) + sp.random(n, n, density=3.0 / n, random_state=rng) * 1e-3
+    mass = np.ones(n)
+    exact = np.linalg.eigvals(J.toarray())
+    exact = exact[np.argsort(-exact.real)][:6]
+    prev = exact * (1 + 1e-3)          # the last point's, a little off
+    got = _leading_near(sp.csc_matrix(J), mass, prev, 2e4, 6)
+    np.testing.assert_allclose(got, exact, rtol=1e-7)

@@ -676,10 +676,8 @@ class Continuation:
         top = ref.eigs[np.isfinite(ref.eigs)]
         if top.size == 0:
             return False
-        gap = float(top[0].real - top[1].real) if top.size > 1 else 1.0
-        sigma = min(float(top[0].real) + 0.25 * max(gap, 1e-3 * abs(float(top[0].real)), 1e-6), bound)
         try:
-            eigs = top_eigenvalues(Jx, self.system.mass, sigma, self.opts.n_eigs)
+            eigs = _leading_near(Jx, self.system.mass, top, bound, self.opts.n_eigs)
         except (ArpackNoConvergence, RuntimeError, ValueError):
             return False
         pt.n_unstable, pt.eigs = ref.n_unstable + up - down, eigs
@@ -1472,6 +1470,29 @@ def _near_crossings(a, b):
     x, y = pairs
     real = _is_real(x) & _is_real(y)
     return int(np.count_nonzero(real & (np.sign(x.real) != np.sign(y.real))))
+
+
+#: a leading eigenvalue this many times farther from the next than the next is from
+#: zero is found on its own shift (see :func:`_leading_near`)
+ISOLATED = 10.0
+
+
+def _leading_near(Jx, mass, top, bound, n_keep):
+    """The ``n_keep`` leading eigenvalues of a point whose predecessor's were ``top``
+    (largest real part first), by shift-invert just above them (:func:`top_eigenvalues`).
+    Where the largest is isolated far above the rest (the meniscus layer's ~kappa**2,
+    12648 against -0.85 next on the bent buckling branch at S0 ~ 15), one shift just
+    above it sees the others as one cluster and Arnoldi crawls (0.38 s at n = 5057):
+    that one is found alone and the others from a shift just above the second (0.025 s)."""
+    def shift(k):
+        gap = float(top[k].real - top[k + 1].real) if top.size > k + 1 else 1.0
+        return min(float(top[k].real) + 0.25 * max(gap, 1e-3 * abs(float(top[k].real)), 1e-6), bound)
+    if top.size > 2 and n_keep > 1 and top[0].real - top[1].real > ISOLATED * (abs(top[1].real) + 1.0):
+        first = top_eigenvalues(Jx, mass, shift(0), 1)
+        rest = top_eigenvalues(Jx, mass, shift(1), n_keep - 1)
+        lam = np.concatenate([first[np.isfinite(first)], rest[np.isfinite(rest)]])
+        return leading(lam[np.argsort(-lam.real)], n_keep)[1]
+    return top_eigenvalues(Jx, mass, shift(0), n_keep)
 
 
 def _near_pairs(a, b):
