@@ -342,6 +342,8 @@ class _PlateRecorder(DiagramRecorder):
         #: per branch: the notes of its bounds, computed for ``unresolved`` and not
         #: changed since (a rewrite drops them)
         self.bounded = {}
+        #: per branch stored as a mirror image: its source; per bounded branch: its notes
+        self.mirror_of, self.bound_notes = {}, {}
         #: refine where the bounds are above tol (not on a resolution the user fixed),
         #: at most MAX_BOUND_REFINEMENTS times per branch
         self.refine_bounds = refine_bounds
@@ -394,13 +396,30 @@ class _PlateRecorder(DiagramRecorder):
         return (f"error bound {b.errors[worst]:.2g} above tol at {self.param} = {b.values[worst]:.8g} "
                 f"(N = {b.N}, L = {b.L:g})")
 
+    def mirrored(self, branch, source):
+        self.mirror_of[branch] = source
+
     def end_branch(self, branch, end_reason, notes):
         if self.estimates and len(self.cpts[branch]):
-            more = self.bounded.pop(branch, None)
-            if more is None:
-                more = self.bound_errors(branch)[0]
+            src = self.mirror_of.get(branch)
+            if src is not None:
+                # the mirror image x -> -x of an odd problem: its bounds are its source's
+                more = self._copy_bounds(branch, src)
+            else:
+                more = self.bounded.pop(branch, None)
+                if more is None:
+                    more = self.bound_errors(branch)[0]
+                self.bound_notes[branch] = more
             notes = list(notes) + [n for n in more if n not in notes]
         super().end_branch(branch, end_reason, notes)
+
+    def _copy_bounds(self, branch, src):
+        b, a = self.diag.branches[branch], self.diag.branches[src]
+        b.error_phi0, b.error_param, b.estimated = list(a.error_phi0), list(a.error_param), list(a.estimated)
+        for i, pt in enumerate(self.cpts[branch]):
+            b.errors[i] = a.errors[i]
+            b.flags[i] = point_flags(b.errors[i], self.tol, pt.note or self.note, pt.stability_note)
+        return list(self.bound_notes.get(src, []))
 
     def bound_errors(self, branch):
         """Replace the tail estimates of ``branch`` by bounds (see :func:`refined_errors`):

@@ -208,3 +208,33 @@ def test_bounds_above_tol_refine_the_branch():
     for i in (1, len(b) // 2, len(b) - 1):
         true = sh.solve_phi0(b.values[i], q["S0"], q["theta_e"], q["dtheta"], b.phi0[i], "T0")[0]
         assert abs(true - b.phi0[i]) <= min(b.tol, b.error_phi0[i]), (i, true - b.phi0[i], b.error_phi0[i])
+
+
+def test_mirror_branches_take_their_sources_bounds(monkeypatch, caplog):
+    """Where dtheta = 0 the second half of a pitchfork is stored as the mirror image of
+    the first; its error bounds are the first's, copied, not solved again (half the
+    refined solves). Computed on the mirrored points they come out the same."""
+    import sys
+    T = sys.modules["elastobif.trace"]
+    plate = eb.Plate(T0=0.0, S0=10.0, theta_e=math.pi / 4)
+
+    def solves(diag_of):
+        caplog.clear()
+        with caplog.at_level(logging.INFO, logger="elastobif.trace"):
+            d = diag_of()
+        return d, sum(int(r.getMessage().split()[2]) for r in caplog.records
+                      if r.getMessage().startswith("error bounds:"))
+    d1, n1 = solves(lambda: eb.trace(plate, "T0", 5.0, estimates=True, eigen=False))
+    monkeypatch.setattr(T._PlateRecorder, "mirrored", lambda self, branch, source: None)
+    d2, n2 = solves(lambda: eb.trace(plate, "T0", 5.0, estimates=True, eigen=False))
+    assert 0 < n1 < n2
+    pairs = [(i, j) for i, b in enumerate(d1.branches) for j, a in enumerate(d1.branches)
+             if b.parent and j < i and a.parent == b.parent and len(a) == len(b)
+             and np.allclose(b.phi0, -np.asarray(a.phi0), atol=0.0)]
+    assert pairs
+    for i, j in pairs:
+        b1, a1, b2 = d1.branches[i], d1.branches[j], d2.branches[i]
+        assert b1.errors == a1.errors and b1.error_phi0 == a1.error_phi0
+        assert not b1.flagged
+        for e1, e2 in zip(b1.errors, b2.errors):
+            assert e1 == pytest.approx(e2, rel=1e-3, abs=1e-15)

@@ -73,6 +73,9 @@ class Recorder(Protocol):
         not settle on it (messages, each once)."""
         ...
 
+    # optional: ``mirrored(branch, source)``, called before ``end_branch`` of a branch
+    # stored as the mirror image of ``source`` (what is known of ``source``'s points,
+    # such as error bounds, holds for it point by point)
     # optional: ``unresolved(branch) -> str``, called when a branch has ended and
     # before ``end_branch``: a reason (``"error bound ..."``) when its stored points
     # are not resolved to tol, and the driver then solves them again on a finer
@@ -332,6 +335,9 @@ class _Driver:
         for i, pt in enumerate(res.points):
             self.store(bi, _mirror(pt), label_it=i > 0)
         log.info("branch %d: the mirror image of branch %d (x -> -x, an odd problem)", bi, seg.index)
+        mirrored = getattr(self.recorder, "mirrored", None)
+        if mirrored is not None:
+            mirrored(bi, seg.index)
         self.recorder.end_branch(bi, res.end_reason, list(res.notes))
         self.recorder.update()
         return TracedBranch(bi, parent, BranchResult(list(self.points[bi]), res.end_reason, list(res.special),
