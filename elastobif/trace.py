@@ -818,7 +818,13 @@ def refined_errors(cn, pt, kind, far, tol, cache):
     t2 /= math.sqrt(cn2.dot(t2, t2))
     y2 = np.append(x2, pt.lam)
     row = cn2.row(t2)
-    res = cn2.correct(y2, row, row @ y2)
+    # a chord method: the moved point is within the coarse mesh's error of the
+    # refined solution, and each step then costs a solve, not a sparse LU
+    # to 1e-2 tol, but not below the refined mesh's own rounding (there Newton stalls)
+    tol2 = max(cn2.opts.tol, rnd)
+    res = cn2.correct(y2, row, row @ y2, chord=cn2.sparse, tol=tol2)
+    if not res.success and cn2.sparse:
+        res = cn2.correct(y2, row, row @ y2, tol=tol2)
     if not res.success and kind == "BP":
         # a branch point located to the rounding level is singular on the refined
         # mesh too: solve a little along the branch, and locate from there

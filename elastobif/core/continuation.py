@@ -435,11 +435,12 @@ class Continuation:
         chk = self.system.check
         return chk(y[:-1]) if chk is not None else None
 
-    def correct(self, y_guess, row, target, max_iter=None, contract=False):
-        """Newton on ``r = 0, row . y = target``."""
-        return newton(self._bordered(row, target), y_guess, self.opts.tol,
+    def correct(self, y_guess, row, target, max_iter=None, contract=False, chord=False, tol=None):
+        """Newton on ``r = 0, row . y = target`` (``chord``: see :func:`newton`; ``tol``:
+        instead of the options')."""
+        return newton(self._bordered(row, target), y_guess, tol or self.opts.tol,
                       max_iter or self.opts.max_newton, check=self._check, contract=contract,
-                      sparse=self.sparse)
+                      sparse=self.sparse, chord=chord)
 
     def _logdet_jx(self, Jx):
         """Sign and log|det| of ``Jx`` (dense LAPACK LU, or SuperLU for a sparse system)."""

@@ -202,7 +202,7 @@ def _no_convergence(y, max_iter, res, step_norm):
                         max_iter, res)
 
 
-def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, sparse=False):
+def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, sparse=False, chord=False):
     """Solve ``F(y) = 0`` by Newton's method.
 
     Parameters
@@ -227,9 +227,14 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, 
         :func:`splu_factor`, and the result's ``lu`` is the ``SuperLU`` object
         (use :func:`splu_solve` and :func:`splu_logdet` on it). The dense path
         is unchanged.
+    chord : bool
+        Sparse path: factorise the Jacobian at ``y0`` only and reuse it (a chord
+        method, linear convergence): for a start within rounding of the solution
+        (a point moved onto a finer mesh) the steps cost one solve each, not an LU.
+        The result's ``lu`` is the factorisation at ``y0``.
     """
     if sparse:
-        return _newton_sparse(fun, y0, tol, max_iter, check, damped, contract)
+        return _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord)
     y = np.array(y0, dtype=float)
     if not math.isfinite(y.sum()):
         return NewtonResult(y, False, "non-finite values", "non-finite iterate", 0, math.nan)
@@ -277,7 +282,7 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, 
 FLOOR = 10.0
 
 
-def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract):
+def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord=False):
     """:func:`newton` with a sparse Jacobian: the same criteria, step by step."""
     y = np.array(y0, dtype=float)
     if not math.isfinite(y.sum()):
@@ -294,13 +299,14 @@ def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract):
         res = float(np.abs(F).max())
         if not (math.isfinite(res) and np.all(np.isfinite(J.data))):
             return NewtonResult(y, False, "non-finite values", "non-finite residual or Jacobian", k, math.nan)
-        lu = splu_factor(J)
-        if lu is None:
-            return NewtonResult(y, False, "singular Jacobian", "singular Jacobian", k, res)
-        udiag = np.abs(lu.U.diagonal())
-        dmin, dmax = float(udiag.min()), float(udiag.max())
-        if dmin == 0.0 or (dmin < 1e-14 * dmax and _sparse_singular(J, lu)):
-            return NewtonResult(y, False, "singular Jacobian", "singular Jacobian", k, res)
+        if not (chord and k > 0):
+            lu = splu_factor(J)
+            if lu is None:
+                return NewtonResult(y, False, "singular Jacobian", "singular Jacobian", k, res)
+            udiag = np.abs(lu.U.diagonal())
+            dmin, dmax = float(udiag.min()), float(udiag.max())
+            if dmin == 0.0 or (dmin < 1e-14 * dmax and _sparse_singular(J, lu)):
+                return NewtonResult(y, False, "singular Jacobian", "singular Jacobian", k, res)
         dy = lu.solve(np.asarray(F, dtype=float))
         step_norm = float(np.abs(dy).max())
         if not math.isfinite(step_norm):
@@ -310,7 +316,8 @@ def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract):
                                 f"Newton step grew from {last_step:.3g} to {step_norm:.3g}", k, res)
         # within FLOOR * tol and not shrinking (by half), or there three times
         band = band + 1 if tol < step_norm <= FLOOR * tol else 0
-        stalled = k >= 2 and band and (step_norm >= 0.5 * last_step or band >= 3)
+        # (not for a chord method, whose steps shrink linearly by design)
+        stalled = not chord and k >= 2 and band and (step_norm >= 0.5 * last_step or band >= 3)
         last_step = step_norm
         if step_norm <= tol and (res <= tol or bool(np.all(np.abs(F) <= tol + _EPS8 * (abs(J) @ np.abs(y))))):
             return NewtonResult(y - dy, True, "converged", "converged", k, res, lu)
