@@ -193,6 +193,7 @@ class _Progress:
         self.shown = False
 
     def __call__(self, info):
+        _raise_if_interrupted()
         if self.quiet:
             return
         now = time.perf_counter()
@@ -569,6 +570,7 @@ class _SweepProgress(_Progress):
         self.final = False
 
     def __call__(self, info):
+        _raise_if_interrupted()
         if self.quiet:
             return
         now = time.perf_counter()
@@ -913,12 +915,41 @@ def _is_option(word, known):
     return name.startswith("--") and len(name) > 2 and any(o.startswith(name) for o in known)
 
 
+#: set by the CLI's SIGINT handler: a KeyboardInterrupt raised where Python swallows it
+#: (a weakref callback during garbage collection prints "Exception ignored" and goes
+#: on) is raised again at the next progress call, between two points
+_INTERRUPTED = [False]
+
+
+def _on_sigint(signum, frame):
+    _INTERRUPTED[0] = True
+    raise KeyboardInterrupt
+
+
+def _raise_if_interrupted():
+    if _INTERRUPTED[0]:
+        raise KeyboardInterrupt
+
+
 def main(argv=None):
+    import signal
+    import threading
     argv = list(sys.argv[1:] if argv is None else argv)
     state = _logging_on()
+    old = None
+    if threading.current_thread() is threading.main_thread():
+        old = signal.signal(signal.SIGINT, _on_sigint)
+    _INTERRUPTED[0] = False
     try:
-        return _main(argv)
+        code = _main(argv)
+        if _INTERRUPTED[0] and code != EXIT_INTERRUPTED:
+            # interrupted, and the KeyboardInterrupt swallowed after the last progress call
+            print("elastobif: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        return code
     finally:
+        if old is not None:
+            signal.signal(signal.SIGINT, old)
         _logging_off(state)
 
 

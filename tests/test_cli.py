@@ -425,3 +425,26 @@ def test_interrupted_exit_130(tmp_path):
     assert stderr_lines(stderr)[-1] == "elastobif: interrupted"
     assert "Traceback" not in stderr
     assert eb.load(out).complete is False
+
+
+def test_interrupt_swallowed_by_python_is_raised_again(monkeypatch, tmp_path, capsys):
+    """A KeyboardInterrupt that Python swallows (raised inside a weakref callback during
+    garbage collection: "Exception ignored in ...", and the trace goes on) is raised
+    again at the next point: exit 130 and an incomplete archive, not a finished run."""
+    from elastobif import cli
+    import elastobif.core.driver as D
+    calls = []
+    orig = D._Driver.store
+
+    def store(self, bi, pt, label_it=True):
+        calls.append(1)
+        if len(calls) == 5:
+            cli._INTERRUPTED[0] = True         # what the SIGINT handler leaves behind
+        return orig(self, bi, pt, label_it)
+    monkeypatch.setattr(D._Driver, "store", store)
+    out = tmp_path / "int.h5"
+    code = cli.main(["trace", "--param", "T0", "--stop", "6", "--S0", "10", "--theta-e", "45deg",
+                     "--quiet", "-o", str(out)])
+    assert code == 130
+    assert capsys.readouterr().err.strip().splitlines()[-1] == "elastobif: interrupted"
+    assert eb.load(out).complete is False
