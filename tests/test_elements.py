@@ -152,10 +152,9 @@ def test_splu_singular_and_solve():
     assert splu_logdet(lu)[0] == np.sign(np.linalg.det(B.toarray()))
 
 
-@pytest.mark.parametrize("kind", ["chebyshev", "legendre"])
-def test_sparse_newton_pendulum_on_elements(kind):
-    # u'' = -k**2 sin(u) linearised at small amplitude is the wave problem; here the
-    # nonlinear equation u'' + sin(u) = f with the manufactured solution u = 0.5 sin(S)
+def _pendulum(kind):
+    """``u'' + sin(u) = f`` on 15 elements of [0, 30] with the manufactured solution
+    ``u = 0.5 sin(S)``: ``(fun, exact, A, m)``, ``fun(u) -> (F, sparse J)``."""
     L = 30.0
     eb = ElementBasis(kind, 14, tuple(np.linspace(0.0, L, 16)))
     n = eb.N + 1
@@ -168,7 +167,15 @@ def test_sparse_newton_pendulum_on_elements(kind):
 
     def fun(u):
         return A @ u + m * np.sin(u) - f - rhs, A + sp.diags(m * np.cos(u))
+    return fun, ue, A, m
 
+
+@pytest.mark.parametrize("kind", ["chebyshev", "legendre"])
+def test_sparse_newton_pendulum_on_elements(kind):
+    # u'' = -k**2 sin(u) linearised at small amplitude is the wave problem; here the
+    # nonlinear equation u'' + sin(u) = f with the manufactured solution u = 0.5 sin(S)
+    fun, ue, _, _ = _pendulum(kind)
+    n = len(ue)
     dense = newton(lambda u: (fun(u)[0], np.asfortranarray(fun(u)[1].toarray())), np.zeros(n), 1e-12)
     res = newton(fun, np.zeros(n), 1e-12, sparse=True)
     assert res.success and dense.success
@@ -328,26 +335,19 @@ def test_trace_refuses_beyond_the_elements():
 
 
 def test_sparse_newton_stalled_at_rounding_is_said(kind="chebyshev"):
-    """A step noise of 1e-10 (max ~3e-10 over the unknowns: the rounding of a solve at tens of thousands of
-    unknowns, above tol = 1e-10): the steps stall at that level, and the sparse Newton
+    """A step noise of 1e-10 (max ~3e-10 over the unknowns: the rounding of a solve at
+    thousands of unknowns, above tol = 1e-10): the steps stall at that level, and the sparse Newton
     returns the iterate with status "rounding" and a message, not "no convergence"; a
     noise below tol converges as before."""
-    L = 30.0
-    eb = ElementBasis(kind, 14, tuple(np.linspace(0.0, L, 16)))
-    n = eb.N + 1
-    A = eb.operator(_unit(n, 0), _unit(n, n - 1))
-    m = eb.interior.astype(float)
-    ue = 0.5 * np.sin(eb.S)
-    f = m * (-ue + np.sin(ue))
-    rhs = np.zeros(n)
-    rhs[-1] = ue[-1]
+    exact_fun, ue, A, m = _pendulum(kind)
+    n = len(ue)
     J0 = A + sp.diags(m * np.cos(ue))
     rng = np.random.default_rng(1)
 
     def noisy(level):
         def fun(u):
-            noise = J0 @ (level * rng.standard_normal(n))      # a step error of ~level
-            return A @ u + m * np.sin(u) - f - rhs + noise, A + sp.diags(m * np.cos(u))
+            F, J = exact_fun(u)
+            return F + J0 @ (level * rng.standard_normal(n)), J      # a step error of ~level
         return fun
     res = newton(noisy(1e-10), np.zeros(n), 1e-10, max_iter=20, sparse=True)
     assert res.success and res.status == "rounding" and "stall" in res.message
