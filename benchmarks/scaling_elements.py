@@ -109,7 +109,8 @@ def make_disc(c, kind):
 
 @single_threaded
 def branch_time(disc, c, eigen):
-    """Seconds per stored point of one branch in ``T0`` from 0 to ``T_STOP``, and the branch."""
+    """Seconds per stored point of one branch in ``T0`` from 0 to ``T_STOP``, the branch,
+    and its continuation."""
     p, k = _plate_params(c)
     opts = ContinuationOptions(tol=TOL, ds_max=T_STOP / 25, eigen=eigen)
     cont = Continuation(disc.system, p, k, opts)
@@ -118,8 +119,7 @@ def branch_time(disc, c, eigen):
     t0 = time.perf_counter()
     first = start_points(cont, np.zeros(disc.N + 1), 0.0, T_STOP, "", TOL)
     res = cont.run(first[0], 0.0, T_STOP, T_STOP)
-    branch_time.last = cont
-    return (time.perf_counter() - t0) / len(res.points), res
+    return (time.perf_counter() - t0) / len(res.points), res, cont
 
 
 @single_threaded
@@ -155,17 +155,17 @@ def carried_kernel(cont, res):
 def curve_point(disc, c, eigen):
     """Median seconds per stored point over repeats: a warm run first (discarded unless
     it alone took more than ``BUDGET / 4``), then up to 3 within ``BUDGET``."""
-    t, res = branch_time(disc, c, eigen)
+    t, res, cont = branch_time(disc, c, eigen)
     ts = [t] if t * len(res.points) > BUDGET / 4 else []
     while len(ts) < 3 and sum(ts) * len(res.points) < BUDGET / 2:
-        t, res = branch_time(disc, c, eigen)
+        t, res, cont = branch_time(disc, c, eigen)
         ts.append(t)
     nu = [q.n_unstable for q in res.points]
     out = {"per_point_s": statistics.median(ts), "repeats": len(ts), "points": len(res.points),
            "end_reason": res.end_reason, "n_unstable": sorted(set(nu)),
            "decided": bool(eigen) and all(v >= 0 for v in nu)}
     if eigen and disc.system.compiled is not None and getattr(disc.system.compiled, "sparse", False):
-        out["carried_kernel"] = carried_kernel(branch_time.last, res)
+        out["carried_kernel"] = carried_kernel(cont, res)
     return out
 
 

@@ -182,9 +182,10 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         Where a bound is above ``tol`` (and the rounding allows ``tol``), the branch is
         solved again on the bounds' refined discretisation and bounded again, at most
         ``MAX_BOUND_REFINEMENTS`` times (not on a resolution the user fixed); points
-        still above ``tol`` are flagged ``unresolved``. Off by default: the bounds are not yet within 10 times the true error
-        everywhere, a branch point exact to rounding can get an infinite bound, and
-        a cold run pays for compiling the finer meshes (work in progress, issue 11).
+        still above ``tol`` are flagged ``unresolved``. Off by default: the bounds are
+        not yet within 10 times the true error everywhere (up to 536 times on the random
+        benchmark's elements), a branch point exact to rounding can get an infinite
+        bound, and a cold run pays for compiling the finer meshes (issue 11).
     mirror : bool
         Where ``dtheta = 0``, the second half of a pitchfork of the straight plate is
         the mirror image ``Phi -> -Phi`` of the first (exact in the model): it is
@@ -818,9 +819,9 @@ def refined_errors(cn, pt, kind, far, tol, cache):
     t2 /= math.sqrt(cn2.dot(t2, t2))
     y2 = np.append(x2, pt.lam)
     row = cn2.row(t2)
-    # a chord method: the moved point is within the coarse mesh's error of the
-    # refined solution, and each step then costs a solve, not a sparse LU
-    # to 1e-2 tol, but not below the refined mesh's own rounding (there Newton stalls)
+    # to 1e-2 tol, but not below the refined mesh's own rounding (there Newton
+    # stalls); on elements by a chord method: the moved point is within the coarse
+    # mesh's error of the refined solution, and each step costs a solve, not an LU
     tol2 = max(cn2.opts.tol, rnd)
     res = cn2.correct(y2, row, row @ y2, chord=cn2.sparse, tol=tol2)
     if not res.success and cn2.sparse:
@@ -858,8 +859,9 @@ def refined_errors(cn, pt, kind, far, tol, cache):
 
 
 def newton_at(cn2, y, row, tol):
-    from .core.newton import newton
-    res = newton(cn2._bordered(row, row @ y), y, tol, 30, check=cn2._check, sparse=cn2.sparse)
+    """Newton on ``cn2``'s hyperplane ``row`` through ``y`` at ``tol`` (not its options'),
+    30 iterations at most; the result, or None."""
+    res = cn2.correct(y, row, row @ y, max_iter=30, tol=tol)
     return res if res.success else None
 
 
