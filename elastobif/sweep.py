@@ -844,7 +844,7 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
 
     pending_report = []
 
-    def finished(res, running):
+    def finished(res, running, tail=False):
         results[res.index] = Member(res.index, points[res.index], res.error, res.seconds,
                                     _blob=res.blob if archive is None else None,
                                     _path=archive or "", problems=list(res.problems),
@@ -857,7 +857,9 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
         if writer is not None:
             writer.add(res)
         pending_report.append(res)
-        if writer is None or writer.due():
+        # in the tail (no member waits for a worker) a commit costs no worker time:
+        # what is pending is written while the last members run, not after them
+        if writer is None or writer.due() or tail:
             commit()
             report(running)
 
@@ -875,8 +877,10 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
                 try:
                     while futs:
                         ready, futs = wait(futs, timeout=commit_interval, return_when=FIRST_COMPLETED)
-                        for fu in ready:
-                            finished(fu.result(), running=min(nw, len(futs)))
+                        ready = list(ready)
+                        for k, fu in enumerate(ready):
+                            finished(fu.result(), running=min(nw, len(futs)),
+                                     tail=len(futs) < nw and k == len(ready) - 1)
                         if not ready and writer is not None and writer.due():
                             commit()
                             report(min(nw, len(futs)))
@@ -897,9 +901,12 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
             try:
                 with client.as_current():
                     # results come with their completion (no round trip per member)
+                    left = len(futs)
                     for _, batch in as_completed(futs, with_results=True):
-                        for res in batch:
-                            finished(res, running=min(nw or 1, n - state["done"] - len(pending_report)))
+                        left -= 1
+                        for k, res in enumerate(batch):
+                            finished(res, running=min(nw or 1, n - state["done"] - len(pending_report)),
+                                     tail=left < (nw or 1) and k == len(batch) - 1)
             except BaseException:
                 client.cancel(futs)
                 raise

@@ -196,6 +196,28 @@ def _next_iterate(fun, y, dy, res, tol, check, damped):
     return y - t * dy
 
 
+#: early acceptance: a Newton step within ``QUAD_STEP * tol``, in the quadratic regime
+#: (see :func:`_quadratic`), is the last one needed
+QUAD_STEP, QUAD_ERR = 10.0, 0.01
+
+
+def _quadratic(step, last_step, res, last_res, tol):
+    """Is the iterate after ``step`` within ``tol`` already, so that the iteration that
+    would confirm it (one more evaluation and LU, whose step is at the rounding level)
+    can be saved? Where the steps contract by ``theta = step / last_step``, the error
+    left after taking ``step`` is at most ``theta / (1 - theta) * step`` (a contraction
+    that persists; Newton's is quadratic, so it only improves), asked to be below
+    ``QUAD_ERR * tol``. Accepted only with ``step <= QUAD_STEP * tol`` (the Jacobian
+    and LU returned, at the iterate before the step, stay within ``10 tol`` of the
+    point) and a residual that fell by a tenth at least. Measured on the bent branch
+    of the default scene: steps 1.3e-5, 4.0e-10, then 1.1e-14 where the bound said
+    1.2e-14."""
+    if not (last_step < math.inf and step <= QUAD_STEP * tol and res <= 0.1 * last_res):
+        return False
+    theta = step / last_step
+    return theta < 0.5 and theta / (1.0 - theta) * step <= QUAD_ERR * tol
+
+
 def _no_convergence(y, max_iter, res, step_norm):
     return NewtonResult(y, False, "no convergence",
                         f"no convergence in {max_iter} iterations (residual {res:.3g}, step {step_norm:.3g})",
@@ -238,7 +260,7 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, 
     y = np.array(y0, dtype=float)
     if not math.isfinite(y.sum()):
         return NewtonResult(y, False, "non-finite values", "non-finite iterate", 0, math.nan)
-    step_norm = last_step = math.inf
+    step_norm = last_step = last_res = math.inf
     getrf, getrs = _getrf, _getrs
     for k in range(max_iter + 1):
         if check is not None:
@@ -264,12 +286,16 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, 
         if contract and step_norm > last_step and step_norm > tol:
             return NewtonResult(y, False, "no contraction",
                                 f"Newton step grew from {last_step:.3g} to {step_norm:.3g}", k, res)
-        last_step = step_norm
         if step_norm <= tol and (res <= tol or bool(np.all(np.abs(F) <= tol + _EPS8 * (np.abs(J) @ np.abs(y))))):
             # take the last step too: it costs nothing and, Newton being
             # quadratic, leaves an error of order step**2 instead of step. The
             # LU stays that of the Jacobian at y, within tol of the returned point.
             return NewtonResult(y - dy, True, "converged", "converged", k, res, (LU, piv))
+        if _quadratic(step_norm, last_step, res, last_res, tol):
+            # the confirming iteration saved; counted as done (the step control
+            # reads the count)
+            return NewtonResult(y - dy, True, "converged", "converged", k + 1, res, (LU, piv))
+        last_step, last_res = step_norm, res
         if k == max_iter:
             break
         y = _next_iterate(fun, y, dy, res, tol, check, damped)
@@ -287,7 +313,7 @@ def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord=False)
     y = np.array(y0, dtype=float)
     if not math.isfinite(y.sum()):
         return NewtonResult(y, False, "non-finite values", "non-finite iterate", 0, math.nan)
-    step_norm = last_step = math.inf
+    step_norm = last_step = last_res = math.inf
     band = 0
     for k in range(max_iter + 1):
         if check is not None:
@@ -318,9 +344,11 @@ def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord=False)
         band = band + 1 if tol < step_norm <= FLOOR * tol else 0
         # (not for a chord method, whose steps shrink linearly by design)
         stalled = not chord and k >= 2 and band and (step_norm >= 0.5 * last_step or band >= 3)
-        last_step = step_norm
         if step_norm <= tol and (res <= tol or bool(np.all(np.abs(F) <= tol + _EPS8 * (abs(J) @ np.abs(y))))):
             return NewtonResult(y - dy, True, "converged", "converged", k, res, lu)
+        if not chord and _quadratic(step_norm, last_step, res, last_res, tol):
+            return NewtonResult(y - dy, True, "converged", "converged", k + 1, res, lu)
+        last_step, last_res = step_norm, res
         if stalled:
             # the steps no longer shrink, within FLOOR * tol: they are the rounding of
             # the solve (tens of thousands of unknowns), not convergence still to come
