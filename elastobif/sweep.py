@@ -599,7 +599,9 @@ class _Writer:
     last_cost = 0.0
 
     def commit(self, final=False):
-        if not self.pending and not final:
+        # a final commit with nothing pending rewrites nothing that a commit of this
+        # run has not written already (the tail commits the last member as it ends)
+        if not self.pending and (not final or self.commits):
             return
         t0 = time.perf_counter()
         tmp = f"{self.path}.part{os.getpid()}"

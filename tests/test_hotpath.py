@@ -121,3 +121,44 @@ def test_codim2_system_same_with_and_without_the_linear_split():
     q = np.array([0.0, 4.0, 1.0, 0.0])
     for a, b in zip(split.compiled.eval(z, q), whole.compiled.eval(z, q)):
         assert_allclose(a, b, rtol=0, atol=1e-12 * max(1.0, np.abs(b).max()))
+
+
+def _counted(fun):
+    calls = []
+
+    def f(y):
+        calls.append(float(y[0]))
+        return fun(y)
+    return f, calls
+
+
+@pytest.mark.parametrize("sparse", [False, True])
+def test_newton_stops_one_iteration_early_where_convergence_is_quadratic(sparse):
+    # y**3 = 2 from 1.5, errors 0.24, 0.036, 1.0e-3, 8.1e-7, 5.2e-13: at tol = 1e-7 the
+    # step of 8.1e-7 is within 10 tol and 1/1250 of the step before, so it is the last
+    # one (the next iteration would only confirm it)
+    import scipy.sparse as sps
+    wrap = sps.csc_matrix if sparse else np.array
+    fun = lambda y: (y ** 3 - 2.0, wrap([[3.0 * y[0] ** 2]]))
+    exact = 2.0 ** (1.0 / 3.0)
+    f1, early = _counted(fun)
+    r1 = newton(f1, np.array([1.5]), 1e-7, sparse=sparse)
+    f2, late = _counted(fun)
+    r2 = newton(f2, np.array([1.5]), 1e-7, sparse=sparse, early=False)
+    assert r1.success and r2.success
+    assert len(early) == len(late) - 1
+    # what the early stop promised: an error below tol / 100
+    assert abs(r1.y[0] - exact) <= 1e-9
+    assert abs(r2.y[0] - exact) <= 1e-15
+
+
+def test_newton_does_not_stop_early_where_convergence_is_linear():
+    # a double root (y**2 = 0): Newton halves the error at every step, the
+    # contraction test never passes, and the iteration runs to its step <= tol
+    fun = lambda y: (y ** 2, np.array([[2.0 * y[0]]]))
+    f1, early = _counted(fun)
+    r1 = newton(f1, np.array([1.0]), 1e-10, max_iter=60)
+    f2, late = _counted(fun)
+    r2 = newton(f2, np.array([1.0]), 1e-10, max_iter=60, early=False)
+    assert r1.success and early == late
+    assert abs(r1.y[0]) <= 1e-10

@@ -295,3 +295,31 @@ def test_dask_chunks_cover_every_member_once(n, workers):
     assert [i for c in ch for i in c] == todo
     assert all(1 <= len(c) <= CHUNK_MAX for c in ch)
     assert len(ch) >= min(n, CHUNK_TASKS * workers)
+
+
+def test_pool_commits_the_tail_as_members_finish(tmp_path, monkeypatch):
+    """Once no member waits for a worker, each finished member is committed as it ends
+    (the idle worker costs nothing), so the end of the sweep writes one member, not
+    the batch since the last commit; the final commit, with nothing left, is skipped."""
+    import multiprocessing
+    import time
+
+    sweep_mod = sys.modules["elastobif.sweep"]
+    tr = sys.modules["elastobif.trace"]
+    real = tr.trace
+
+    def slow_last(plate, *a, **k):
+        if plate.theta_e == GRID["theta_e"][-1] and plate.dtheta == 0.1:
+            time.sleep(1.5)
+        return real(plate, *a, **k)
+    monkeypatch.setattr(tr, "trace", slow_last)
+    # forked workers inherit the patched trace
+    monkeypatch.setattr(sweep_mod, "_pool_context", lambda: multiprocessing.get_context("fork"))
+    done = []
+    sw = eb.sweep(eb.Plate(S0=10), "T0", 6, grid=GRID, workers=2, archive=tmp_path / "t.h5",
+                  commit_interval=1e9, progress=lambda s: done.append(s["done"]))
+    # no commit is ever due by time: the seven fast members were committed while the
+    # slow one ran, and the slow one on its own
+    assert 7 in done and done[-1] == 8
+    assert sw.stats["commits"] >= 2
+    assert eb.load(tmp_path / "t.h5").complete

@@ -311,6 +311,9 @@ class ContPoint:
     #: Gershgorin data in the tracker's basis (see :class:`SpectrumTracker`; dropped
     #: once the point's steps are done)
     track: Optional[list] = field(default=None, repr=False, compare=False)
+    #: with eigenvalues, on the dense path: the corrector's ``Jx`` (a copy) of a point
+    #: whose eigenvalues wait until its step is accepted (dropped once they are in)
+    jx: Optional[np.ndarray] = field(default=None, repr=False, compare=False)
 
     @property
     def lam(self):
@@ -398,6 +401,8 @@ class Continuation:
         #: ``(epoch, Discs)`` of the last point certified by the discs
         self._hint = None
         self._renew = True
+        #: inside :meth:`_locate`: the corrector runs to its confirming iteration
+        self._locating = False
 
     # -- small linear-algebra helpers ------------------------------------
     def dot(self, a, b):
@@ -440,7 +445,7 @@ class Continuation:
         instead of the options')."""
         return newton(self._bordered(row, target), y_guess, tol or self.opts.tol,
                       max_iter or self.opts.max_newton, check=self._check, contract=contract,
-                      sparse=self.sparse, chord=chord)
+                      sparse=self.sparse, chord=chord, early=not self._locating)
 
     def _logdet_jx(self, Jx):
         """Sign and log|det| of ``Jx`` (dense LAPACK LU, or SuperLU for a sparse system)."""
@@ -471,8 +476,12 @@ class Continuation:
         if res.status == "rounding":
             pt.note = res.message
         if eigen and self.opts.eigen:
-            # the corrector's Jx (at its last iterate, within tol of the point)
+            # the corrector's Jx (at its last iterate, within 10 tol of the point)
             self.add_eigen(pt, None if self.sparse else self._B[:self.n, :self.n])
+        elif self.opts.eigen and not self.sparse:
+            # kept for the eigenvalues once the step is accepted (run): no second
+            # evaluation of the Jacobian there
+            pt.jx = self._B[:self.n, :self.n].copy()
         elif (eigen or near) and not self.opts.eigen:
             if self.n <= CERT_N and self.system.certify_crossings and not self.sparse:
                 # the dense count waits until a step's chord certificate refuses
@@ -915,6 +924,15 @@ class Continuation:
         fa, fb = test(a), test(b)
         if fa == 0:
             return a
+        # the test functions (det Jx, the tangent, an eigenvalue) at the point itself,
+        # not at an iterate up to 10 tol away (see newton's ``early``)
+        self._locating = True
+        try:
+            return self._locate_zero(a, f, fa, fb, s_b, kind)
+        finally:
+            self._locating = False
+
+    def _locate_zero(self, a, f, fa, fb, s_b, kind):
         try:
             s_star = optimize.brentq(lambda s: f(s) if 0 < s < s_b else (fa if s <= 0 else fb),
                                      0.0, s_b, xtol=1e-14, rtol=4 * np.finfo(float).eps, maxiter=100)
@@ -1369,9 +1387,10 @@ class Continuation:
                 # eigenvectors would serve no later point of this branch)
                 self._renew = end is None
                 try:
-                    self.add_eigen(b, ref=a)
+                    self.add_eigen(b, b.jx, ref=a)
                 finally:
                     self._renew = True
+                    b.jx = None
                 if b.stability_note and b.refinable and self.refine and self.refine_stability:
                     self.rejected = b
                     end = f"resolution: {b.stability_note}"
@@ -1427,9 +1446,9 @@ class Continuation:
                     on_point(q)
             # the eigenvectors of the near-zero spectrum, and the Jacobians of the
             # chord certificate, pair one step's ends only
-            a.near_vectors = a.cert = a.spectrum = a.track = None
+            a.near_vectors = a.cert = a.spectrum = a.track = a.jx = None
             for q in inserted:
-                q.near_vectors = q.cert = q.spectrum = q.track = None
+                q.near_vectors = q.cert = q.spectrum = q.track = q.jx = None
             if progress is not None:
                 progress(len(pts), pts[-1].lam)
             if b.iterations <= 2:
@@ -1437,7 +1456,7 @@ class Continuation:
             elif b.iterations >= 5:
                 ds = max(ds * 0.6, o.ds_min)
         # the last point's certificate data serves no further step
-        pts[-1].cert = pts[-1].spectrum = pts[-1].track = None
+        pts[-1].cert = pts[-1].spectrum = pts[-1].track = pts[-1].jx = None
         for text in self.notes:
             log.warning("%s", text)
         return BranchResult(pts, end, special, list(self.notes))

@@ -224,7 +224,8 @@ def _no_convergence(y, max_iter, res, step_norm):
                         max_iter, res)
 
 
-def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, sparse=False, chord=False):
+def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, sparse=False, chord=False,
+           early=True):
     """Solve ``F(y) = 0`` by Newton's method.
 
     Parameters
@@ -254,9 +255,14 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, 
         method, linear convergence): for a start within rounding of the solution
         (a point moved onto a finer mesh) the steps cost one solve each, not an LU.
         The result's ``lu`` is the factorisation at ``y0``.
+    early : bool
+        Stop one iteration early where the contraction shows that the last step left
+        an error below ``tol / 100`` (:func:`_quadratic`); then the returned ``lu`` is
+        that of an iterate within ``10 tol`` of the point, not within ``tol``. Off
+        where a test function is read from the factorisation to locate a point.
     """
     if sparse:
-        return _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord)
+        return _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord, early)
     y = np.array(y0, dtype=float)
     if not math.isfinite(y.sum()):
         return NewtonResult(y, False, "non-finite values", "non-finite iterate", 0, math.nan)
@@ -291,7 +297,7 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, 
             # quadratic, leaves an error of order step**2 instead of step. The
             # LU stays that of the Jacobian at y, within tol of the returned point.
             return NewtonResult(y - dy, True, "converged", "converged", k, res, (LU, piv))
-        if _quadratic(step_norm, last_step, res, last_res, tol):
+        if early and _quadratic(step_norm, last_step, res, last_res, tol):
             # the confirming iteration saved; counted as done (the step control
             # reads the count)
             return NewtonResult(y - dy, True, "converged", "converged", k + 1, res, (LU, piv))
@@ -308,7 +314,7 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, 
 FLOOR = 10.0
 
 
-def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord=False):
+def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord=False, early=True):
     """:func:`newton` with a sparse Jacobian: the same criteria, step by step."""
     y = np.array(y0, dtype=float)
     if not math.isfinite(y.sum()):
@@ -346,7 +352,7 @@ def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord=False)
         stalled = not chord and k >= 2 and band and (step_norm >= 0.5 * last_step or band >= 3)
         if step_norm <= tol and (res <= tol or bool(np.all(np.abs(F) <= tol + _EPS8 * (abs(J) @ np.abs(y))))):
             return NewtonResult(y - dy, True, "converged", "converged", k, res, lu)
-        if not chord and _quadratic(step_norm, last_step, res, last_res, tol):
+        if early and not chord and _quadratic(step_norm, last_step, res, last_res, tol):
             return NewtonResult(y - dy, True, "converged", "converged", k + 1, res, lu)
         last_step, last_res = step_norm, res
         if stalled:
