@@ -928,11 +928,11 @@ class Continuation:
         # not at an iterate up to 10 tol away (see newton's ``early``)
         self._locating = True
         try:
-            return self._locate_zero(a, f, fa, fb, s_b, kind)
+            return self._locate_zero(a, b, f, fa, fb, s_b, kind)
         finally:
             self._locating = False
 
-    def _locate_zero(self, a, f, fa, fb, s_b, kind):
+    def _locate_zero(self, a, b, f, fa, fb, s_b, kind):
         try:
             s_star = optimize.brentq(lambda s: f(s) if 0 < s < s_b else (fa if s <= 0 else fb),
                                      0.0, s_b, xtol=1e-14, rtol=4 * np.finfo(float).eps, maxiter=100)
