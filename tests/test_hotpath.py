@@ -160,5 +160,5 @@ def test_newton_does_not_stop_early_where_convergence_is_linear():
     r1 = newton(f1, np.array([1.0]), 1e-10, max_iter=60)
     f2, late = _counted(fun)
     r2 = newton(f2, np.array([1.0]), 1e-10, max_iter=60, early=False)
-    assert r1.success and early == late
+    assert r1.success and r2.success and early == late
     assert abs(r1.y[0]) <= 1e-10
