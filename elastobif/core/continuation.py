@@ -1196,7 +1196,10 @@ class Continuation:
         onto = False
         if b is not None:
             mb = float(b.y[mon])
-            onto = abs(mb) <= 1e3 * self.opts.tol * abs(ma) or not np.any(b.y[:-1])
+            # onto: the monitor fell by 1e3 tol in one step, or the whole state is
+            # within 1e3 tol of the trivial one (a corner approached along a line, where
+            # the steps would shrink towards the ill-conditioned corner)
+            onto = abs(mb) <= 1e3 * self.opts.tol * abs(ma) or float(np.abs(b.y[:-1]).max()) <= 1e3 * self.opts.tol
             if not (mb * ma < 0 or onto):
                 return None
         guess = a.lam - ma * a.t[-1] / a.t[mon]

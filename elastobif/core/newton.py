@@ -198,10 +198,10 @@ def _next_iterate(fun, y, dy, res, tol, check, damped):
 
 #: early acceptance: a Newton step within ``QUAD_STEP * tol``, in the quadratic regime
 #: (see :func:`_quadratic`), is the last one needed
-QUAD_STEP, QUAD_ERR = 10.0, 0.01
+QUAD_STEP, QUAD_ERR, QUAD_KAPPA = 10.0, 0.01, 1e-3
 
 
-def _quadratic(step, last_step, res, last_res, tol):
+def _quadratic(step, last_step, res, last_res, tol, rcond):
     """Is the iterate after ``step`` within ``tol`` already, so that the iteration that
     would confirm it (one more evaluation and LU, whose step is at the rounding level)
     can be saved? Where the steps contract by ``theta = step / last_step``, the error
@@ -211,8 +211,16 @@ def _quadratic(step, last_step, res, last_res, tol):
     and LU returned, at the iterate before the step, stay within ``10 tol`` of the
     point) and a residual that fell by a tenth at least. Measured on the bent branch
     of the default scene: steps 1.3e-5, 4.0e-10, then 1.1e-14 where the bound said
-    1.2e-14."""
-    if not (last_step < math.inf and step <= QUAD_STEP * tol and res <= 0.1 * last_res):
+    1.2e-14.
+
+    Not next to a singular Jacobian: the point's tangent and ``det`` are read from
+    that LU, and a Jacobian ``step`` away moves them by about ``kappa * step``
+    (``kappa`` at least ``1 / rcond``, the ratio of the extreme pivots), asked to be
+    below ``QUAD_KAPPA``. Near a branch point (pivot ratio 1e-11 on spectral
+    elements) the early stop had moved the tangents enough to land points within
+    1e-8 of it, where the solve stalls at its conditioning."""
+    if not (last_step < math.inf and step <= QUAD_STEP * tol and res <= 0.1 * last_res
+            and step <= QUAD_KAPPA * rcond):
         return False
     theta = step / last_step
     return theta < 0.5 and theta / (1.0 - theta) * step <= QUAD_ERR * tol
@@ -297,7 +305,7 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, 
             # quadratic, leaves an error of order step**2 instead of step. The
             # LU stays that of the Jacobian at y, within tol of the returned point.
             return NewtonResult(y - dy, True, "converged", "converged", k, res, (LU, piv))
-        if early and _quadratic(step_norm, last_step, res, last_res, tol):
+        if early and _quadratic(step_norm, last_step, res, last_res, tol, dmin / dmax):
             # the confirming iteration saved; counted as done (the step control
             # reads the count)
             return NewtonResult(y - dy, True, "converged", "converged", k + 1, res, (LU, piv))
@@ -352,7 +360,7 @@ def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord=False,
         stalled = not chord and k >= 2 and band and (step_norm >= 0.5 * last_step or band >= 3)
         if step_norm <= tol and (res <= tol or bool(np.all(np.abs(F) <= tol + _EPS8 * (abs(J) @ np.abs(y))))):
             return NewtonResult(y - dy, True, "converged", "converged", k, res, lu)
-        if early and not chord and _quadratic(step_norm, last_step, res, last_res, tol):
+        if early and not chord and _quadratic(step_norm, last_step, res, last_res, tol, dmin / dmax):
             return NewtonResult(y - dy, True, "converged", "converged", k + 1, res, lu)
         last_step, last_res = step_norm, res
         if stalled:

@@ -181,14 +181,15 @@ SWITCHES = [[], ["--no-switch"], ["--no-eigen"], ["--no-switch", "--no-eigen"]]
 
 @st.composite
 def cli_args(draw):
-    """Either every flag from its valid values, or each flag from all of them."""
-    weird = draw(st.integers(0, 1), label="weird") == 1
+    """Either every flag from its valid values, or each flag from all of them. (No
+    ``label=`` here: a composite's ``draw`` takes none since hypothesis 6.177.)"""
+    weird = draw(st.integers(0, 1)) == 1
     args = []
     for flag, (good, bad) in CLI_FLAGS.items():
-        v = draw(st.sampled_from(good + bad if weird else good), label=flag)
+        v = draw(st.sampled_from(good + bad if weird else good))
         if v != "" or flag == "--stop":
             args += [flag, v]
-    return args + draw(st.sampled_from(SWITCHES), label="switches")
+    return args + draw(st.sampled_from(SWITCHES))
 
 
 @settings(max_examples=10, **SETTINGS)
