@@ -510,8 +510,6 @@ def gershgorin(G, margin, like=None, F=None):
     orientation with fewer discs on the axis) a scaling raised disc by disc, each by
     the factor that takes it off the axis while keeping every other disc off it."""
     c = G.diagonal().copy()
-    dist = np.abs(c.real)
-    dist -= margin
     if F is None:
         F = _offdiag_abs(G)
     if like is not None:
@@ -520,6 +518,8 @@ def gershgorin(G, margin, like=None, F=None):
         else:
             r = ((like.d @ F) if like.cols else (F @ like.d)) / like.d
         return Discs(c, r, like.d, like.cols, F) if _off_axis(c, r, like.d, margin) else None
+    dist = np.abs(c.real)
+    dist -= margin
     r = F.sum(axis=1)
     ok = r < dist
     if ok.all():
@@ -653,10 +653,9 @@ def tracked_eigenvalues(G, idx):
     c = G.diagonal()
     ci = c[idx]
     den = ci[:, None] - c
+    # the term j = i left out: its (finite) numerator over an infinite denominator
+    den[np.arange(idx.size), idx] = np.inf
     num = G[idx] * G[:, idx].T
-    at = (np.arange(idx.size), idx)
-    den[at] = 1.0
-    num[at] = 0.0
     num /= den
     return ci + num.sum(axis=1)
 
