@@ -12,14 +12,15 @@ Two sweeps of 64 members:
   (tol 1e-6, cheap members: the overheads weigh most here).
 
 Every run starts cold, as a user's command would: each serial and pool run is a new
-Python process (elastobif imported before the clock starts; the pool's workers are new
-processes from a forkserver with elastobif preloaded), and before each Dask run the
+Python process (elastobif imported before the clock starts; the pool's workers are forked
+from it as a sweep forks them), and before each Dask run the
 cluster's workers are restarted (``Client.restart``) and import elastobif. So no run
 inherits another's caches (compiled discretisations, resolutions): members share
 them within a process, and each worker of a pool or cluster fills its own. The order
 is serial, pool, Dask, Dask, pool, serial, and each engine's figure the mean of its
-two runs: the load of this shared machine drifts. The scheduler and workers run in
-the benchmark's own session: Linux shares the CPU between sessions (autogroup), and
+two runs: the load of this shared machine drifts. The cluster runs only during the two
+Dask runs (idle, it takes about a fifth of a core, which a pool would pay). The scheduler
+and workers run in the benchmark's own session: Linux shares the CPU between sessions (autogroup), and
 workers in sessions of their own would get a larger share than the serial run and the
 pool. The overhead per member of an engine is ``(W * wall - sum of the members' own
 trace times) / members``: the time a worker spent not tracing (start, writing the
@@ -212,14 +213,32 @@ def pool_start(kind):
     return float(r.stdout.strip().splitlines()[-1])
 
 
-def engines(tmp, sweep_name, address):
+def engines(tmp, sweep_name, res):
     """The three engines in the order serial, pool, Dask, Dask, pool, serial (the load of
-    a shared machine drifts: each engine's figure is the mean of its two runs)."""
+    a shared machine drifts: each engine's figure is the mean of its two runs). The Dask
+    cluster runs only for the Dask runs: idle, with a client seen, its scheduler and two
+    workers take about a fifth of a core (heartbeats; measured 1.9 s of CPU in 10 s),
+    which a pool on both cores would pay and a serial run, on one, would not. The no-op
+    round trip is measured on the first cluster (``res["dask_noop_task_ms"]``)."""
     runs = {"serial": [], "pool": [], "dask": []}
     paths = {}
-    for k, name in enumerate(["serial", "pool", "dask", "dask", "pool", "serial"]):
-        paths[name], r = _run(sweep_name, f"{name}{k}", tmp, name, address if name == "dask" else None)
-        runs[name].append(r)
+    cluster = None
+    try:
+        for k, name in enumerate(["serial", "pool", "dask", "dask", "pool", "serial"]):
+            if name == "dask" and cluster is None:
+                cluster = _cluster(2)
+                if "dask_noop_task_ms" not in res:
+                    res["dask_noop_task_ms"] = 1e3 * noop_round_trip(cluster[0])
+            elif name != "dask" and cluster is not None:
+                _stop(cluster[1])
+                shutil.rmtree(cluster[2], ignore_errors=True)
+                cluster = None
+            paths[name], r = _run(sweep_name, f"{name}{k}", tmp, name, cluster[0] if name == "dask" else None)
+            runs[name].append(r)
+    finally:
+        if cluster is not None:
+            _stop(cluster[1])
+            shutil.rmtree(cluster[2], ignore_errors=True)
     ref = _values(paths["serial"])
     out = {"member_image_ms": 1e3 * _image_seconds(paths["serial"])}
     for name, rs in runs.items():
@@ -314,17 +333,13 @@ def archive_1000(tmp):
 
 def main():
     tmp = tempfile.mkdtemp()
-    address, procs, logdir = _cluster(2)
     try:
         res = {"machine": machine_info(), "load_start": os.getloadavg(), "ideal_speedup_start": ideal_speedup()}
-        res["dask_noop_task_ms"] = 1e3 * noop_round_trip(address)
-        res["sweeps"] = {name: engines(tmp, name, address) for name in SWEEPS}
+        res["sweeps"] = {name: engines(tmp, name, res) for name in SWEEPS}
         res.update(ideal_speedup_end=ideal_speedup(), pool_start_s={k: pool_start(k) for k in ("fork", "forkserver")},
                    archive_1000=archive_1000(tmp),
                    load_end=os.getloadavg())
     finally:
-        _stop(procs)
-        shutil.rmtree(logdir, ignore_errors=True)
         shutil.rmtree(tmp, ignore_errors=True)
     print(f"a trivially parallel job runs x{res['ideal_speedup_start']:.2f} faster on 2 processes at the start, "
           f"x{res['ideal_speedup_end']:.2f} at the end (what this machine allows)")
