@@ -315,3 +315,16 @@ def test_branch_running_into_a_known_branch_point_ends_there(bridge_diagram):
                     rtol=0, atol=1e-9)
     for i in (1, 3, 5, 7):
         assert rec.branches[i]["labels"][-1] == "", "a known branch point is not labelled again"
+
+
+def test_branches_leaving_their_branch_point_at_a_coarse_tol_are_not_arrivals():
+    """A bent branch starts next to its branch point with a small state; at a coarse tol
+    (1e-4: a state within 1e3 tol = 0.1 of the straight plate) it must not be taken for
+    a branch arriving at that branch point. (The arrival test once ended both bent
+    branches of the default scene after 3 points, until it asked the step to approach
+    the trivial solution: a branch leaving moves away from it.)"""
+    import elastobif as eb
+    d = eb.trace(eb.Plate(T0=0.0, S0=10.0, theta_e=math.pi / 4), "T0", 6.0, tol=1e-4)
+    assert len(d.branches) == 3
+    for b in d.branches[1:]:
+        assert b.end_reason == "stop" and len(b) > 10 and abs(b.values[-1] - 6.0) < 1e-12

@@ -1196,10 +1196,12 @@ class Continuation:
         onto = False
         if b is not None:
             mb = float(b.y[mon])
-            # onto: the monitor fell by 1e3 tol in one step, or the whole state is
-            # within 1e3 tol of the trivial one (a corner approached along a line, where
-            # the steps would shrink towards the ill-conditioned corner)
-            onto = abs(mb) <= 1e3 * self.opts.tol * abs(ma) or float(np.abs(b.y[:-1]).max()) <= 1e3 * self.opts.tol
+            # onto: the monitor fell by 1e3 tol in one step, or the step approaches the
+            # trivial solution and ends with the whole state within 1e3 tol of it (a
+            # corner approached along a line, where the steps would shrink towards the
+            # ill-conditioned corner; a branch leaving a branch point moves away)
+            onto = abs(mb) <= 1e3 * self.opts.tol * abs(ma) or (
+                abs(mb) < abs(ma) and float(np.abs(b.y[:-1]).max()) <= 1e3 * self.opts.tol)
             if not (mb * ma < 0 or onto):
                 return None
         guess = a.lam - ma * a.t[-1] / a.t[mon]
