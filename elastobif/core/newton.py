@@ -365,10 +365,11 @@ def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord=False,
         last_step, last_res = step_norm, res
         if stalled:
             # the steps no longer shrink, within FLOOR * tol: they are the rounding of
-            # the solve (tens of thousands of unknowns), not convergence still to come
+            # the solve (tens of thousands of unknowns, or a Jacobian near singular:
+            # the pivot ratio says which), not convergence still to come
             return NewtonResult(y - dy, True, "rounding",
                                 f"Newton steps stall at {step_norm:.2g}, above tol = {tol:g}: the rounding "
-                                f"of the linear solve at n = {len(y)}", k, res, lu)
+                                f"of the linear solve at n = {len(y)} (pivot ratio {dmin / dmax:.1e})", k, res, lu)
         if k == max_iter:
             break
         y = _next_iterate(fun, y, dy, res, tol, check, damped)
