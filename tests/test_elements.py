@@ -503,3 +503,24 @@ def test_leading_eigenvalues_with_an_isolated_top():
     prev = exact * (1 + 1e-3)          # the last point's, a little off
     got = _leading_near(sp.csc_matrix(J), mass, prev, 2e4, 6)
     np.testing.assert_allclose(got, exact, rtol=1e-7)
+
+
+def test_branch_re_discretised_at_its_branch_point_still_leaves_it():
+    """Random set 54 (T0 = 5.80, theta_e = 1.97, the straight plate on N = 178): the bent
+    branches of its branch points at S0 = 31.42 and 32.23 need a finer mesh at once, and
+    the trace re-discretises them at their first point, the branch point. The restart
+    there must still leave the branch point: once it restarted as from an ordinary
+    point, found det Jx go from 0 (the branch point) to -1 on every step, rejected them
+    all, and ended each branch after one point (ds_min)."""
+    import elastobif as eb
+    p = eb.Plate(T0=5.804768771425169, S0=27.003597623532478, theta_e=1.9729934732438106)
+    d = eb.trace(p, "S0", 32.404317148238974, switch=False, eigen=False)
+    bp = next(s for s in d.special if s.kind == "BP" and abs(s.value - 31.4217) < 1e-3)
+    sp = d.point(bp.label)
+    assert (sp.N, sp.L) == (178, 34.75)
+    d2 = eb.trace(sp, "S0", 32.4, switch=True, depth=1, ds_max=0.432, max_steps=8)
+    bent = [b for b in d2.branches if b.parent]
+    assert len(bent) == 4
+    for b in bent:
+        assert len(b) > 5 and len(b.breaks) > 2, (len(b), b.end_reason)
+        assert not b.end_reason.startswith("ds_min") and abs(b.phi0[1]) > 0

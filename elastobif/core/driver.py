@@ -398,7 +398,11 @@ class _Driver:
             cn = cn2
             self.points[bi] = list(moved)
             self.recorder.rewrite(bi, cn, self.points[bi])
-            first, skip_first, first_ds = self.points[bi][-1], False, None
+            # re-discretised at its first point (a branch point it was leaving): still
+            # leaving it, along the same direction (its step needs no events between the
+            # branch point, where det Jx is 0, and the first point off it)
+            leaving = skip_first and len(self.points[bi]) == 1
+            first, skip_first, first_ds = self.points[bi][-1], leaving, first_ds if leaving else None
         cn = self._resolve(bi, cn, refinements, notes)
         log.debug("branch %d: %d points, ended: %s", bi, len(self.points[bi]), end)
         self.recorder.end_branch(bi, end, notes)
