@@ -395,13 +395,17 @@ class _Driver:
             if cn2 is None:
                 end += f" (no finer discretisation: {why_not})"
                 break
+            changed = cn2.n != cn.n
             cn = cn2
             self.points[bi] = list(moved)
             self.recorder.rewrite(bi, cn, self.points[bi])
-            # re-discretised at its first point (a branch point it was leaving): still
-            # leaving it, along the same direction (its step needs no events between the
-            # branch point, where det Jx is 0, and the first point off it)
-            leaving = skip_first and len(self.points[bi]) == 1
+            # re-discretised at its first point (a branch point it was leaving) onto more
+            # unknowns: still leaving it, along the same direction (its step needs no
+            # events between the branch point, where det Jx is 0, and the first point
+            # off it). Where the refinement kept the size (its points, the branch point
+            # alone, are resolved), the same first step would fail again: the branch
+            # restarts from it as from any point, with a step of its own.
+            leaving = skip_first and len(self.points[bi]) == 1 and changed
             first, skip_first, first_ds = self.points[bi][-1], leaving, first_ds if leaving else None
         cn = self._resolve(bi, cn, refinements, notes)
         log.debug("branch %d: %d points, ended: %s", bi, len(self.points[bi]), end)
