@@ -478,9 +478,10 @@ class Continuation:
         if eigen and self.opts.eigen:
             # the corrector's Jx (at its last iterate, within 10 tol of the point)
             self.add_eigen(pt, None if self.sparse else self._B[:self.n, :self.n])
-        elif self.opts.eigen and not self.sparse:
-            # kept for the eigenvalues once the step is accepted (run): no second
-            # evaluation of the Jacobian there
+        elif self.opts.eigen and near and not self.sparse:
+            # a step's end (``near``): kept for its eigenvalues once the step is
+            # accepted (run), no second evaluation of the Jacobian there; not for the
+            # trial points of a location
             pt.jx = self._B[:self.n, :self.n].copy()
         elif (eigen or near) and not self.opts.eigen:
             if self.n <= CERT_N and self.system.certify_crossings and not self.sparse:
