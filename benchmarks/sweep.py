@@ -51,6 +51,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_info, results_dir  # noqa: E402
 
 import elastobif as eb  # noqa: E402
+import elastobif.trace  # noqa: E402,F401  (the package imports lazily: all of it before the clock)
 
 SWEEPS = {
     "issue": dict(start={"S0": 10.0}, param="T0", stop=6.0,
@@ -87,7 +88,7 @@ def _run_here(sweep_name, path, engine, address=None):
         client.restart()
         client.wait_for_workers(2, timeout=120)
         # the workers import elastobif before the clock starts, as the pool's forkserver does
-        client.run(lambda: __import__("elastobif.sweep"))
+        client.run(lambda: [__import__(m) for m in ("elastobif.sweep", "elastobif.trace")] and None)
         kw = {"client": client}
     t0 = time.perf_counter()
     sw = eb.sweep(spec["start"], spec["param"], spec["stop"], grid=spec["grid"], archive=path, **kw,

@@ -540,7 +540,7 @@ def _read_diagram(f, path):
             raise ArchiveError(f"{path!r}: branch {name} has datasets of different lengths")
         diag.branches.append(b)
     if "curves" in f:
-        from .onset import OnsetCurve
+        from .diagram import OnsetCurve
         for name in sorted(f["curves"]):
             h = f["curves"][name]
             a = h.attrs

@@ -516,3 +516,50 @@ class DiagramRecorder:
     def update(self, force=False):
         if self.live is not None:
             self.live.update(force=force)
+
+
+@dataclass
+class OnsetCurve:
+    """Points ``(values, along_values)`` where the straight plate has a branch point.
+
+    For a fold curve (``kind = "LP"``) the points are folds of the plate's
+    branches instead: ``values`` are the fold's ``param``, ``modes`` the null
+    vectors, ``profiles`` the solutions.
+
+    Attributes
+    ----------
+    param : str
+        The parameter solved for (e.g. ``"T0"``).
+    along : str
+        The parameter continued (e.g. ``"S0"``).
+    values, along_values : ndarray, shape (n,)
+    modes : ndarray, shape (n, N+1)
+        The neutral mode (null vector, ``sum(w v**2) = 1``) at every point.
+    """
+
+    param: str
+    along: str
+    basis: str
+    N: int
+    L: float
+    tol: float
+    fixed: dict
+    S: np.ndarray
+    values: list = field(default_factory=list)
+    along_values: list = field(default_factory=list)
+    modes: list = field(default_factory=list)
+    end_reason: str = ""
+    coords: str = "plate"
+    #: "numeric" (continued branch point, with modes), "exact" (Airy formula) or
+    #: "LP" (continued fold, :func:`fold_curve`)
+    kind: str = "numeric"
+    label: str = ""
+    #: a fold curve's profiles ``Phi`` at every point (not archived: the archive
+    #: keeps the modes, and a point is re-solved from its parameters)
+    profiles: list = field(default_factory=list)
+    #: a fold curve's test functions at every point (:class:`elastobif.core.codim2.FoldResult`)
+    tests_a: list = field(default_factory=list)
+    tests_b: list = field(default_factory=list)
+
+    def __len__(self):
+        return len(self.values)

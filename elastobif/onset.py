@@ -6,8 +6,6 @@ from __future__ import annotations
 
 import logging
 import math
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from .core.codim2 import continue_fold, fold_null_vector, fold_system, trivial_branch_point_system
@@ -15,6 +13,7 @@ from .core.continuation import ContinuationOptions, Continuation
 from .core.switching import null_vector
 from .core.continuation import ContPoint
 from .core.threads import single_threaded
+from .diagram import OnsetCurve  # noqa: F401  (its home was here)
 from .plate.model import ALL_PARAMS, COORDS, c_range, choose_resolution, coords_of, plate_residual
 from .plate.problem import discretisation
 
@@ -30,53 +29,6 @@ def _curve_coords(param, along, search_param):
     if any(u not in COORDS[coords] for u in used):
         raise ValueError(f"{param}, {along} and {search_param} must be parameters of one coordinate system")
     return coords
-
-
-@dataclass
-class OnsetCurve:
-    """Points ``(values, along_values)`` where the straight plate has a branch point.
-
-    For a fold curve (``kind = "LP"``) the points are folds of the plate's
-    branches instead: ``values`` are the fold's ``param``, ``modes`` the null
-    vectors, ``profiles`` the solutions.
-
-    Attributes
-    ----------
-    param : str
-        The parameter solved for (e.g. ``"T0"``).
-    along : str
-        The parameter continued (e.g. ``"S0"``).
-    values, along_values : ndarray, shape (n,)
-    modes : ndarray, shape (n, N+1)
-        The neutral mode (null vector, ``sum(w v**2) = 1``) at every point.
-    """
-
-    param: str
-    along: str
-    basis: str
-    N: int
-    L: float
-    tol: float
-    fixed: dict
-    S: np.ndarray
-    values: list = field(default_factory=list)
-    along_values: list = field(default_factory=list)
-    modes: list = field(default_factory=list)
-    end_reason: str = ""
-    coords: str = "plate"
-    #: "numeric" (continued branch point, with modes), "exact" (Airy formula) or
-    #: "LP" (continued fold, :func:`fold_curve`)
-    kind: str = "numeric"
-    label: str = ""
-    #: a fold curve's profiles ``Phi`` at every point (not archived: the archive
-    #: keeps the modes, and a point is re-solved from its parameters)
-    profiles: list = field(default_factory=list)
-    #: a fold curve's test functions at every point (:class:`elastobif.core.codim2.FoldResult`)
-    tests_a: list = field(default_factory=list)
-    tests_b: list = field(default_factory=list)
-
-    def __len__(self):
-        return len(self.values)
 
 
 @single_threaded

@@ -726,6 +726,14 @@ def _pool_context():
     return ctx
 
 
+def _import_member_code(job):
+    """Import what :func:`run_member` of ``job`` runs (elastobif imports it lazily)."""
+    import importlib
+    for mod in ("trace", "onset" if job["kind"] == "onset" else None, "unfold" if job.get("unfold") else None):
+        if mod:
+            importlib.import_module(f".{mod}", __package__)
+
+
 def _engine(workers, client, todo):
     if client is not None:
         return "dask", None
@@ -816,6 +824,10 @@ def sweep(start, param, stop, *, grid, workers=None, client=None, archive=None, 
                 pass
     todo = [i for i in range(n) if i not in done_before]
     engine, nw = _engine(workers, client, todo)
+    if todo and engine != "dask":
+        # the members' code (CasADi, SciPy: 0.7 s of import) is loaded here, before a
+        # pool forks, so that its workers inherit it instead of each importing it
+        _import_member_code(job)
     writer = None
     if archive is not None:
         writer = _Writer(archive, job, command, n, commit_interval)

@@ -2,6 +2,8 @@
 
 import math
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -448,3 +450,25 @@ def test_interrupt_swallowed_by_python_is_raised_again(monkeypatch, tmp_path, ca
     assert code == 130
     assert capsys.readouterr().err.strip().splitlines()[-1] == "elastobif: interrupted"
     assert eb.load(out).complete is False
+
+
+def test_info_of_a_trace_imports_neither_casadi_nor_scipy(good_run):
+    d, _ = good_run
+    code = ("import sys\nfrom elastobif.cli import main\nrc = main(['info', 'out.h5'])\n"
+            "print('heavy:', sorted(m for m in ('casadi', 'scipy', 'matplotlib') if m in sys.modules), rc)")
+    p = subprocess.run([sys.executable, "-c", code], cwd=d, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "BP1" in p.stdout
+    assert p.stdout.strip().splitlines()[-1] == "heavy: [] 0"
+
+
+def test_the_package_names_trace_and_sweep_stay_functions_after_their_modules_import():
+    """``eb.trace`` and ``eb.sweep`` share their names with their modules, and the
+    package imports lazily: importing the module must not replace the function."""
+    code = ("import elastobif as eb, elastobif.trace, elastobif.sweep, inspect, pickle\n"
+            "from elastobif.trace import trace\nfrom elastobif.sweep import run_member\n"
+            "print(inspect.isfunction(eb.trace), inspect.isfunction(eb.sweep), eb.trace is trace,"
+            " pickle.loads(pickle.dumps(eb)) is eb, 'Plate' in dir(eb))")
+    p = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == ["True"] * 5

@@ -4,6 +4,7 @@ resume, the summary read by xarray, bad input, failed members."""
 import json
 import math
 import os
+import subprocess
 import sys
 
 import numpy as np
@@ -323,3 +324,16 @@ def test_pool_commits_the_tail_as_members_finish(tmp_path, monkeypatch):
     assert 7 in done and done[-1] == 8
     assert sw.stats["commits"] >= 2
     assert eb.load(tmp_path / "t.h5").complete
+
+
+def test_info_of_a_sweep_imports_neither_casadi_nor_scipy(tmp_path):
+    """``elastobif info`` reads a sweep archive with h5py and NumPy alone (the 1000-member
+    archive's target is under a second, and CasADi and SciPy are most of the import)."""
+    r = run_cli([*CLI, "--workers", "1", "-o", "s.h5", "--quiet"], tmp_path)
+    assert r.returncode in (0, 3), r.stderr
+    code = ("import sys\nfrom elastobif.cli import main\nrc = main(['info', 's.h5'])\n"
+            "print('heavy:', sorted(m for m in ('casadi', 'scipy', 'matplotlib') if m in sys.modules), rc)")
+    p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert p.returncode == 0, p.stderr
+    assert "sweep: 8 of 8 members (complete)" in p.stdout
+    assert p.stdout.strip().splitlines()[-1] == "heavy: [] 0"

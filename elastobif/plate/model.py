@@ -13,12 +13,15 @@ Rows of the residual, in order:
 from __future__ import annotations
 
 import math
+import sys
 from functools import lru_cache
 from dataclasses import dataclass, asdict, replace
 
-import casadi as ca
 import numpy as np
-from scipy import optimize, special
+
+# CasADi and SciPy are imported where they are used: reading an archive (``elastobif
+# info``, ``eb.load``) needs the plate's coordinates and none of them, and the two
+# imports are most of the package's (0.35 s of 0.9 s here)
 
 PARAMS = ("T0", "S0", "theta_e", "dtheta")
 
@@ -161,7 +164,8 @@ def check_params(p):
 # The meniscus (works on floats, NumPy arrays and CasADi symbols alike)
 
 def _lib(x):
-    return ca if isinstance(x, (ca.SX, ca.MX, ca.DM)) else np
+    ca = sys.modules.get("casadi")  # a CasADi symbol means CasADi is imported
+    return ca if ca is not None and isinstance(x, (ca.SX, ca.MX, ca.DM)) else np
 
 
 def meniscus_rise(a):
@@ -182,8 +186,8 @@ def torque_G(p, theta_L, theta_R):
     dZ = ZL - ZR
     up = -dZ * lib.sin(theta_R) / k + (ZL + 2 * ZR) * dZ**2 / (6 * k**2)
     down = -dZ * lib.sin(theta_L) / k - (2 * ZL + ZR) * dZ**2 / (6 * k**2)
-    if lib is ca:
-        return ca.if_else(dZ >= 0, up, down)
+    if lib is not np:
+        return lib.if_else(dZ >= 0, up, down)
     return np.where(dZ >= 0, up, down)
 
 
@@ -244,6 +248,7 @@ def plate_residual(basis, far="robin", coords="plate"):
     A : ndarray, shape (N+1, N+1)
         Linear part: the full residual is ``A @ x + g``.
     """
+    import casadi as ca
     N = basis.N
     x = ca.SX.sym("phi", N + 1)
     p = ca.SX.sym("p", 4)
@@ -319,6 +324,7 @@ KAPPA_TAIL = 1e-2
 def _log_ai(x):
     """``log|Ai(x)|`` without underflow: the exponentially scaled Airy function for
     moderate ``x > 0``, its asymptotic series beyond (where ``airye`` returns NaN)."""
+    from scipy import special
     x = np.asarray(x, dtype=float)
     pos = np.maximum(x, 0.0)
     big = pos > 1e4
@@ -350,7 +356,7 @@ def _log_ai_rel(S, c):
 
 def _log_peak(c):
     """log of the largest ``|Ai|`` over ``[c, inf)`` (envelope for oscillatory c)."""
-    if c >= AIRY_A1P:
+    if c >= airy_a1p():
         return float(_log_ai(c))
     return math.log(0.5 / math.sqrt(math.pi) * abs(c) ** -0.25 * 1.2)
 
@@ -367,6 +373,7 @@ def _round_length(L):
 def _decay_length(c, log_eps):
     """Smallest ``L`` with ``L + c >= X_TAIL_MIN`` at which ``Ai(L + c)`` is below
     ``exp(log_eps)`` times its peak over ``[c, inf)``."""
+    from scipy import optimize, special
     L0 = max(X_TAIL_MIN - c, 0.0)
     if c <= 1e3:
         # scalar arithmetic, the peak once (this runs for every window and refinement)
@@ -426,6 +433,7 @@ def minimal_N(c_min, c_max, tol, basis, L, kappa=0.0, N_max=400):
     ``exp(-kappa S)`` to ``KAPPA_TAIL`` (``N_kappa = 0`` when ``kappa = 0``, and
     ``N_max`` when more would be needed). Raises ``ValueError`` when the modes
     need more than ``N_max``."""
+    from scipy import special
     _check_c(c_min, c_max, kappa)
     N = 16
     for c in np.unique(np.linspace(c_min, c_max, 9)):
@@ -470,4 +478,8 @@ def choose_resolution(c_min, c_max, tol, basis="chebyshev", N_max=400, kappa=0.0
     return max(min(N_max, int(math.ceil(N * 1.5 / 2) * 2)), Nk), L
 
 
-AIRY_A1P = float(special.ai_zeros(1)[1][0])
+@lru_cache(maxsize=1)
+def airy_a1p():
+    """The first zero of ``Ai'``, ``a1' = -1.0188``."""
+    from scipy import special
+    return float(special.ai_zeros(1)[1][0])
