@@ -411,17 +411,28 @@ def run_members(job, indices):
 
 
 #: a Dask task carries a few members where there are many per worker: a task's round
-#: trip (scheduling, serialisation: ~15 ms measured on a local cluster) is paid once
-#: for the chunk; at least CHUNK_TASKS tasks per worker are left for the balance
-CHUNK_MAX, CHUNK_TASKS = 8, 6
+#: trip (scheduling, serialisation: 4 to 15 ms measured on a local cluster) is paid
+#: once for the chunk. The chunks shrink as the sweep goes on ("guided" scheduling):
+#: each is a 1/(CHUNK_TASKS * workers) share of the members left, at most CHUNK_MAX,
+#: so the last ones hold one member and no worker idles at the end waiting for a
+#: long chunk of the other's (with 64 members on 2 workers, chunks of 5 cost up to a
+#: chunk's time of one worker: 3 ms per member)
+CHUNK_MAX, CHUNK_TASKS = 8, 3
 
 
 def _chunks(todo, workers):
-    """``todo`` in consecutive chunks of up to ``CHUNK_MAX`` members, at least
-    ``CHUNK_TASKS`` chunks per worker."""
+    """``todo`` in consecutive chunks, largest first: each ``ceil(left / (CHUNK_TASKS *
+    workers))`` members, between 1 and ``CHUNK_MAX``; so the last ``workers``
+    chunks hold one member each, and there are at least ``CHUNK_TASKS * workers``
+    chunks where there are as many members."""
     todo = list(todo)
-    k = max(1, min(CHUNK_MAX, len(todo) // (CHUNK_TASKS * max(workers, 1))))
-    return [todo[i:i + k] for i in range(0, len(todo), k)]
+    out, i = [], 0
+    share = CHUNK_TASKS * max(workers, 1)
+    while i < len(todo):
+        k = max(1, min(CHUNK_MAX, -(-(len(todo) - i) // share)))
+        out.append(todo[i:i + k])
+        i += k
+    return out
 
 
 @dataclasses.dataclass

@@ -296,6 +296,11 @@ def test_dask_chunks_cover_every_member_once(n, workers):
     assert [i for c in ch for i in c] == todo
     assert all(1 <= len(c) <= CHUNK_MAX for c in ch)
     assert len(ch) >= min(n, CHUNK_TASKS * workers)
+    # largest first, and the tail one member per chunk: no worker waits at the end
+    # for a long chunk of another's
+    sizes = [len(c) for c in ch]
+    assert sizes == sorted(sizes, reverse=True)
+    assert sizes[-min(workers, n):] == [1] * min(workers, n)
 
 
 def test_pool_commits_the_tail_as_members_finish(tmp_path, monkeypatch):
