@@ -363,3 +363,24 @@ def truth(kind, plate, q, value, phi0, tail=None,
             raise ValueError(kind)
         out.append(v)
     return out[0], max(abs(v - out[0]) for v in out)
+
+
+def meniscus_mismatch(T0, S0, theta_e, dtheta, ps, rtol=1e-11):
+    """``Phi'(0) - T0 G(p)`` for each ``p`` of ``ps``: the decaying bulk solution with
+    ``Phi(0) = p`` (its amplitude by Newton in ``a`` alone, :meth:`Shooter.amplitude_guess`),
+    and the meniscus condition's mismatch there. The plate's states at these parameters
+    are the roots in ``p``: where the mismatch keeps one sign over a fine grid, no state
+    has ``Phi(0)`` in its range (up to a pair of roots closer than the grid's spacing,
+    which the smallest ``|mismatch|`` on the grid shows). NaN where the shooting fails."""
+    out = []
+    for p in ps:
+        sh = Shooter(T0, S0, theta_e, dtheta, "S0", rtol)
+        sh.set_far(p)
+        try:
+            a = sh.amplitude_guess(p)
+            y = sh.integrate(a, p)
+            out.append(float(y[1] - T0 * G(p, theta_e, dtheta)) if abs(y[0] - p) <= 1e-9 * max(abs(p), 1e-3)
+                       else math.nan)
+        except (ArithmeticError, ValueError, FloatingPointError):
+            out.append(math.nan)
+    return np.array(out)

@@ -521,6 +521,10 @@ def phase_compare(elements=False, deadline=None, resume=True):
     sets = [done.get(s["set"], s) for s in sets]
     t0 = time.perf_counter()
     for s in sets:
+        if not s.get("completed") and "no state there has" in s.get("error", "") and "no_state" not in s:
+            s["no_state"] = no_state_check(s)
+            print(f"set {s['set']:2d}: no state reported; shooting: {s['no_state']}", flush=True)
+            continue
         if not s.get("completed") or "points" in s:
             continue
         if deadline is not None and time.time() > deadline:
@@ -573,9 +577,29 @@ def phase_report(elements=False):
     return out
 
 
+def no_state_check(s, n=301):
+    """A set whose trace reports that no state exists at its start (|Phi(0)| up to
+    phi0_max = 1.5), checked by the shooting: the meniscus mismatch of the decaying
+    bulk solution over a grid of ``n`` values of ``Phi(0)`` in [-1.5, 1.5]
+    (:func:`_shooting.meniscus_mismatch`); its roots are the states."""
+    import _shooting
+    mid = 0.5 * (s["lo"] + s["hi"])
+    q = {"T0": s["T0"], "S0": s["S0"]}
+    q[s["param"]] = mid
+    ps = np.linspace(-1.5, 1.5, n)
+    m = _shooting.meniscus_mismatch(q["T0"], q["S0"], s["theta_e"], s["dtheta"], ps)
+    ok = np.isfinite(m)
+    roots = int(np.count_nonzero(np.sign(m[ok][:-1]) != np.sign(m[ok][1:])))
+    return {"grid": n, "failed_shots": int(np.count_nonzero(~ok)), "sign_changes": roots,
+            "min_abs_mismatch": float(np.min(np.abs(m[ok]))) if ok.any() else None,
+            "confirmed": bool(ok.all() and roots == 0)}
+
+
 def _failing(s):
     """Why set ``s`` misses the target ("" if it does not)."""
     why = []
+    if s.get("no_state", {}).get("confirmed"):
+        return ""
     if not s.get("completed"):
         return s.get("error", "did not complete")
     if s.get("resolution_ends"):
@@ -602,6 +626,9 @@ def summarise(sets):
     out = {
         "sets": len(sets), "completed": len(done),
         "meeting_target": sum(1 for s in sets if not _failing(s) and "points" in s),
+        # no state at the set's parameters (|Phi(0)| <= 1.5), reported by the trace and
+        # confirmed by the shooting: the right answer, not a failure
+        "no_state_confirmed": sum(1 for s in sets if s.get("no_state", {}).get("confirmed")),
         "not_compared": sum(1 for s in done if "points" not in s),
         "resolution_ends": sum(s.get("resolution_ends", 0) for s in done),
         "sets_with_resolution_ends": sum(1 for s in done if s.get("resolution_ends")),
@@ -649,7 +676,8 @@ def table(out):
     for s in out["sets"]:
         lines.append("| " + " | ".join([
             str(s["set"]), s["param"], f"[{s['lo']:.4g}, {s['hi']:.4g}]", f"{s['T0']:.4g}", f"{s['S0']:.4g}",
-            f"{s['theta_e']:.4g}", f"{s['dtheta']:.4g}", "yes" if s.get("completed") else "NO",
+            f"{s['theta_e']:.4g}", f"{s['dtheta']:.4g}",
+            "yes" if s.get("completed") else "no state" if s.get("no_state", {}).get("confirmed") else "NO",
             _g(s.get("time"), "{:.1f}"), str(len(s.get("branches", []))), str(s.get("N_max", "-")),
             str(sum(1 for b in s.get("branches", []) if b["end_reason"] and not b["end_reason"].startswith(
                 ("stop", "window", "phi0_max", "reached known branch point", "closed loop", "reached branch point"))))
@@ -659,7 +687,10 @@ def table(out):
             _g(s["ratio_point"][0] if s.get("ratio_point") else None),
             _g(s["ratio_point"][1] if s.get("ratio_point") else None),
             f"{s['bounds_below_truth']}/{s['bounds_checked']}" if "bounds_checked" in s else "-",
-            _failing(s).replace("|", "/")[:160]]) + " |")
+            (_failing(s) or (f"no state with |Phi(0)| <= 1.5, reported; the shooting finds none either (min "
+                             f"|mismatch| {s['no_state']['min_abs_mismatch']:.2g} on {s['no_state']['grid']} "
+                             f"values of Phi(0))" if s.get("no_state", {}).get("confirmed") else "")
+             ).replace("|", "/")[:160]]) + " |")
     lines += ["", "## Summary", ""] + [f"- {k}: {_g(v, '{:.3g}') if isinstance(v, float) else v}"
                                        for k, v in sm.items()]
     return "\n".join(lines) + "\n"

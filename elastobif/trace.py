@@ -281,10 +281,10 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         # hysteresis, and Newton from the straight profile fails: the straight plate
         # solves dtheta = 0 exactly, and its continuation in dtheta reaches this plate
         # on its primary branch
-        sp = _start_by_dtheta(plate, tol, basis, far, phi0_max)
+        sp, why = _start_by_dtheta(plate, tol, basis, far, phi0_max)
         if sp is None:
             raise RuntimeError(f"{exc}; nor did the continuation in dtheta from the straight plate reach "
-                               f"dtheta = {plate.dtheta:g}") from None
+                               f"dtheta = {plate.dtheta:g}: {why}") from None
         log.info("start: Newton from Phi = 0 failed (%s); reached by continuation in dtheta from the straight "
                  "plate, Phi(0) = %.6g", exc, sp.profile[0])
         return trace(sp, param, stop, at=at, switch=switch, depth=depth, tol=tol, basis=basis, N=N, L=L, far=far,
@@ -314,14 +314,45 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
 
 def _start_by_dtheta(plate, tol, basis, far, phi0_max):
     """The plate's state on the continuation in ``dtheta`` of the straight plate
-    (``dtheta = 0``, the other parameters the plate's): a StartPoint, or None when that
-    branch does not reach the plate's ``dtheta`` (a fold in ``dtheta`` before it)."""
-    h = trace(plate.with_param("dtheta", 0.0), "dtheta", plate.dtheta, switch=False, tol=tol, basis=basis, far=far,
+    (``dtheta = 0``, the other parameters the plate's): ``(StartPoint, "")``, or
+    ``(None, why)`` where neither that branch nor its mirror image reaches the
+    plate's ``dtheta``.
+
+    The branch leaves the straight plate towards the plate's ``dtheta``; past
+    the branch point of the straight plate (an imperfect pitchfork) it turns at
+    a fold before reaching it, and its other half, the one that reaches it, is
+    the mirror image ``(Phi, dtheta) -> (-Phi, -dtheta)`` of the half traced (exact
+    in the model, MODEL.md): a point of the traced half at ``-dtheta``, mirrored,
+    starts a short continuation to ``dtheta``. Where the traced half does not reach
+    ``-dtheta`` either (before ``|Phi(0)| = phi0_max``), the plate has no state on
+    the branch of the straight plate: ``why`` says which values it covers."""
+    target = plate.dtheta
+    h = trace(plate.with_param("dtheta", 0.0), "dtheta", target, switch=False, tol=tol, basis=basis, far=far,
               eigen=False, phi0_max=phi0_max)
     b = h.branches[0]
-    if b.end_reason != "stop" or b.values[-1] != plate.dtheta:
-        return None
-    return h.point("b0:-1")
+    if b.end_reason == "stop" and b.values[-1] == target:
+        return h.point("b0:-1"), ""
+    v = np.asarray(b.values, dtype=float)
+    lo, hi = float(v.min()), float(v.max())
+    # the mirror half: the first stored point past -target, then a continuation to target
+    past = np.flatnonzero((v >= -target) if target < 0 else (v <= -target))
+    if past.size:
+        sp = h.point(f"b0:{int(past[0])}")
+        sp = dataclasses.replace(sp, plate=sp.plate.with_param("dtheta", -float(v[past[0]])), profile=-sp.profile,
+                                 label="", kind="")
+        if sp.plate.dtheta == target:
+            # the traced half ends there (the window behind its start reaches -target)
+            return sp, ""
+        m = trace(sp, "dtheta", target, switch=False, tol=tol, basis=basis, far=far, eigen=False,
+                  phi0_max=phi0_max)
+        mb = m.branches[0]
+        if mb.end_reason == "stop" and mb.values[-1] == target:
+            return m.point("b0:-1"), ""
+    lo, hi = min(lo, -hi), max(hi, -lo)
+    why = (f"the branch of the straight plate and its mirror image cover dtheta in [{lo:.6g}, {hi:.6g}] "
+           f"before |Phi(0)| = {phi0_max:g} (phi0_max): no state there has dtheta = {target:g}"
+           if b.end_reason == "phi0_max" else f"the branch of the straight plate ended: {b.end_reason}")
+    return None, why
 
 
 class _PlateRecorder(DiagramRecorder):

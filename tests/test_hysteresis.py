@@ -93,10 +93,42 @@ def test_start_reached_by_continuation_in_dtheta():
     assert abs(m.branches[0].phi0[0] + b.phi0[0]) < 1e-9
 
 
+SET28 = dict(T0=8.553953903842563, theta_e=0.8688668709721648)
+
+
+def _shooting():
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import _shooting
+    return _shooting
+
+
 def test_no_start_says_why():
     """Random benchmark set 28: neither Newton nor the continuation in dtheta (it folds
-    back before dtheta = -0.24) reaches a state: one error naming both."""
-    pl = eb.Plate(T0=8.553953903842563, S0=35.83408678415374, theta_e=0.8688668709721648,
-                  dtheta=-0.24165010845458632)
-    with pytest.raises(RuntimeError, match="no solution at the start.*continuation in dtheta"):
+    back before dtheta = -0.24, and so does its mirror image) reaches a state: one error
+    naming both, and saying that no state has that dtheta. The independent shooting
+    agrees: the meniscus mismatch of the decaying bulk solution keeps one sign over
+    |Phi(0)| <= 1.5, so no state of the plate has Phi(0) there."""
+    pl = eb.Plate(S0=35.83408678415374, dtheta=-0.24165010845458632, **SET28)
+    with pytest.raises(RuntimeError, match=r"no solution at the start.*continuation in dtheta.*mirror image "
+                                           r"cover dtheta in \[-0.17\d+, 0.17\d+\].*no state there has"):
         eb.trace(pl, "S0", 53.75113017623062)
+    m = _shooting().meniscus_mismatch(pl.T0, pl.S0, pl.theta_e, pl.dtheta, np.linspace(-1.5, 1.5, 61))
+    assert np.isfinite(m).all()
+    assert (np.sign(m) == np.sign(m[0])).all() and np.abs(m).min() > 0.1
+
+
+def test_start_reached_through_the_mirror_image():
+    """Set 28's plate at dtheta = -0.15: the straight plate's continuation in dtheta
+    turns at a fold (dtheta = -0.12) before it, but its mirror image (MODEL.md:
+    (Phi, dtheta) -> (-Phi, -dtheta)) reaches it: the trace starts there, on the state
+    the shooting finds (to 1e-9: the default trace has no error estimates)."""
+    pl = eb.Plate(S0=44.79260848019218, dtheta=-0.15, **SET28)
+    h = eb.trace(pl.with_param("dtheta", 0.0), "dtheta", -0.15, switch=False, eigen=False)
+    assert min(h.branches[0].values) > -0.13
+    d = eb.trace(pl, "S0", pl.S0 + 1, switch=False, eigen=False)
+    b = d.branches[0]
+    assert b.values[0] == pl.S0 and b.end_reason == "stop"
+    p = _shooting().solve_phi0(pl.T0, pl.S0, pl.theta_e, pl.dtheta, b.phi0[0])[0]
+    assert abs(p - b.phi0[0]) < 1e-9 and p < -1.0
