@@ -756,7 +756,9 @@ REFINED_NEWTON = 10
 def refined_discretisation(basis, N, L, far, tol, coords="plate", breaks=()):
     """The discretisation on which a point of ``(basis, N, L)`` is solved again for its
     estimate. On spectral elements (``breaks``): every element halved, and the domain
-    extended to ``REFINE_L * L`` by elements as long as the last halved one."""
+    extended to at least ``REFINE_L * L`` by elements as long as the last halved one
+    (whole ones: a last element cut short at ``REFINE_L * L`` would set a tiny length
+    for the extension of this mesh's own refinement, which a fold's bound makes)."""
     L2 = L * REFINE_L
     if len(breaks):
         p = N // (len(breaks) - 1)
@@ -764,7 +766,7 @@ def refined_discretisation(basis, N, L, far, tol, coords="plate", breaks=()):
         new = sorted(b + [0.5 * (b[i] + b[i + 1]) for i in range(len(b) - 1)])
         h = new[-1] - new[-2]
         while new[-1] < L2 - 1e-9 * L2:
-            new.append(min(new[-1] + h, L2))
+            new.append(new[-1] + h)
         return element_discretisation(basis, p, tuple(new), far, tol, coords)
     N2 = max(N + 8, int(math.ceil(N * REFINE_N * REFINE_L / 2) * 2))
     return discretisation(basis, N2, L2, far, tol, coords)
@@ -823,13 +825,12 @@ def _bp_shift(cn2, base, lam0, tol):
     return float("nan")
 
 
-def refined_errors(cn, pt, kind, far, tol, cache):
-    """``(e_phi0, e_param, rounding)``: bounds on the error of the stored point ``pt`` of
-    continuation ``cn`` in ``Phi(0)`` (at its parameter value) and in the parameter
-    (at its ``Phi(0)``), from the point solved again on :func:`refined_discretisation`
-    on its own Keller hyperplane (regular at folds); for a branch point ``e_param``
-    is the shift of its located value. ``rounding`` is the rounding level of the
-    refined solve. ``cache`` keeps a continuation per refined discretisation."""
+def _refined(cn, y, t, kind, far, tol, cache):
+    """The point ``(y, t)`` of continuation ``cn`` solved again on
+    :func:`refined_discretisation`, on its own Keller hyperplane (regular at folds):
+    ``(cn2, res, y2, t2, rnd)``, ``res`` None where Newton fails there; ``rnd`` the
+    refined mesh's rounding level. ``cache`` keeps a continuation per refined
+    discretisation."""
     d = cn.disc
     br = _breaks(d)
     d2 = refined_discretisation(d.basis.kind, d.N, d.L, far, tol, d.coords, br)
@@ -838,17 +839,15 @@ def refined_errors(cn, pt, kind, far, tol, cache):
     if cn2 is None:
         opts = ContinuationOptions(tol=max(tol * 1e-2, 1e-14), eigen=False, max_newton=REFINED_NEWTON)
         cn2 = cache[key] = Continuation(d2.system, cn.p, cn.k, opts)
-    x = pt.y[:-1]
+        cn2.disc = d2
+    x, lam = y[:-1], float(y[-1])
     rnd = rounding_level(d2.N, x, (d2.N // (len(_breaks(d2)) - 1)) if br else None)
-    if not np.any(x) and kind != "BP":
-        return 0.0, 0.0, 0.0
-    plate = to_plate(cn._params(pt.lam), d.coords)
+    plate = to_plate(cn._params(lam), d.coords)
     pl = Plate(*(float(v) for v in plate))
-    sp = StartPoint(pl, x, d.basis.kind, d.N, d.L, breaks=br)
-    x2 = _transfer(sp, d2)
-    t2 = np.append(_transfer(StartPoint(pl, pt.t[:-1], d.basis.kind, d.N, d.L, breaks=br), d2), pt.t[-1])
+    x2 = _transfer(StartPoint(pl, x, d.basis.kind, d.N, d.L, breaks=br), d2)
+    t2 = np.append(_transfer(StartPoint(pl, t[:-1], d.basis.kind, d.N, d.L, breaks=br), d2), t[-1])
     t2 /= math.sqrt(cn2.dot(t2, t2))
-    y2 = np.append(x2, pt.lam)
+    y2 = np.append(x2, lam)
     row = cn2.row(t2)
     # to 1e-2 tol, but not below the refined mesh's own rounding (there Newton
     # stalls); on elements by a chord method: the moved point is within the coarse
@@ -860,13 +859,28 @@ def refined_errors(cn, pt, kind, far, tol, cache):
     if not res.success and kind == "BP":
         # a branch point located to the rounding level is singular on the refined
         # mesh too: solve a little along the branch, and locate from there
-        h = 1e-6 * max(1.0, abs(pt.lam))
+        h = 1e-6 * max(1.0, abs(lam))
         res = cn2.correct(y2 + h * t2, row, row @ y2 + h)
     if not res.success:
         # at the rounding level a tighter Newton may stall: the trace's own tolerance
         res = newton_at(cn2, y2, row, tol)
-        if res is None:
-            return math.inf, math.inf, rnd
+    return cn2, res, y2, t2, rnd
+
+
+def refined_errors(cn, pt, kind, far, tol, cache):
+    """``(e_phi0, e_param, rounding)``: bounds on the error of the stored point ``pt`` of
+    continuation ``cn`` in ``Phi(0)`` (at its parameter value) and in the parameter
+    (at its ``Phi(0)``), from the point solved again on :func:`refined_discretisation`
+    on its own Keller hyperplane (regular at folds); for a branch point or a fold
+    ``e_param`` is the shift of its located value. ``rounding`` is the rounding
+    level of the refined solve. ``cache`` keeps a continuation per refined
+    discretisation."""
+    x = pt.y[:-1]
+    if not np.any(x) and kind != "BP":
+        return 0.0, 0.0, 0.0
+    cn2, res, y2, t2, rnd = _refined(cn, pt.y, pt.t, kind, far, tol, cache)
+    if res is None:
+        return math.inf, math.inf, rnd
     dy = res.y - y2
     tp, tl = float(t2[0]), float(t2[-1])
     dp, dl = float(dy[0]), float(dy[-1])
@@ -876,7 +890,7 @@ def refined_errors(cn, pt, kind, far, tol, cache):
     if not np.any(x):
         e_phi = 0.0     # the straight plate is exact on any mesh
     e_lam = abs(dl - tl / tp * dp) if tp != 0 else math.inf
-    tail = _cheap(d2.basis, res.y[:-1], far)
+    tail = _cheap(cn2.disc.basis, res.y[:-1], far)
     e_phi = max(SAFETY * e_phi, rnd) + tail
     e_lam = (max(SAFETY * e_lam, rnd * abs(tl / tp)) + tail * abs(tl / tp)) if tp != 0 else math.inf
     if kind == "BP":
@@ -886,7 +900,61 @@ def refined_errors(cn, pt, kind, far, tol, cache):
         e_lam = max(SAFETY * abs(_bp_shift(cn2, q, pt.lam, tol)), BP_ULPS * _EPS * max(1.0, abs(pt.lam)))
         if not math.isfinite(e_lam):
             e_lam = math.inf
+    elif kind == "LP":
+        e_lam = _fold_bound(cn2, res, t2, pt.lam, far, tol, cache, e_lam)
     return e_phi, e_lam, rnd
+
+
+def _fold_bound(cn2, res, t2, lam0, far, tol, cache, fallback):
+    """The bound on a fold's located value ``lam0`` from the fold located on the
+    refined mesh (through ``res``, its point on the stored fold's hyperplane) and on
+    that mesh's own refinement: ``SAFETY`` times the sum of the two shifts.
+
+    The hyperplane's point alone is off the refined fold by a term second order in
+    their distance along the branch, which can cancel the shift (random set 54: a
+    bound 2 % below the truth); and at the rounding level (thousands of unknowns on
+    elements) the refined mesh's fold is off the truth by about as much as the stored
+    one, so the first shift alone does not bound the error either: the second, the
+    refined mesh's own, is added. ``fallback`` where a fold is not found."""
+    shift, q = _lp_shift(cn2, cn2.finish(res, t2, eigen=False), lam0)
+    if not math.isfinite(shift):
+        return fallback
+    cn3, res3, y3, t3, _ = _refined(cn2, q.y, q.t, "LP", far, tol, cache)
+    shift2 = _lp_shift(cn3, cn3.finish(res3, t3, eigen=False), q.lam)[0] if res3 is not None else math.nan
+    if not math.isfinite(shift2):
+        return fallback
+    return max(SAFETY * (abs(shift) + abs(shift2)), BP_ULPS * _EPS * max(1.0, abs(lam0)))
+
+
+def _lp_shift(cn2, base, lam0):
+    """The parameter value of the fold nearest ``base`` (a point on ``cn2``'s
+    discretisation) minus ``lam0``: secant on the tangent's parameter component
+    along the branch (it changes sign at the fold, linearly); ``nan`` when it does
+    not converge."""
+    scale = max(1.0, abs(base.lam))
+    f0, s0 = float(base.t[-1]), 0.0
+    s1 = 1e-6 * scale
+    try:
+        q, _ = cn2.keller(base, s1, eigen=False)
+        if q is None:
+            return math.nan, None
+        f1 = float(q.t[-1])
+        for _ in range(20):
+            if f1 == f0:
+                break
+            s2 = s1 - f1 * (s1 - s0) / (f1 - f0)
+            s0, f0 = s1, f1
+            s1 = s2
+            q, _ = cn2.keller(base, s1, eigen=False)
+            if q is None:
+                return math.nan, None
+            f1 = float(q.t[-1])
+            # the fold's value is quadratic in the distance: 1e-8 of it is plenty
+            if abs(s1 - s0) <= 1e-8 * scale:
+                return q.lam - lam0, q
+    except (ArithmeticError, OverflowError, ValueError):
+        pass
+    return math.nan, None
 
 
 def newton_at(cn2, y, row, tol):

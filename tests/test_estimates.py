@@ -238,3 +238,41 @@ def test_mirror_branches_take_their_sources_bounds(monkeypatch, caplog):
         assert not b1.flagged
         for e1, e2 in zip(b1.errors, b2.errors):
             assert e1 == pytest.approx(e2, rel=1e-3, abs=1e-15)
+
+
+FOLD_PLATE = dict(T0=5.0, S0=10.0, theta_e=math.pi / 4, dtheta=0.1)
+
+
+@pytest.fixture(scope="module")
+def fold_truth():
+    """The fold in S0 of FOLD_PLATE's branch (near S0 = 11.4769) by the shooting of
+    benchmarks/_shooting.py (the extremum of the true S0 along Phi(0)): not the
+    collocation."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import _shooting
+    return _shooting.fold_param(FOLD_PLATE["T0"], 11.4769221, FOLD_PLATE["theta_e"], FOLD_PLATE["dtheta"],
+                                -0.2454733, "S0")[0]
+
+
+@pytest.mark.parametrize("N", [28, 32, 40, 46, 64])
+def test_fold_bound_against_shooting(N, fold_truth):
+    """A fold's bound (the fold located again on the refined mesh and on that mesh's
+    refinement) is never below its true error: at N = 28, 32 the error is the
+    discretisation's (1e-8, 1e-9), at N = 40, 46, 64 the rounding's (1e-11 to 1e-13),
+    where the refined mesh's fold is off by as much as the stored one. Before, the
+    bound came from the one refined point on the fold's hyperplane: 7.5e-14 against a
+    true 1.4e-13 at N = 46, within 8 % of the truth at N = 40, and 2 % below it on
+    random set 54. The truth's own uncertainty is about 2e-14 there."""
+    d = eb.trace(eb.Plate(**FOLD_PLATE), "S0", 14.0, switch=False, eigen=False, estimates=True, N=N)
+    lp = [s for s in d.special if s.kind == "LP"]
+    assert len(lp) == 1
+    s = lp[0]
+    err = abs(s.value - fold_truth)
+    bound = d.branches[s.branch].errors[s.index]
+    assert bound >= err
+    if N <= 32:
+        assert err > 1e-10 and bound <= 10 * err
+    else:
+        assert bound < 1e-10

@@ -660,6 +660,14 @@ def tracked_eigenvalues(G, idx):
     return ci + num.sum(axis=1)
 
 
+#: restarts of shift-invert Arnoldi before it gives up (``ArpackNoConvergence``, which
+#: every caller turns into a count not made, or a dense solve where that is
+#: affordable). Near a well separated shift it converges in a few; SciPy's default,
+#: ``10 n``, let a cluster of hundreds of eigenvalues around the shift (a straight plate
+#: at ``c = -200``, 10 512 unknowns) run for many minutes at one point
+ARPACK_MAXITER = 300
+
+
 def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8, seed=0, k_max=256,
                        dense_max=3000):
     """The unstable eigenvalues of ``J v = lambda M v`` without a dense solve: shift-invert Arnoldi.
@@ -738,7 +746,7 @@ def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8
             return eigenvalues(J.toarray(), mass, n_keep)
         if k > k_max:
             raise RuntimeError(f"more than {k_max} eigenvalues lie within the bound {bound:.3g} of the spectrum")
-        nu = spla.eigs(op, k=k, which="LM", v0=v0, return_eigenvectors=False)
+        nu = spla.eigs(op, k=k, which="LM", v0=v0, return_eigenvectors=False, maxiter=ARPACK_MAXITER)
         lam = sigma + 1.0 / nu
         if np.abs(lam - sigma).max() > R:
             break
@@ -762,7 +770,7 @@ def nearest_eigenvalues(J, mass, sigma, k=4, tol=1e-13):
     op = spla.LinearOperator((n, n), matvec=lambda v: lu.solve((mass * v).astype(dtype)), dtype=dtype)
     v0 = (np.random.default_rng(0).standard_normal(n) * (mass != 0)).astype(dtype)
     k = min(int(k), int(np.count_nonzero(mass)) - 2)
-    nu = spla.eigs(op, k=k, which="LM", v0=v0, return_eigenvectors=False, tol=tol,
+    nu = spla.eigs(op, k=k, which="LM", v0=v0, return_eigenvectors=False, tol=tol, maxiter=ARPACK_MAXITER,
                    ncv=min(max(20, 2 * k + 1), n - 1))
     return sigma + 1.0 / nu
 
