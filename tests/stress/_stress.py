@@ -53,9 +53,13 @@ def assert_finite(diag, eigen=False):
         for key in ("values", "phi0", "profiles"):
             assert np.all(np.isfinite(f[key])), f"branch {bi}: non-finite {key}"
         if eigen:
-            assert np.all(np.isfinite(f["eigenvalues"])), f"branch {bi}: non-finite eigenvalues"
-            # undecided only where the point says so (flag "stability", a note in problems())
-            undecided = (f["n_unstable"] < 0) & np.array(["stability" not in g for g in b.flags], dtype=bool)
+            # a point whose count was made has its eigenvalues; one whose count was not
+            # made (n_unstable -1) has none (NaN), and says so (flag "stability", a note
+            # in problems())
+            decided = f["n_unstable"] >= 0
+            assert np.all(np.isfinite(f["eigenvalues"][decided])), f"branch {bi}: non-finite eigenvalues"
+            assert np.all(np.isnan(f["eigenvalues"][~decided])), f"branch {bi}: eigenvalues of an undecided count"
+            undecided = ~decided & np.array(["stability" not in g for g in b.flags], dtype=bool)
             assert not np.any(undecided), f"branch {bi}: stability not computed and not flagged"
         np.testing.assert_array_equal(f["phi0"], f["profiles"][:, 0], err_msg=f"branch {bi}: phi0 is not Phi(S=0)")
 
