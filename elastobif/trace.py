@@ -780,26 +780,25 @@ def rounding_level(N, x, p=None):
     return ROUNDING * _EPS * scale * max(float(np.abs(x).max()), 1e-300)
 
 
-def _bp_shift(cn2, base, lam0, tol):
-    """The parameter value of the branch point nearest ``base`` (a point on ``cn2``'s
-    discretisation) minus ``lam0``: secant on the bordered determinant along the
-    branch; ``nan`` when it does not converge."""
-    h = 1e-6 * max(1.0, abs(base.lam))
-
+def _secant_along(cn2, base, test, h, xtol, max_iter):
+    """Secant in the arclength ``s`` from ``base`` (a point on ``cn2``'s discretisation)
+    along ``base.t`` for a zero of ``test(q)``, ``q`` the branch's point at ``s``:
+    ``(q, seen, f)``, ``q`` the point where the steps fell below ``xtol`` (None where they
+    did not), ``seen`` the ``(s, test)`` pairs evaluated, ``f(s) -> (test, q)``."""
     def f(s):
         if s == 0.0:
-            return base.det_sign, base
+            return test(base), base
         q, _ = cn2.keller(base, s, eigen=False)
         if q is None:
             raise ArithmeticError
-        return q.det_sign * math.exp(min(q.logdet - base.logdet, 700.0)), q
+        return test(q), q
     seen = []
     try:
         s0, s1 = 0.0, h
         f0, _ = f(s0)
         f1, q = f(s1)
         seen += [(s0, f0), (s1, f1)]
-        for _ in range(30):
+        for _ in range(max_iter):
             if f1 == f0:
                 break
             s2 = s1 - f1 * (s1 - s0) / (f1 - f0)
@@ -807,18 +806,29 @@ def _bp_shift(cn2, base, lam0, tol):
             s1 = s2
             f1, q = f(s1)
             seen.append((s1, f1))
-            if abs(s1 - s0) <= 1e-13 * max(1.0, abs(base.lam)):
-                return q.lam - lam0
+            if abs(s1 - s0) <= xtol:
+                return q, seen, f
     except (ArithmeticError, OverflowError, ValueError):
         pass
+    return None, seen, f
+
+
+def _bp_shift(cn2, base, lam0, tol):
+    """The parameter value of the branch point nearest ``base`` (a point on ``cn2``'s
+    discretisation) minus ``lam0``: secant on the bordered determinant along the
+    branch; ``nan`` when it does not converge."""
+    scale = max(1.0, abs(base.lam))
+    q, seen, f = _secant_along(cn2, base, lambda q: q.det_sign * math.exp(min(q.logdet - base.logdet, 700.0)),
+                               1e-6 * scale, 1e-13 * scale, 30)
+    if q is not None:
+        return q.lam - lam0
     # the secant stalled (a determinant that changes by many orders over the step, as
     # on spectral elements): bisect a sign change it has seen, if any
     seen.sort()
     for (sa, fa), (sb, fb) in zip(seen, seen[1:]):
         if fa * fb < 0:
             try:
-                root = optimize.brentq(lambda v: f(v)[0], sa, sb, xtol=1e-13 * max(1.0, abs(base.lam)),
-                                       maxiter=100)
+                root = optimize.brentq(lambda v: f(v)[0], sa, sb, xtol=1e-13 * scale, maxiter=100)
                 return f(root)[1].lam - lam0
             except (ArithmeticError, OverflowError, ValueError, RuntimeError):
                 break
@@ -928,33 +938,13 @@ def _fold_bound(cn2, res, t2, lam0, far, tol, cache, fallback):
 
 def _lp_shift(cn2, base, lam0):
     """The parameter value of the fold nearest ``base`` (a point on ``cn2``'s
-    discretisation) minus ``lam0``: secant on the tangent's parameter component
-    along the branch (it changes sign at the fold, linearly); ``nan`` when it does
-    not converge."""
+    discretisation) minus ``lam0``, and the fold: secant on the tangent's parameter
+    component along the branch (it changes sign at the fold, linearly); ``(nan,
+    None)`` when it does not converge. The fold's value is quadratic in the distance
+    along the branch: steps of 1e-8 are plenty."""
     scale = max(1.0, abs(base.lam))
-    f0, s0 = float(base.t[-1]), 0.0
-    s1 = 1e-6 * scale
-    try:
-        q, _ = cn2.keller(base, s1, eigen=False)
-        if q is None:
-            return math.nan, None
-        f1 = float(q.t[-1])
-        for _ in range(20):
-            if f1 == f0:
-                break
-            s2 = s1 - f1 * (s1 - s0) / (f1 - f0)
-            s0, f0 = s1, f1
-            s1 = s2
-            q, _ = cn2.keller(base, s1, eigen=False)
-            if q is None:
-                return math.nan, None
-            f1 = float(q.t[-1])
-            # the fold's value is quadratic in the distance: 1e-8 of it is plenty
-            if abs(s1 - s0) <= 1e-8 * scale:
-                return q.lam - lam0, q
-    except (ArithmeticError, OverflowError, ValueError):
-        pass
-    return math.nan, None
+    q, _, _ = _secant_along(cn2, base, lambda q: float(q.t[-1]), 1e-6 * scale, 1e-8 * scale, 20)
+    return (q.lam - lam0, q) if q is not None else (math.nan, None)
 
 
 def newton_at(cn2, y, row, tol):
