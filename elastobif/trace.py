@@ -348,6 +348,8 @@ def _start_by_dtheta(plate, tol, basis, far, phi0_max):
         mb = m.branches[0]
         if mb.end_reason == "stop" and mb.values[-1] == target:
             return m.point("b0:-1"), ""
+        return None, (f"its mirror image, continued from dtheta = {sp.plate.dtheta:g}, ended at "
+                      f"dtheta = {mb.values[-1]:g}: {mb.end_reason}")
     lo, hi = min(lo, -hi), max(hi, -lo)
     why = (f"the branch of the straight plate and its mirror image cover dtheta in [{lo:.6g}, {hi:.6g}] "
            f"before |Phi(0)| = {phi0_max:g} (phi0_max): no state there has dtheta = {target:g}"
@@ -925,15 +927,18 @@ def _fold_bound(cn2, res, t2, lam0, far, tol, cache, fallback):
     bound 2 % below the truth); and at the rounding level (thousands of unknowns on
     elements) the refined mesh's fold is off the truth by about as much as the stored
     one, so the first shift alone does not bound the error either: the second, the
-    refined mesh's own, is added. ``fallback`` where a fold is not found."""
+    refined mesh's own, is added. ``fallback`` (the hyperplane's estimate) where the
+    fold is not found on the refined mesh; the larger of it and the first shift where
+    it is not found on that mesh's refinement."""
     shift, q = _lp_shift(cn2, cn2.finish(res, t2, eigen=False), lam0)
     if not math.isfinite(shift):
         return fallback
+    floor = BP_ULPS * _EPS * max(1.0, abs(lam0))
     cn3, res3, y3, t3, _ = _refined(cn2, q.y, q.t, "LP", far, tol, cache)
     shift2 = _lp_shift(cn3, cn3.finish(res3, t3, eigen=False), q.lam)[0] if res3 is not None else math.nan
     if not math.isfinite(shift2):
-        return fallback
-    return max(SAFETY * (abs(shift) + abs(shift2)), BP_ULPS * _EPS * max(1.0, abs(lam0)))
+        return max(fallback, SAFETY * abs(shift), floor)
+    return max(SAFETY * (abs(shift) + abs(shift2)), floor)
 
 
 def _lp_shift(cn2, base, lam0):

@@ -51,3 +51,13 @@ def killed_run(args, out, delay, n_branches=1, timeout=120):
         proc.stderr.close()
     assert proc.returncode == -signal.SIGKILL
     return out
+
+
+def info_and_heavy_imports(path, cwd):
+    """``elastobif info PATH`` run in a new process: ``(completed process, exit code of
+    main, the heavy modules it imported among casadi, scipy, matplotlib)``."""
+    code = ("import sys\nfrom elastobif.cli import main\nrc = main(['info', sys.argv[1]])\n"
+            "print(rc, *sorted(m for m in ('casadi', 'scipy', 'matplotlib') if m in sys.modules))")
+    p = subprocess.run([sys.executable, "-c", code, str(path)], cwd=cwd, capture_output=True, text=True, timeout=120)
+    last = p.stdout.strip().splitlines()[-1].split() if p.stdout.strip() else ["nan"]
+    return p, int(last[0]) if last[0].isdigit() else None, last[1:]

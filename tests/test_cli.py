@@ -11,7 +11,7 @@ import pytest
 import elastobif as eb
 from elastobif.cli import main
 
-from _cli import run_cli, stderr_lines
+from _cli import info_and_heavy_imports, run_cli, stderr_lines
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 THETA_PI_4 = "0.7853981633974483"
@@ -454,12 +454,10 @@ def test_interrupt_swallowed_by_python_is_raised_again(monkeypatch, tmp_path, ca
 
 def test_info_of_a_trace_imports_neither_casadi_nor_scipy(good_run):
     d, _ = good_run
-    code = ("import sys\nfrom elastobif.cli import main\nrc = main(['info', 'out.h5'])\n"
-            "print('heavy:', sorted(m for m in ('casadi', 'scipy', 'matplotlib') if m in sys.modules), rc)")
-    p = subprocess.run([sys.executable, "-c", code], cwd=d, capture_output=True, text=True, timeout=120)
+    p, rc, heavy = info_and_heavy_imports("out.h5", d)
     assert p.returncode == 0, p.stderr
     assert "BP1" in p.stdout
-    assert p.stdout.strip().splitlines()[-1] == "heavy: [] 0"
+    assert (rc, heavy) == (0, [])
 
 
 def test_the_package_names_trace_and_sweep_stay_functions_after_their_modules_import():

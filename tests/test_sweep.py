@@ -4,7 +4,6 @@ resume, the summary read by xarray, bad input, failed members."""
 import json
 import math
 import os
-import subprocess
 import sys
 
 import numpy as np
@@ -13,7 +12,7 @@ import pytest
 import elastobif as eb
 from elastobif.sweep import grid_points
 
-from _cli import run_cli
+from _cli import info_and_heavy_imports, run_cli
 
 #: a small sweep of the issue's kind (each member a trace in T0 at S0 = 10)
 GRID = {"theta_e": list(np.linspace(0.2, 1.4, 4)), "dtheta": [0.0, 0.1]}
@@ -336,9 +335,7 @@ def test_info_of_a_sweep_imports_neither_casadi_nor_scipy(tmp_path):
     archive's target is under a second, and CasADi and SciPy are most of the import)."""
     r = run_cli([*CLI, "--workers", "1", "-o", "s.h5", "--quiet"], tmp_path)
     assert r.returncode in (0, 3), r.stderr
-    code = ("import sys\nfrom elastobif.cli import main\nrc = main(['info', 's.h5'])\n"
-            "print('heavy:', sorted(m for m in ('casadi', 'scipy', 'matplotlib') if m in sys.modules), rc)")
-    p = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    p, rc, heavy = info_and_heavy_imports("s.h5", tmp_path)
     assert p.returncode == 0, p.stderr
     assert "sweep: 8 of 8 members (complete)" in p.stdout
-    assert p.stdout.strip().splitlines()[-1] == "heavy: [] 0"
+    assert (rc, heavy) == (0, [])
