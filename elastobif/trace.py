@@ -695,8 +695,19 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
                 new = ContPoint(y, t, pt.det_sign, pt.logdet, pt.n_unstable, pt.eigs, pt.kind, 0)
                 new.stability_note, new.note = pt.stability_note, pt.note
             else:
-                # stability was decided on a mesh that resolved this point: keep it
-                new, res = cn2.solve_at(y, t, cn2.row(t), cn2.row(t) @ y, eigen=False)
+                # stability was decided on a mesh that resolved this point: keep it.
+                # A requested value stays that value exactly (solved at it, not on the
+                # point's Keller hyperplane, which moves the parameter by the change of
+                # the solution between the meshes); the hyperplane where that fails
+                new = None
+                if pt.kind == "AT":
+                    e = np.zeros(y.size)
+                    e[-1] = 1.0
+                    new, res = cn2.solve_at(y, t, e, pt.lam, eigen=False)
+                    if new is not None:
+                        new.y[-1] = pt.lam
+                if new is None:
+                    new, res = cn2.solve_at(y, t, cn2.row(t), cn2.row(t) @ y, eigen=False)
                 if new is None:
                     return None, (f"the point at {param} = {pt.lam:.6g} does not converge on N = {disc.N}, "
                                   f"L = {disc.L:g}: {res.message}")

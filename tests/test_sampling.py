@@ -68,6 +68,19 @@ def test_requested_values_are_exact_on_every_branch():
         assert [v for v, k in zip(b.values, b.kinds) if k == "AT"] == [2.9, 2.95]
 
 
+def test_requested_values_stay_exact_when_the_branch_is_re_discretised():
+    """theta_e = 1.4, S0 = 10: the bent branch is re-discretised three times on its way
+    to T0 = 0.05 (N 42 -> 118, its meniscus layer), after it has passed T0 = 0.6. Its
+    points are solved again on each new mesh; a requested value is solved at that value,
+    not on its Keller hyperplane (which moved 0.6 to 0.600000000000101)."""
+    d = eb.trace(eb.Plate(T0=0.0, S0=10.0, theta_e=1.4), "T0", 6.0, at=[0.6, 0.3, 0.07])
+    bent = [b for b in d.branches if b.parent]
+    assert bent and all(b.N > d.branches[0].N for b in bent)     # re-discretised
+    for b in bent:
+        assert [v for v, k in zip(b.values, b.kinds) if k == "AT"] == [0.6, 0.3, 0.07]
+    assert sorted({s.value for s in d.special if s.kind == "AT"}) == [0.07, 0.3, 0.6]
+
+
 def test_at_outside_the_window_is_refused():
     with pytest.raises(ValueError, match="outside the window"):
         eb.trace(eb.Plate(S0=10.0, theta_e=math.pi / 4), "T0", 6.0, at=[10.0])
