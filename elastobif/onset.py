@@ -59,7 +59,9 @@ def trace_onset(plate, param, along, stop, *, search_param=None, search_stop=Non
     stops = [stop] if np.isscalar(stop) else list(stop)
     stops = [_real("stop", s) for s in stops]
     names = COORDS[coords]
-    diag = trace(plate, search_param, search_stop, switch=False, eigen=False, tol=tol, basis=basis, N=N, L=L)
+    # (a search: the curve's points are solved on the branch-point system itself)
+    diag = trace(plate, search_param, search_stop, switch=False, eigen=False, tol=tol, basis=basis, N=N, L=L,
+                 estimates=False)
     bps = [s for s in diag.special if s.kind == "BP"]
     if len(bps) < mode:
         raise RuntimeError(f"no branch point number {mode} of the straight plate in {search_param} "
@@ -169,7 +171,8 @@ def fold_curve(plate, param, along, stop, *, search_param=None, search_stop=None
     stops = [_real("stop", s) for s in stops]
     at = [_real("at", a) for a in at]
     names = COORDS[coords]
-    diag = trace(plate, search_param, search_stop, switch=False, eigen=False, tol=tol, basis=basis)
+    diag = trace(plate, search_param, search_stop, switch=False, eigen=False, tol=tol, basis=basis,
+                 estimates=False)
     lps = [s for s in diag.special if s.kind == "LP"]
     if len(lps) < fold:
         raise RuntimeError(f"no fold number {fold} on the branch traced in {search_param} "

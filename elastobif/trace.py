@@ -182,10 +182,16 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         Where a bound is above ``tol`` (and the rounding allows ``tol``), the branch is
         solved again on the bounds' refined discretisation and bounded again, at most
         ``MAX_BOUND_REFINEMENTS`` times (not on a resolution the user fixed); points
-        still above ``tol`` are flagged ``unresolved``. Off by default: the bounds are
-        not yet within 10 times the true error everywhere (up to 536 times on the random
-        benchmark's elements), a branch point exact to rounding can get an infinite
-        bound, and a cold run pays for compiling the finer meshes (issue 11).
+        still above ``tol`` are flagged ``unresolved``: a point above ``tol`` is not
+        stored as converged. Off by default (``--estimates`` on the command line): it
+        costs about a fifth more on the default diagram and half more on the buckling
+        scene's straight branch, and next to a branch point where a branch arrives on
+        the straight plate the refined solves are ill-conditioned: there the bounds
+        flag points (8 of 35 at 6.4e-10, the default scene's bent branch from T0 = 4
+        down in theta_e to its branch point at 0.60997; issue 11). Without, a point's error is its tail
+        estimate, which can be below its true error (a point 2.2e-10 off at ``tol =
+        1e-10`` was stored unflagged). The bounds are conservative: at the rounding
+        level they can be tens to hundreds of times the true error.
     mirror : bool
         Where ``dtheta = 0``, the second half of a pitchfork of the straight plate is
         the mirror image ``Phi -> -Phi`` of the first (exact in the model): it is
@@ -327,8 +333,9 @@ def _start_by_dtheta(plate, tol, basis, far, phi0_max):
     ``-dtheta`` either (before ``|Phi(0)| = phi0_max``), the plate has no state on
     the branch of the straight plate: ``why`` says which values it covers."""
     target = plate.dtheta
+    # (the start only: the trace that starts from it bounds its own points)
     h = trace(plate.with_param("dtheta", 0.0), "dtheta", target, switch=False, tol=tol, basis=basis, far=far,
-              eigen=False, phi0_max=phi0_max)
+              eigen=False, phi0_max=phi0_max, estimates=False)
     b = h.branches[0]
     if b.end_reason == "stop" and b.values[-1] == target:
         return h.point("b0:-1"), ""
@@ -344,7 +351,7 @@ def _start_by_dtheta(plate, tol, basis, far, phi0_max):
             # the traced half ends there (the window behind its start reaches -target)
             return sp, ""
         m = trace(sp, "dtheta", target, switch=False, tol=tol, basis=basis, far=far, eigen=False,
-                  phi0_max=phi0_max)
+                  phi0_max=phi0_max, estimates=False)
         mb = m.branches[0]
         if mb.end_reason == "stop" and mb.values[-1] == target:
             return m.point("b0:-1"), ""
@@ -486,11 +493,13 @@ class _PlateRecorder(DiagramRecorder):
             b.flags[i] = point_flags(b.errors[i], self.tol, pt.note or self.note, pt.stability_note)
         self.estimate_seconds += time.perf_counter() - t0
         out = []
-        if rnd > self.tol:
+        # the modelled rounding is a worst case: it explains bounds above tol that a
+        # finer mesh would not bring down, and is not said where every bound is below tol
+        if rnd > self.tol and max(b.errors) > self.tol:
             d = cn.disc
             d2 = refined_discretisation(d.basis.kind, d.N, d.L, self.far, self.tol, d.coords, _breaks(d))
             out.append(f"tol = {self.tol:g} is below what double precision allows here: the collocation's "
-                       f"rounding at N = {d2.N} is ~{rnd:.1e} in Phi(0)")
+                       f"rounding at N = {d2.N} can reach ~{rnd:.1e} in Phi(0)")
             if not self.warned:
                 self.warned = True
                 log.warning("branch %d: %s", branch, out[-1])
@@ -696,14 +705,17 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
                 new.stability_note, new.note = pt.stability_note, pt.note
             else:
                 # stability was decided on a mesh that resolved this point: keep it.
-                # A requested value stays that value exactly (solved at it, not on the
-                # point's Keller hyperplane, which moves the parameter by the change of
-                # the solution between the meshes); the hyperplane where that fails
+                # A requested value, the branch's start and its last point keep their
+                # parameter exactly (solved at it, not on the point's Keller hyperplane,
+                # which moves the parameter by the change of the solution between the
+                # meshes); the hyperplane where that fails or lands elsewhere
                 new = None
-                if pt.kind == "AT":
+                if pt.kind == "AT" or (not pt.kind and j in (0, len(points) - 1)):
                     e = np.zeros(y.size)
                     e[-1] = 1.0
-                    new, res = cn2.solve_at(y, t, e, pt.lam, eigen=False)
+                    new, res = cn2.solve_at(y, t, e, pt.lam, eigen=False, contract=True)
+                    if new is not None and float(np.abs(new.y - y).max()) > 1e-6 * max(1.0, float(np.abs(y).max())):
+                        new = None
                     if new is not None:
                         new.y[-1] = pt.lam
                 if new is None:
@@ -746,9 +758,24 @@ REFINE_N, REFINE_L = 1.5, 1.25
 #: again on the refined discretisation every ``EVERY``-th
 EVERY = 4
 NEAR_TOL = 100.0
-#: the rounding level of a collocated solution, ``ROUNDING * eps * N'**2 * max|Phi|``
-#: (the refined and unrefined solutions disagree by this much however fine)
+#: the modelled rounding level of a collocated solution, ``ROUNDING * eps * N'**2 *
+#: max|Phi|`` (one polynomial; ``p N'`` on elements): a worst case. It sets how far
+#: the refined solve's Newton goes (below it Newton would stall), and whether a finer
+#: mesh could bring a bound below tol
 ROUNDING = 1.0
+#: the rounding floor of a bound: the modelled level over ``ROUND_MODEL_DIV``, and at
+#: least ``ROUND_ULPS`` ulps of ``max|Phi|``. The model itself is far above the errors
+#: measured: on the buckling scene's branch from its second branch point (one
+#: polynomial, ``N' = 552``) it is 2.1e-10 where the true errors are 6e-14 to 2e-12
+#: (as a floor it flagged 134 of the 148 points, all within tol), at ``N' = 180`` 40
+#: times the refined solution's error. A floor is needed all the same: both meshes
+#: can share an error that their difference does not show. On random sets 12 and 16
+#: (elements, ``N'`` 2944 and 3200) a floor of 4 times the measured rounding noise
+#: (one more Newton step at the refined solution) let 4 bounds of 63 fall to 0.32 to
+#: 0.58 times the true error, where the model over 8 is 1.9 and 2.9 times it. (That
+#: noise is not used: at 1e-16 it differs between processes, whose BLAS rounds alike
+#: only to the last bits, and the stored values must not)
+ROUND_ULPS, ROUND_MODEL_DIV = 64, 8.0
 #: the estimate is ``SAFETY`` times the difference of the two solutions: the refined
 #: solution's own error (spectrally smaller, but not zero) and the rounding of both
 SAFETY = 2.0
@@ -866,7 +893,10 @@ def _refined(cn, y, t, kind, far, tol, cache):
     x, lam = y[:-1], float(y[-1])
     rnd = rounding_level(d2.N, x, (d2.N // (len(_breaks(d2)) - 1)) if br else None)
     plate = to_plate(cn._params(lam), d.coords)
-    pl = Plate(*(float(v) for v in plate))
+    # (for the transfer's tail only: a point within rounding of a range's edge, as
+    # S0 = -4.6e-14 at a window's end at 0, is taken on it)
+    T0, S0, th, dth = (float(v) for v in plate)
+    pl = Plate(max(T0, 0.0), max(S0, 0.0), th, dth)
     x2 = _transfer(StartPoint(pl, x, d.basis.kind, d.N, d.L, breaks=br), d2)
     t2 = np.append(_transfer(StartPoint(pl, t[:-1], d.basis.kind, d.N, d.L, breaks=br), d2), t[-1])
     t2 /= math.sqrt(cn2.dot(t2, t2))
@@ -904,6 +934,7 @@ def refined_errors(cn, pt, kind, far, tol, cache):
     cn2, res, y2, t2, rnd = _refined(cn, pt.y, pt.t, kind, far, tol, cache)
     if res is None:
         return math.inf, math.inf, rnd
+    floor = max(rnd / ROUND_MODEL_DIV, ROUND_ULPS * _EPS * max(float(np.abs(x).max()), 1e-300))
     dy = res.y - y2
     tp, tl = float(t2[0]), float(t2[-1])
     dp, dl = float(dy[0]), float(dy[-1])
@@ -914,8 +945,8 @@ def refined_errors(cn, pt, kind, far, tol, cache):
         e_phi = 0.0     # the straight plate is exact on any mesh
     e_lam = abs(dl - tl / tp * dp) if tp != 0 else math.inf
     tail = _cheap(cn2.disc.basis, res.y[:-1], far)
-    e_phi = max(SAFETY * e_phi, rnd) + tail
-    e_lam = (max(SAFETY * e_lam, rnd * abs(tl / tp)) + tail * abs(tl / tp)) if tp != 0 else math.inf
+    e_phi = max(SAFETY * e_phi, floor) + tail
+    e_lam = (max(SAFETY * e_lam, floor * abs(tl / tp)) + tail * abs(tl / tp)) if tp != 0 else math.inf
     if kind == "BP":
         q = cn2.finish(res, t2, eigen=False)
         # where both meshes locate it alike (the straight plate's, whose modes both

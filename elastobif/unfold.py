@@ -89,7 +89,7 @@ def trace_disconnected(plate, param, stop, *, known=None, stable_only=True, **op
         h = None
         for i in seeds:
             h = trace(sym.point(f"b{j}:{i}"), "dtheta", plate.dtheta, switch=False,
-                      **{"max_steps": SEED_STEPS, **plain})
+                      **{"max_steps": SEED_STEPS, **plain, "estimates": False})
             if h.branches[0].end_reason == "stop":
                 break
             log.debug("seed b%d:%d did not reach dtheta = %g (%s)", j, i, plate.dtheta, h.branches[0].end_reason)
