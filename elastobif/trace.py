@@ -766,8 +766,9 @@ ROUNDING = 1.0
 #: the rounding floor of a bound: the modelled level over ``ROUND_MODEL_DIV``, and at
 #: least ``ROUND_ULPS`` ulps of ``max|Phi|``. The model itself is far above the errors
 #: measured: on the buckling scene's branch from its second branch point (one
-#: polynomial, ``N' = 552``) it is 2.1e-10 where the true errors are 6e-14 to 2e-12
-#: (as a floor it flagged 134 of the 148 points, all within tol), at ``N' = 180`` 40
+#: polynomial, ``N' = 552``) it is 2.1e-10 where the true errors of the three points
+#: the shooting could check are 6e-14 to 2e-12 (as a floor it flagged 134 of the 148
+#: points; the bounds without it are at most 1.4e-11), at ``N' = 180`` 40
 #: times the refined solution's error. A floor is needed all the same: both meshes
 #: can share an error that their difference does not show. On random sets 12 and 16
 #: (elements, ``N'`` 2944 and 3200) a floor of 4 times the measured rounding noise
