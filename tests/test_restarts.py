@@ -150,6 +150,25 @@ def test_branch_turning_back_past_its_start_goes_on(param, stop):
     assert not d.problems()
 
 
+def test_branch_running_into_the_straight_plate_stops_at_its_branch_point(default):
+    """From AT4 (T0 = 4) down in theta_e the bent half with Phi(0) > 0 runs into the
+    straight plate at a corner (Phi(0) ~ |theta_e - theta_c|). The branch point is
+    located where the monitor, extrapolated along the tangent, reaches zero within a
+    failed step: at the exact Airy onset (k T0 Ai(c) + Ai'(c) = 0, c = 2 S0 cos theta_e)
+    to 1e-10, after a dozen points, not after 17 more crept within 7e-8 of it."""
+    d = eb.trace(default.point("AT4"), "theta_e", 0.1)
+    (b,) = [b for b in d.branches if b.end_reason == "reached branch point"]
+    assert b.kinds[-1] == "BP" and b.phi0[-1] == 0.0
+
+    def onset(th):
+        ai, aip, _, _ = special.airy(2.0 * 10.0 * math.cos(th))
+        return 2.0 * math.sin(th) * math.cos(math.pi / 4 - th / 2) * 4.0 * ai + aip
+    exact = optimize.brentq(onset, 0.55, 0.65, xtol=1e-15)
+    assert abs(b.values[-1] - exact) < 1e-10
+    assert len(b) <= 15, len(b)
+    assert all(abs(p) > 1e-4 for p in b.phi0[:-1])
+
+
 def test_complex_pair_crossing_is_a_hopf_point(default, tmp_path):
     """From AT4 (a bent point at T0 = 4) down in theta_e, the mirror bent half passes
     a complex pair across the imaginary axis near theta_e = 0.9166 and back near

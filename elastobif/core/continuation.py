@@ -1174,6 +1174,16 @@ class Continuation:
         sgn, ld = self._logdet_jx(Jx)
         return sgn * math.exp(min(ld - ref, 700.0)) if sgn else 0.0
 
+    def _corner_within(self, a, ds):
+        """Does the monitor, extrapolated along ``a``'s tangent, reach zero within the
+        step ``ds`` (where ``x = 0`` solves the problem)? Only then is a failed step
+        taken for a corner ahead (:meth:`_arrival`)."""
+        sysm, mon = self.system, self.system.monitor
+        if sysm.trivial is None or mon is None or a.t[mon] == 0.0:
+            return False
+        s_zero = -float(a.y[mon]) / float(a.t[mon])
+        return 0.0 < s_zero <= abs(ds) and bool(sysm.trivial(self._params(a.lam)))
+
     def _arrival(self, a, b):
         """The branch point where a branch from ``a`` meets the trivial solution.
 
@@ -1323,7 +1333,13 @@ class Continuation:
                 turn_ok = abs(b.lam - a_lam) <= 1.0001 * ds_max and (
                     mon is None or abs(b.y[mon] - a.y[mon]) <= o.dphi0_max)
             bp = None
-            if b is None or not turn_ok:
+            if (b is None or not turn_ok) and self._corner_within(a, ds):
+                # the branch runs into the trivial one at a corner within this step:
+                # located now, not after the steps have shrunk towards it (the default
+                # scene's bent branch from T0 = 4 down in theta_e crept 17 points
+                # within 7e-8 of the corner before reaching ds_min)
+                bp = self._arrival(a, None)
+            if bp is None and (b is None or not turn_ok):
                 if ds > o.ds_min:
                     ds = max(0.5 * ds, o.ds_min)
                     continue
