@@ -876,6 +876,28 @@ def _bp_shift(cn2, base, lam0, tol):
     return float("nan")
 
 
+def _trivial_bp_shift(cn2, lam0):
+    """The branch point of ``cn2``'s trivial solution ``x = 0`` nearest ``lam0``, minus
+    ``lam0``: Brent's method on the sign of ``det Jx(0, lam)`` from a bracket grown
+    around ``lam0``; ``nan`` where none is found within ``1e-3`` of it."""
+    scale = max(1.0, abs(lam0))
+    try:
+        _, Jx0, _ = cn2.system.compiled.eval(np.zeros(cn2.n), cn2._params(lam0))
+        _, ref = cn2._logdet_jx(Jx0)
+        h = 1e-10 * scale
+        while h <= 1e-3 * scale:
+            lo, hi = lam0 - h, lam0 + h
+            f_lo, f_hi = cn2._trivial_det(lo, ref), cn2._trivial_det(hi, ref)
+            if f_lo * f_hi < 0:
+                root = optimize.brentq(lambda v: cn2._trivial_det(v, ref), lo, hi, xtol=1e-14 * scale,
+                                       rtol=4 * _EPS, maxiter=100)
+                return root - lam0
+            h *= 8
+    except (ValueError, ArithmeticError, RuntimeError, np.linalg.LinAlgError):
+        pass
+    return float("nan")
+
+
 def _refined(cn, y, t, kind, far, tol, cache):
     """The point ``(y, t)`` of continuation ``cn`` solved again on
     :func:`refined_discretisation`, on its own Keller hyperplane (regular at folds):
@@ -952,7 +974,13 @@ def refined_errors(cn, pt, kind, far, tol, cache):
         q = cn2.finish(res, t2, eigen=False)
         # where both meshes locate it alike (the straight plate's, whose modes both
         # resolve), the shift is rounding: the floor is BP_ULPS ulps of the value
-        e_lam = max(SAFETY * abs(_bp_shift(cn2, q, pt.lam, tol)), BP_ULPS * _EPS * max(1.0, abs(pt.lam)))
+        shift = _bp_shift(cn2, q, pt.lam, tol)
+        if not math.isfinite(shift) and not np.any(x) and cn2.system.trivial is not None:
+            # a branch point of the straight plate: on the refined mesh's straight
+            # branch, by the sign of det Jx(0, lam) (the secant along the branch fails
+            # where the determinant changes by many orders over its steps: L = 0.1)
+            shift = _trivial_bp_shift(cn2, pt.lam)
+        e_lam = max(SAFETY * abs(shift), BP_ULPS * _EPS * max(1.0, abs(pt.lam)))
         if not math.isfinite(e_lam):
             e_lam = math.inf
     elif kind == "LP":

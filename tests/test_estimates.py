@@ -276,3 +276,18 @@ def test_fold_bound_against_shooting(N, fold_truth):
         assert err > 1e-10 and bound <= 10 * err
     else:
         assert bound < 1e-10
+
+
+@pytest.mark.parametrize("L", [0.1, 1000.0])
+def test_straight_plate_branch_point_bound_on_a_given_domain(L):
+    """A branch point of the straight plate on a domain the user fixed (N chosen for
+    it): its bound is finite and not below its error against the exact Airy onset
+    (on L = 0.1 the secant along the branch on the refined mesh fails; the branch
+    point is then located on that mesh's straight branch by the sign of det Jx)."""
+    d = eb.trace(eb.Plate(S0=10.0, theta_e=math.pi / 4), "T0", 6.0, L=L, switch=False, estimates=True)
+    assert d.problems() == []
+    b = d.branches[0]
+    i = b.kinds.index("BP")
+    exact = onset_T0(10.0, math.pi / 4)
+    assert math.isfinite(b.error_param[i])
+    assert abs(b.values[i] - exact) <= b.error_param[i] <= 1e-10
