@@ -67,3 +67,15 @@ def machine_info():
         "loadavg_at_start": list(os.getloadavg()),
         "note": "timings are wall-clock on a shared machine: compare loadavg_at_start/at_end",
     }
+
+
+def without_bounds(eb):
+    """``eb.trace`` without the error bounds at each branch's end (on by default since
+    2026-12-20): what these benchmarks time is the continuation, like for like with
+    AUTO-07p and the other tools, which bound no error. ``eb`` is the package (an
+    older version of it, in ``versions.py``, may not have the option)."""
+    import functools
+    import inspect
+    if "estimates" in inspect.signature(eb.trace).parameters:
+        return functools.partial(eb.trace, estimates=False)
+    return eb.trace

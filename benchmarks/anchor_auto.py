@@ -43,9 +43,12 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
 import baselines as B  # noqa: E402
-from _machine import machine_info, results_dir  # noqa: E402
+from _machine import machine_info, results_dir, without_bounds  # noqa: E402
 import elastobif as eb  # noqa: E402
 from elastobif.onset import trace_onset  # noqa: E402
+
+#: the continuation's cost, without the error bounds (see _machine.without_bounds)
+eb_trace = without_bounds(eb)
 
 REPEATS = 15
 
@@ -100,16 +103,16 @@ def timed(fn):
 def main():
     t_all = time.perf_counter()
     A, C = eb.Plate(**SCENE_A), eb.Plate(**SCENE_C)
-    d_full = eb.trace(A, "T0", 6.0, eigen=False)
+    d_full = eb_trace(A, "T0", 6.0, eigen=False)
     bent = next(i for i, b in enumerate(d_full.branches) if b.parent and b.phi0[-1] > 0)
     bent_start = d_full.point(f"b{bent}:1")
     at = [3.5, 4.0, 5.0, 6.0]
 
     jobs = {
-        "straight": lambda e: eb.trace(A, "T0", 6.0, switch=False, eigen=e),
-        "bent": lambda e: eb.trace(bent_start, "T0", 6.0, switch=False, eigen=e, at=at),
-        "whole": lambda e: eb.trace(A, "T0", 6.0, switch=True, eigen=e),
-        "buckling": lambda e: eb.trace(C, "S0", 8.0, switch=False, eigen=e),
+        "straight": lambda e: eb_trace(A, "T0", 6.0, switch=False, eigen=e),
+        "bent": lambda e: eb_trace(bent_start, "T0", 6.0, switch=False, eigen=e, at=at),
+        "whole": lambda e: eb_trace(A, "T0", 6.0, switch=True, eigen=e),
+        "buckling": lambda e: eb_trace(C, "S0", 8.0, switch=False, eigen=e),
         "locus": lambda e: trace_onset(A, "T0", "S0", 0.0, search_stop=6.0),
     }
     T0c = exact_T0c(10.0, math.pi / 4)

@@ -115,7 +115,8 @@ def machine_info():
 # ----------------------------------------------------------------------------- helpers
 
 def run_trace(eb, basis, eigen):
-    return eb.trace(eb.Plate(**SCENE), PARAM, STOP, switch=True, tol=TOL, eigen=eigen, basis=basis)
+    return eb.trace(eb.Plate(**SCENE), PARAM, STOP, switch=True, tol=TOL, eigen=eigen, basis=basis,
+                    estimates=False)   # the continuation alone (bounds on by default since 2026-12-20)
 
 
 def summary(diag):

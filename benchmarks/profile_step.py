@@ -68,7 +68,7 @@ def _instrument(acc):
 
 def profile(eigen=True, repeats=7):
     plate = eb.Plate(T0=0.0, S0=10.0, theta_e=math.pi / 4)
-    eb.trace(plate, "T0", 6.0, eigen=eigen)  # warm: the CasADi graph is built once
+    eb.trace(plate, "T0", 6.0, eigen=eigen, estimates=False)  # warm: the CasADi graph is built once
     runs = []
     with tempfile.TemporaryDirectory() as tmp:
         for _ in range(repeats):
@@ -76,7 +76,7 @@ def profile(eigen=True, repeats=7):
             undo = _instrument(acc)
             try:
                 t0 = time.perf_counter()
-                d = eb.trace(plate, "T0", 6.0, eigen=eigen, archive=os.path.join(tmp, "p.h5"))
+                d = eb.trace(plate, "T0", 6.0, eigen=eigen, estimates=False, archive=os.path.join(tmp, "p.h5"))
                 total = time.perf_counter() - t0
             finally:
                 undo()

@@ -53,8 +53,11 @@ from elastobif.core.stability import eigenvalues  # noqa: E402
 from elastobif.plate.problem import discretisation  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from _machine import machine_info, results_dir  # noqa: E402
+from _machine import machine_info, results_dir, without_bounds  # noqa: E402
 import scaling_elements  # noqa: E402
+
+#: the continuation's cost, without the error bounds (see _machine.without_bounds)
+eb_trace = without_bounds(eb)
 
 HERE = Path(__file__).resolve().parent
 N_LIST = [16, 24, 32, 48, 64, 96, 128, 192, 256, 384, 512, 768, 1000]
@@ -64,11 +67,11 @@ PLATE = eb.Plate(T0=0.0, S0=10.0, theta_e=math.pi / 4)
 
 
 def diagram_time(N, eigen, repeats):
-    eb.trace(PLATE, "T0", 6.0, N=N, L=L, eigen=eigen)         # warm: builds the graph
+    eb_trace(PLATE, "T0", 6.0, N=N, L=L, eigen=eigen)         # warm: builds the graph
     ts, n = [], 0
     for _ in range(repeats):
         t = time.perf_counter()
-        d = eb.trace(PLATE, "T0", 6.0, N=N, L=L, eigen=eigen)
+        d = eb_trace(PLATE, "T0", 6.0, N=N, L=L, eigen=eigen)
         ts.append(time.perf_counter() - t)
         n = sum(len(b) for b in d.branches)
     return statistics.median(ts) / n, n

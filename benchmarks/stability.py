@@ -38,11 +38,14 @@ from threadpoolctl import threadpool_limits
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from _machine import machine_info, results_dir  # noqa: E402
+from _machine import machine_info, results_dir, without_bounds  # noqa: E402
 import elastobif as eb  # noqa: E402
 from elastobif.core import continuation as C  # noqa: E402
 from elastobif.core.newton import lu_factor  # noqa: E402
 from elastobif.core.stability import SpectrumTracker, gershgorin, reduced_operator, spectrum  # noqa: E402
+
+#: the continuation's cost, without the error bounds (see _machine.without_bounds)
+eb_trace = without_bounds(eb)
 
 MODES = {"full": 10 ** 9, "tracked": 0, "default": C.TRACK_N}
 
@@ -50,14 +53,14 @@ MODES = {"full": 10 ** 9, "tracked": 0, "default": C.TRACK_N}
 def jobs():
     A = eb.Plate(T0=0.0, S0=10.0, theta_e=math.pi / 4)
     Cc = eb.Plate(T0=0.25, S0=0.0, theta_e=2 * math.pi / 3)
-    d_full = eb.trace(A, "T0", 6.0, eigen=False)
+    d_full = eb_trace(A, "T0", 6.0, eigen=False)
     bent = next(i for i, b in enumerate(d_full.branches) if b.parent and b.phi0[-1] > 0)
     bent_start = d_full.point(f"b{bent}:1")
     return {
-        "straight": lambda e: eb.trace(A, "T0", 6.0, switch=False, eigen=e),
-        "bent": lambda e: eb.trace(bent_start, "T0", 6.0, switch=False, eigen=e, at=[3.5, 4.0, 5.0, 6.0]),
-        "whole": lambda e: eb.trace(A, "T0", 6.0, switch=True, eigen=e),
-        "buckling": lambda e: eb.trace(Cc, "S0", 8.0, switch=False, eigen=e),
+        "straight": lambda e: eb_trace(A, "T0", 6.0, switch=False, eigen=e),
+        "bent": lambda e: eb_trace(bent_start, "T0", 6.0, switch=False, eigen=e, at=[3.5, 4.0, 5.0, 6.0]),
+        "whole": lambda e: eb_trace(A, "T0", 6.0, switch=True, eigen=e),
+        "buckling": lambda e: eb_trace(Cc, "S0", 8.0, switch=False, eigen=e),
     }
 
 
@@ -137,7 +140,7 @@ def per_point_cost(Ns=(42, 64, 96, 128, 192, 256)):
             pts.append((self, pt.y.copy(), pt.lam))
         C.Continuation.add_eigen = grab
         try:
-            eb.trace(plate, "T0", 2.5, switch=False, N=N, max_steps=12)
+            eb_trace(plate, "T0", 2.5, switch=False, N=N, max_steps=12)
         finally:
             C.Continuation.add_eigen = orig
         lu_t, full_t, disc_t = [], [], []

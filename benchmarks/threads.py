@@ -33,11 +33,14 @@ from scipy.linalg import lapack
 from threadpoolctl import threadpool_info, threadpool_limits
 
 sys.path.insert(0, os.path.dirname(__file__))
-from _machine import machine_info, results_dir  # noqa: E402
+from _machine import machine_info, results_dir, without_bounds  # noqa: E402
 
 import elastobif as eb  # noqa: E402
 from elastobif.core.stability import eigenvalues  # noqa: E402
 from elastobif.core.threads import blas_threads  # noqa: E402
+
+#: the continuation's cost, without the error bounds (see _machine.without_bounds)
+eb_trace = without_bounds(eb)
 
 
 def _time(f, reps_inner=1):
@@ -103,15 +106,15 @@ def elastobif_cases(reps, buckling_scene=True):
     buck = eb.Plate(T0=0.25, S0=0.0, theta_e=2 * math.pi / 3)
 
     def default_scene():
-        return eb.trace(plate, "T0", 6)
+        return eb_trace(plate, "T0", 6)
 
     def buckling():
-        return eb.trace(buck, "S0", 8.0, switch=True, tol=1e-6, phi0_max=1.2)
+        return eb_trace(buck, "S0", 8.0, switch=True, tol=1e-6, phi0_max=1.2)
 
     # the dense eigenvalue solve at N = 114 on the plate's own Jacobian, mid-branch
     from elastobif.plate.problem import discretisation
     disc = discretisation("chebyshev", 114, 12.0, "robin", 1e-10, "plate")
-    d = eb.trace(plate, "T0", 6, N=114, L=12.0, switch=False, eigen=False)
+    d = eb_trace(plate, "T0", 6, N=114, L=12.0, switch=False, eigen=False)
     br = d.branches[0]
     i = len(br) // 2
     x = np.asarray(br.profiles[i], dtype=float)

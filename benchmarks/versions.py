@@ -42,15 +42,17 @@ def old_package(rev):
 
 
 def jobs(eb):
+    from _machine import without_bounds
+    trace = without_bounds(eb)
     A = eb.Plate(T0=0.0, S0=10.0, theta_e=math.pi / 4)
     C = eb.Plate(T0=0.25, S0=0.0, theta_e=2 * math.pi / 3)
-    d_full = eb.trace(A, "T0", 6.0, eigen=False)
+    d_full = trace(A, "T0", 6.0, eigen=False)
     bent = next(i for i, b in enumerate(d_full.branches) if b.parent and b.phi0[-1] > 0)
     start = d_full.point(f"b{bent}:1")
-    return {"straight": lambda e: eb.trace(A, "T0", 6.0, switch=False, eigen=e),
-            "bent": lambda e: eb.trace(start, "T0", 6.0, switch=False, eigen=e, at=[3.5, 4.0, 5.0, 6.0]),
-            "whole": lambda e: eb.trace(A, "T0", 6.0, switch=True, eigen=e),
-            "buckling": lambda e: eb.trace(C, "S0", 8.0, switch=False, eigen=e)}
+    return {"straight": lambda e: trace(A, "T0", 6.0, switch=False, eigen=e),
+            "bent": lambda e: trace(start, "T0", 6.0, switch=False, eigen=e, at=[3.5, 4.0, 5.0, 6.0]),
+            "whole": lambda e: trace(A, "T0", 6.0, switch=True, eigen=e),
+            "buckling": lambda e: trace(C, "S0", 8.0, switch=False, eigen=e)}
 
 
 def counts(pkg, job):

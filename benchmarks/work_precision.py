@@ -21,7 +21,7 @@ Methods
              (a): from the straight plate at T0 = 0 to 6 with switch=True and at=[grid]; the
              AT points of the branch with Phi(0) > 0 are read (the run also traces the straight
              branch and the mirror branch: that is the whole run timed).
-             (a, "restart"): eb.trace(diag.point(<the bent AT point at T0 = 3>), "T0", 6,
+             (a, "restart"): eb_trace(diag.point(<the bent AT point at T0 = 3>), "T0", 6,
              switch=False, at=grid) with the automatic N, L: only the bent branch, the same
              work as the baselines; the StartPoint comes from an untimed run.
              (b): straight branch T0 0 -> 6, switch=False, the BP found on it.
@@ -65,8 +65,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import baselines as B  # noqa: E402
-from _machine import machine_info, results_dir  # noqa: E402
+from _machine import machine_info, results_dir, without_bounds  # noqa: E402
 import elastobif as eb  # noqa: E402
+
+#: the continuation's cost, without the error bounds (see _machine.without_bounds)
+eb_trace = without_bounds(eb)
 
 
 
@@ -152,20 +155,20 @@ def bent_at_points(diag):
 def eb_work(work, basis, N, L, tol, start=None):
     """One elastobif run of ``work``; returns (values, n_continuation_points, diag)."""
     if work == "a":
-        d = eb.trace(eb.Plate(**SCENE_A), "T0", 6.0, at=T0_GRID, switch=True, eigen=False,
+        d = eb_trace(eb.Plate(**SCENE_A), "T0", 6.0, at=T0_GRID, switch=True, eigen=False,
                      basis=basis, N=N, L=L, tol=tol)
         return bent_at_points(d), d
     if work == "a_restart":
-        d = eb.trace(start, "T0", 6.0, at=T0_GRID, switch=False, eigen=False, basis=basis, N=N, L=L,
+        d = eb_trace(start, "T0", 6.0, at=T0_GRID, switch=False, eigen=False, basis=basis, N=N, L=L,
                      tol=tol)
         vals = {round(s.value, 10): s.phi0 for s in d.special if s.kind == "AT"}
         vals[3.0] = float(start.profile[0]) if 3.0 not in vals else vals[3.0]
         return vals, d
     if work == "b":
-        d = eb.trace(eb.Plate(**SCENE_A), "T0", 6.0, switch=False, eigen=False, basis=basis, N=N, L=L, tol=tol)
+        d = eb_trace(eb.Plate(**SCENE_A), "T0", 6.0, switch=False, eigen=False, basis=basis, N=N, L=L, tol=tol)
         return sorted(s.value for s in d.special if s.kind == "BP"), d
     if work == "c":
-        d = eb.trace(eb.Plate(**SCENE_C), "S0", 8.0, switch=False, eigen=False, basis=basis, N=N, L=L, tol=tol)
+        d = eb_trace(eb.Plate(**SCENE_C), "S0", 8.0, switch=False, eigen=False, basis=basis, N=N, L=L, tol=tol)
         return sorted(s.value for s in d.special if s.kind == "BP"), d
     raise ValueError(work)
 
@@ -257,7 +260,7 @@ def main():
     # ---------------- references for (a)
     print("references for (a) ...", flush=True)
     t = time.perf_counter()
-    d_ref = eb.trace(eb.Plate(**SCENE_A), "T0", 6.0, at=T0_GRID, switch=True, eigen=False,
+    d_ref = eb_trace(eb.Plate(**SCENE_A), "T0", 6.0, at=T0_GRID, switch=True, eigen=False,
                      basis="legendre", N=100, L=8.0, tol=1e-12)
     ref_eb_d = bent_at_points(d_ref)
     ref_eb = np.array([ref_eb_d[round(x, 10)] for x in T0_GRID])
@@ -274,7 +277,7 @@ def main():
     ref_bvp = np.array(bvp_ref["phi0"])
     d_eb_sh = float(np.max(np.abs(ref_eb - ref_sh)))
     d_eb_bvp = float(np.max(np.abs(ref_eb - ref_bvp)))
-    d_c = eb.trace(eb.Plate(**SCENE_A), "T0", 6.0, at=T0_GRID, switch=True, eigen=False,
+    d_c = eb_trace(eb.Plate(**SCENE_A), "T0", 6.0, at=T0_GRID, switch=True, eigen=False,
                    basis="chebyshev", N=100, L=8.0, tol=1e-12)
     cheb_ref = bent_at_points(d_c)
     d_eb_cheb = float(np.max(np.abs(ref_eb - np.array([cheb_ref[round(x, 10)] for x in T0_GRID]))))
@@ -303,7 +306,7 @@ def main():
                 **{k: v for k, v in r.items() if k not in ("values", "time")})
         # restart from the bent point at T0 = 3 (StartPoint from an untimed run)
         for tol in TOL_AUTO:
-            d0 = eb.trace(eb.Plate(**SCENE_A), "T0", 6.0, at=[3.0], switch=True, eigen=False, basis=basis,
+            d0 = eb_trace(eb.Plate(**SCENE_A), "T0", 6.0, at=[3.0], switch=True, eigen=False, basis=basis,
                           tol=tol)
             lab = next(s.label for s in d0.special if s.kind == "AT" and s.branch != 0 and s.phi0 > 0)
             r = timed_eb("a_restart", basis, None, None, tol, start=d0.point(lab))

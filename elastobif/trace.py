@@ -144,7 +144,7 @@ def _transfer_many(kind, N, L, breaks, X, c, disc):
 def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="chebyshev",
           N=None, L=None, far="robin", eigen=True, ds=None, ds_min=1e-9, ds_max=None,
           max_steps=2000, phi0_max=1.5, dphi0_max=0.1, archive=None, progress=None, command="",
-          estimates=False, mirror=True):
+          estimates=True, mirror=True):
     """Trace the branches of the plate through ``param`` from its start value to ``stop``.
 
     Parameters
@@ -183,15 +183,12 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         solved again on the bounds' refined discretisation and bounded again, at most
         ``MAX_BOUND_REFINEMENTS`` times (not on a resolution the user fixed); points
         still above ``tol`` are flagged ``unresolved``: a point above ``tol`` is not
-        stored as converged. Off by default (``--estimates`` on the command line): it
-        costs about a fifth more on the default diagram and half more on the buckling
-        scene's straight branch, and next to a branch point where a branch arrives on
-        the straight plate the refined solves are ill-conditioned: there the bounds
-        flag points (8 of 35 at 6.4e-10, the default scene's bent branch from T0 = 4
-        down in theta_e to its branch point at 0.60997; issue 11). Without, a point's error is its tail
-        estimate, which can be below its true error (a point 2.2e-10 off at ``tol =
-        1e-10`` was stored unflagged). The bounds are conservative: at the rounding
-        level they can be tens to hundreds of times the true error.
+        stored as converged. On by default. ``False`` (``--no-estimates``) is faster
+        (the default diagram by about a fifth, the buckling scene's straight branch by
+        about half); then a point's error is its tail estimate, which can be below its
+        true error (a point 2.2e-10 off at ``tol = 1e-10`` was stored unflagged). The
+        bounds are conservative: at the rounding level they can be tens to hundreds of
+        times the true error.
     mirror : bool
         Where ``dtheta = 0``, the second half of a pitchfork of the straight plate is
         the mirror image ``Phi -> -Phi`` of the first (exact in the model): it is
