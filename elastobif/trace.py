@@ -473,16 +473,29 @@ class _PlateRecorder(DiagramRecorder):
         b, cn, pts = self.diag.branches[branch], self.conts[branch], self.cpts[branch]
         cheap = np.asarray(b.errors, dtype=float)
         idx = sample_indices(b.kinds, cheap, self.tol)
-        eph, epa, rnd = [], [], 0.0
-        for i in idx:
-            e1, e2, r = refined_errors(cn, pts[i], b.kinds[i], self.far, self.tol, self.cache)
-            eph.append(e1)
-            epa.append(e2)
-            rnd = max(rnd, r)
-        self.estimate_solves += len(idx)
-        b.error_phi0 = list(interpolate_bounds(idx, eph, cheap))
-        b.error_param = list(interpolate_bounds(idx, epa, cheap))
-        b.estimated = [i in set(idx) for i in range(len(b))]
+        got, rnd = {}, 0.0
+        for _ in range(2):
+            for i in idx:
+                if i not in got:
+                    e1, e2, r = refined_errors(cn, pts[i], b.kinds[i], self.far, self.tol, self.cache)
+                    got[i] = (e1, e2)
+                    rnd = max(rnd, r)
+            idx = sorted(got)
+            eph = interpolate_bounds(idx, [got[i][0] for i in idx], cheap)
+            epa = interpolate_bounds(idx, [got[i][1] for i in idx], cheap)
+            # a point between samples whose interpolated bound is above tol is solved
+            # again itself before it is flagged (next to a fold the interpolation takes
+            # the neighbour's larger bound, scaled by the tail: 1.8e-10 for a point
+            # 1.4e-12 off)
+            more = [i for i in range(len(b)) if i not in got and b.kinds[i] not in ("BP", "LP")
+                    and min(eph[i], epa[i]) > self.tol]
+            if not more:
+                break
+            idx = idx + more
+        self.estimate_solves += len(got)
+        b.error_phi0 = list(eph)
+        b.error_param = list(epa)
+        b.estimated = [i in got for i in range(len(b))]
         for i, pt in enumerate(pts):
             special = b.kinds[i] in ("BP", "LP")
             e = b.error_param[i] if special else min(b.error_phi0[i], b.error_param[i])
@@ -873,6 +886,18 @@ def _bp_shift(cn2, base, lam0, tol):
     return float("nan")
 
 
+def _refined_shift(cn2, y2, fixed, read, tol2):
+    """``|y[read] - y2[read]|`` of the refined solution with ``y[fixed]`` held at
+    ``y2[fixed]`` (Newton from ``y2``, contracting); ``inf`` where it does not converge
+    (at fixed ``lam`` next to a fold, for one)."""
+    e = np.zeros(y2.size)
+    e[fixed] = 1.0
+    res = cn2.correct(y2, e, float(y2[fixed]), contract=True, chord=cn2.sparse, tol=tol2)
+    if not res.success:
+        return math.inf
+    return abs(float(res.y[read]) - float(y2[read]))
+
+
 def _trivial_bp_shift(cn2, lam0):
     """The branch point of ``cn2``'s trivial solution ``x = 0`` nearest ``lam0``, minus
     ``lam0``: Brent's method on the sign of ``det Jx(0, lam)`` from a bracket grown
@@ -965,6 +990,14 @@ def refined_errors(cn, pt, kind, far, tol, cache):
         e_phi = 0.0     # the straight plate is exact on any mesh
     e_lam = abs(dl - tl / tp * dp) if tp != 0 else math.inf
     tail = _cheap(cn2.disc.basis, res.y[:-1], far)
+    if kind not in ("BP", "LP") and min(SAFETY * e_phi, SAFETY * e_lam) + tail > tol:
+        # above tol by the tangent's correction, which is linear: next to a fold the
+        # branch bends away from it over the correction (measured: 9e-11 off in lam at
+        # the stored Phi(0), 1.4e-12 the true error). Solved on the refined mesh at the
+        # stored lam and at the stored Phi(0) instead, where Newton converges there
+        tol2 = max(cn2.opts.tol, rnd)
+        e_phi = min(e_phi, _refined_shift(cn2, y2, -1, 0, tol2))
+        e_lam = min(e_lam, _refined_shift(cn2, y2, 0, -1, tol2))
     e_phi = max(SAFETY * e_phi, floor) + tail
     e_lam = (max(SAFETY * e_lam, floor * abs(tl / tp)) + tail * abs(tl / tp)) if tp != 0 else math.inf
     if kind == "BP":

@@ -291,3 +291,25 @@ def test_straight_plate_branch_point_bound_on_a_given_domain(L):
     exact = onset_T0(10.0, math.pi / 4)
     assert math.isfinite(b.error_param[i])
     assert abs(b.values[i] - exact) <= b.error_param[i] <= 1e-10
+
+
+def test_a_point_next_to_a_fold_is_solved_again_before_it_is_flagged():
+    """A member of the issue-13 sweep (S0 = 10, theta_e = 0.935484, the 20th of 32 values
+    from 0.2 to 1.4, dtheta = 0.1, T0 from 0 to 6): next to the fold of its hysteresis loop, the bound interpolated
+    between samples was 1.8e-10 (the fold's neighbour's, scaled by the tail) for a
+    point whose true error in T0 at its Phi(0) is 1.4e-12, and the point was flagged.
+    A point whose interpolated bound is above tol is solved on the refined mesh
+    itself, at its T0 and at its Phi(0): no point is flagged, and next to the fold the
+    bounds are not below the true errors of the shooting (benchmarks/_shooting.py)."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import _shooting as sh
+    th = float(np.linspace(0.2, 1.4, 32)[19])
+    d = eb.trace(eb.Plate(S0=10.0, theta_e=th, dtheta=0.1), "T0", 6.0)
+    assert d.problems() == []
+    b = d.branches[0]
+    k = b.kinds.index("LP")
+    for i in (k - 2, k - 1):
+        true = sh.solve_param(b.values[i], 10.0, th, 0.1, b.phi0[i], "T0")[0]
+        assert abs(true - b.values[i]) <= b.error_param[i] <= b.tol, (i, true - b.values[i], b.error_param[i])
