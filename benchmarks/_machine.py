@@ -70,9 +70,9 @@ def machine_info():
 
 
 def without_bounds(eb):
-    """``eb.trace`` without the error bounds at each branch's end (on by default since
-    2026-12-20): what these benchmarks time is the continuation, like for like with
-    AUTO-07p and the other tools, which bound no error. ``eb`` is the package (an
+    """``eb.trace`` without the error bounds at each branch's end, whatever the default:
+    what these benchmarks time is the continuation, like for like with AUTO-07p and the
+    other tools, which bound no error. ``eb`` is the package (an
     older version of it, in ``versions.py``, may not have the option)."""
     import functools
     import inspect

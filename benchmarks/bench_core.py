@@ -116,7 +116,7 @@ def machine_info():
 
 def run_trace(eb, basis, eigen):
     return eb.trace(eb.Plate(**SCENE), PARAM, STOP, switch=True, tol=TOL, eigen=eigen, basis=basis,
-                    estimates=False)   # the continuation alone (bounds on by default since 2026-12-20)
+                    estimates=False)   # the continuation alone, whatever the default
 
 
 def summary(diag):

@@ -306,7 +306,7 @@ def test_a_point_next_to_a_fold_is_solved_again_before_it_is_flagged():
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
     import _shooting as sh
     th = float(np.linspace(0.2, 1.4, 32)[19])
-    d = eb.trace(eb.Plate(S0=10.0, theta_e=th, dtheta=0.1), "T0", 6.0)
+    d = eb.trace(eb.Plate(S0=10.0, theta_e=th, dtheta=0.1), "T0", 6.0, estimates=True)
     assert d.problems() == []
     b = d.branches[0]
     k = b.kinds.index("LP")

@@ -152,7 +152,7 @@ def test_error_estimate_above_tol_is_flagged():
     """N = 30 fixed on the bent branch (enough for the neutral modes, so no a priori
     flag; not for every bent profile): a point is flagged exactly where its own
     estimate exceeds tol, and both kinds occur. The tail estimates (no bounds); with
-    the bounds (the default) every point of this branch is above tol."""
+    the bounds (estimates=True) every point of this branch is above tol."""
     d = eb.trace(eb.Plate(S0=10.0, theta_e=math.pi / 4), "T0", 6.0, at=[4.0])
     start = next(d.point(s.label) for s in d.special if s.kind == "AT" and s.phi0 > 0)
     r = eb.trace(start, "T0", 6.0, N=30, L=4.75, switch=False, estimates=False)
