@@ -186,7 +186,7 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         stored as converged. Off by default (``--estimates`` on the command line):
         they cost a fifth more on the default diagram and half more on the buckling
         scene's straight branch, but 12 times more on the phase map's sweep (a branch
-        of one polynomial at ``N = 400`` is bounded and refined on ``N' = 750``, dense),
+        of one polynomial at ``N = 400`` has its samples solved on ``N' = 750``, dense),
         and on two paper scenes they flag points where the finer mesh's modelled
         rounding refuses a refinement (issue 11). Without, a point's error is its tail
         estimate, which can be below its true error (a point 2.2e-10 off at ``tol =
