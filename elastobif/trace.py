@@ -781,7 +781,7 @@ ROUNDING = 1.0
 #: measured: on the buckling scene's branch from its second branch point (one
 #: polynomial, ``N' = 552``) it is 2.1e-10 where the true errors of the three points
 #: the shooting could check are 6e-14 to 2e-12 (as a floor it flagged 134 of the 148
-#: points; the bounds without it are at most 1.4e-11), at ``N' = 180`` 40
+#: points; with the model over 8 they are at most 5.2e-11 and none is flagged), at ``N' = 180`` 40
 #: times the refined solution's error. A floor is needed all the same: both meshes
 #: can share an error that their difference does not show. On random sets 12 and 16
 #: (elements, ``N'`` 2944 and 3200) a floor of 4 times the measured rounding noise
@@ -903,24 +903,14 @@ def _refined_shift(cn2, y2, fixed, read, tol2):
 
 def _trivial_bp_shift(cn2, lam0):
     """The branch point of ``cn2``'s trivial solution ``x = 0`` nearest ``lam0``, minus
-    ``lam0``: Brent's method on the sign of ``det Jx(0, lam)`` from a bracket grown
-    around ``lam0``; ``nan`` where none is found within ``1e-3`` of it."""
+    ``lam0`` (:meth:`Continuation.trivial_branch_point` from a bracket of ``1e-10``
+    grown by 8 up to ``1e-3`` relative); ``nan`` where none is found."""
     scale = max(1.0, abs(lam0))
     try:
-        _, Jx0, _ = cn2.system.compiled.eval(np.zeros(cn2.n), cn2._params(lam0))
-        _, ref = cn2._logdet_jx(Jx0)
-        h = 1e-10 * scale
-        while h <= 1e-3 * scale:
-            lo, hi = lam0 - h, lam0 + h
-            f_lo, f_hi = cn2._trivial_det(lo, ref), cn2._trivial_det(hi, ref)
-            if f_lo * f_hi < 0:
-                root = optimize.brentq(lambda v: cn2._trivial_det(v, ref), lo, hi, xtol=1e-14 * scale,
-                                       rtol=4 * _EPS, maxiter=100)
-                return root - lam0
-            h *= 8
+        lam, _ = cn2.trivial_branch_point(lam0, 1e-10 * scale, grow=8.0, tries=8)
     except (ValueError, ArithmeticError, RuntimeError, np.linalg.LinAlgError):
-        pass
-    return float("nan")
+        return float("nan")
+    return lam - lam0 if lam is not None else float("nan")
 
 
 def _refined(cn, y, t, kind, far, tol, cache):

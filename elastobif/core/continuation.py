@@ -1174,6 +1174,25 @@ class Continuation:
         sgn, ld = self._logdet_jx(Jx)
         return sgn * math.exp(min(ld - ref, 700.0)) if sgn else 0.0
 
+    def trivial_branch_point(self, guess, h, grow=2.0, tries=6, ref_lam=None):
+        """The branch point of the trivial solution ``x = 0`` near ``guess``: a sign
+        change of ``det Jx(0, lam)`` bracketed in ``[guess - h, guess + h]``, ``h``
+        multiplied by ``grow`` up to ``tries`` times, then Brent's method. Returns
+        ``(lam, h)``, ``lam`` None where no bracket was found (``h`` the last tried).
+        The determinants are scaled by their value at ``ref_lam`` (default ``guess``).
+        ``ValueError`` or ``LinAlgError`` where a determinant cannot be evaluated."""
+        _, Jx0, _ = self.system.compiled.eval(np.zeros(self.n), self._params(guess if ref_lam is None else ref_lam))
+        _, ref = self._logdet_jx(Jx0)
+        for k in range(tries):
+            if k:
+                h *= grow
+            lo, hi = guess - h, guess + h
+            if self._trivial_det(lo, ref) * self._trivial_det(hi, ref) < 0:
+                lam = optimize.brentq(lambda v: self._trivial_det(v, ref), lo, hi, xtol=1e-14,
+                                      rtol=4 * np.finfo(float).eps, maxiter=100)
+                return lam, h
+        return None, h
+
     def _corner_within(self, a, ds):
         """Does the monitor, extrapolated along ``a``'s tangent, reach zero within the
         step ``ds`` (where ``x = 0`` solves the problem)? Only then is a failed step
@@ -1217,30 +1236,21 @@ class Continuation:
                 return None
         guess = a.lam - ma * a.t[-1] / a.t[mon]
         h = max(abs(guess - a.lam), abs(b.lam - a.lam) if b is not None else 0.0, 1e-9 * max(1.0, abs(guess)))
-        _, Jx0, _ = sysm.compiled.eval(np.zeros(self.n), self._params(a.lam))
-        _, ref = self._logdet_jx(Jx0)
         # a step that slid onto the trivial branch has met it: not locating the branch
         # point there is a failure to report (a step that ends the branch, b None, has
         # its end reason; one that crosses to the mirror half may not have met it)
         where = (f"the branch reaches the trivial solution near {sysm.param_names[self.k]} = {guess:.8g}, "
                  "but its branch point is not located")
-        for _ in range(6):
-            lo_, hi_ = guess - h, guess + h
-            try:
-                f_lo, f_hi = self._trivial_det(lo_, ref), self._trivial_det(hi_, ref)
-            except (ValueError, np.linalg.LinAlgError) as exc:
-                if onto:
-                    self._note(f"{where} ({exc})")
-                return None
-            if f_lo * f_hi < 0:
-                break
-            h *= 2
-        else:
+        try:
+            lam, h = self.trivial_branch_point(guess, h, ref_lam=a.lam)
+        except (ValueError, np.linalg.LinAlgError) as exc:
             if onto:
-                self._note(f"{where} (det Jx(0) keeps its sign within {h / 2:.3g} of it)")
+                self._note(f"{where} ({exc})")
             return None
-        lam = optimize.brentq(lambda v: self._trivial_det(v, ref), lo_, hi_, xtol=1e-14,
-                              rtol=4 * np.finfo(float).eps, maxiter=100)
+        if lam is None:
+            if onto:
+                self._note(f"{where} (det Jx(0) keeps its sign within {h:.3g} of it)")
+            return None
         y = np.zeros(self.n + 1)
         y[-1] = lam
         t = np.zeros(self.n + 1)
@@ -1294,6 +1304,9 @@ class Continuation:
         cos_max = math.cos(o.angle_max)
         end = None
         steps = 0
+        # the point from which the branch point of a corner ahead was last sought (once
+        # a point: the search does not depend on the step)
+        corner_from = None
         while end is None:
             if steps >= o.max_steps:
                 end = "max_steps"
@@ -1333,11 +1346,12 @@ class Continuation:
                 turn_ok = abs(b.lam - a_lam) <= 1.0001 * ds_max and (
                     mon is None or abs(b.y[mon] - a.y[mon]) <= o.dphi0_max)
             bp = None
-            if (b is None or not turn_ok) and self._corner_within(a, ds):
+            if (b is None or not turn_ok) and corner_from is not a and self._corner_within(a, ds):
                 # the branch runs into the trivial one at a corner within this step:
                 # located now, not after the steps have shrunk towards it (the default
                 # scene's bent branch from T0 = 4 down in theta_e crept 17 points
                 # within 7e-8 of the corner before reaching ds_min)
+                corner_from = a
                 bp = self._arrival(a, None)
             if bp is None and (b is None or not turn_ok):
                 if ds > o.ds_min:
@@ -1345,7 +1359,7 @@ class Continuation:
                     continue
                 # a branch that runs into the trivial one at a corner (a pitchfork
                 # with a non-smooth bifurcation equation) cannot be stepped past
-                bp = self._arrival(a, None)
+                bp = self._arrival(a, None) if corner_from is not a else None
                 if bp is None:
                     why = res.message if b is None else "tangent turns too fast"
                     end = f"ds_min: no step of ds >= {o.ds_min:g} ({why})"
