@@ -139,3 +139,63 @@ def test_onset_and_fold_curves_and_scenes_enter_the_limit(two_threads, monkeypat
         assert seen[-1] == [1]
         assert blas_threads_now() == [2]
     assert len(seen) == 3
+
+
+
+def _fresh_python(code):
+    """Run ``code`` in a new interpreter with OpenBLAS's default at 2 threads (so that
+    a limit of 1 shows, whatever the cores), elastobif's limit unset; its stdout."""
+    import os
+    import subprocess
+    import sys
+    env = {k: v for k, v in os.environ.items() if k != ENV}
+    env["OPENBLAS_NUM_THREADS"] = "2"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    return out.stdout.strip().splitlines()
+
+
+_NOW = """
+from threadpoolctl import threadpool_info
+def now():
+    return sorted({i["num_threads"] for i in threadpool_info() if i["user_api"] == "blas"})
+"""
+
+
+def test_a_library_loaded_inside_the_limit_is_limited_at_the_next_entry():
+    """elastobif imports SciPy lazily: a scene enters the limit before scipy.linalg (and
+    its OpenBLAS) is loaded. The traces inside it must not run that library on the
+    default threads; and it is restored with the outer limit."""
+    lines = _fresh_python(_NOW + """
+import numpy
+from elastobif.core.threads import blas_threads
+with blas_threads():
+    import scipy.linalg
+    print("loaded", now())
+    with blas_threads():
+        print("nested", now())
+    print("after nested", now())
+print("outside", now())
+""")
+    assert lines[0] in ("loaded [1, 2]", "loaded [2]"), lines    # the new library at its default
+    assert lines[1:] == ["nested [1]", "after nested [1]", "outside [2]"], lines
+
+
+def test_a_sweeps_pool_workers_run_at_the_limit_when_the_sweep_is_inside_it():
+    """A scene runs its sweep inside the limit, and the pool's workers are forked from
+    there. A member's trace must run at one thread: a stand-in for it (an entry
+    point, as trace is) reports what it sees as the member's error."""
+    lines = _fresh_python(_NOW + """
+import importlib
+import elastobif as eb
+from elastobif.core.threads import blas_threads, single_threaded
+with blas_threads():
+    trace_mod = importlib.import_module("elastobif.trace")
+    def stand_in(*args, **kwargs):
+        raise ValueError(f"threads {now()}")
+    trace_mod.trace = single_threaded(stand_in)
+    sw = eb.sweep(eb.Plate(S0=10, theta_e=0.5), "T0", 6.0, grid={"theta_e": [0.4, 0.6, 0.8, 1.0]}, workers=2)
+    for m in sw.members:
+        print(m.error)
+""")
+    assert len(lines) == 4 and all(e.endswith("threads [1]") for e in lines), lines

@@ -38,10 +38,30 @@ log = logging.getLogger(__name__)
 ENV = "ELASTOBIF_BLAS_THREADS"
 
 # nesting: an entry point called from another (a scene's traces, an onset
-# curve's search trace) keeps the outer limit and does not enter again
+# curve's search trace) keeps the outer limit and does not enter again, except for
+# the BLAS libraries loaded since (elastobif imports SciPy lazily: a scene entered
+# the limit before scipy.linalg was imported, and every trace in it ran SciPy's
+# OpenBLAS on 2 threads). The state belongs to the process that set it: a process
+# forked inside a limit (a sweep's pool worker, from a scene or the command line)
+# enters its own (there the phase map's members ran 5 times slower, two workers on
+# two cores each starting two threads)
 _local = threading.local()
 _controller = None          # (len(sys.modules) when built, ThreadpoolController)
 _controller_lock = threading.Lock()
+
+
+def _depth():
+    if getattr(_local, "pid", None) != os.getpid():
+        _local.pid, _local.depth, _local.limiters = os.getpid(), 0, []
+    return _local.depth
+
+
+def _cover_new_libraries():
+    """Inside a limit: extend it to the BLAS libraries loaded since it was entered
+    (restored with it, at the outermost exit)."""
+    if _local.limit is not None and _local.modules != len(sys.modules):
+        _local.modules = len(sys.modules)
+        _local.limiters.append(_blas_controller().limit(limits=int(_local.limit), user_api="blas"))
 
 
 def _blas_controller():
@@ -95,25 +115,30 @@ def blas_threads(limit="env"):
     Notes
     -----
     Nested uses enter ``threadpoolctl.threadpool_limits`` once, at the outermost
-    level. The limit applies to the BLAS libraries loaded when it is entered;
-    elastobif imports scipy.linalg (which loads scipy's OpenBLAS) at import.
+    level, and again only where a module was imported since (a BLAS library loaded
+    after the outer entry is limited at the next nested one, and restored with the
+    outer). In a process forked inside a limit, the first use enters its own.
     """
     if limit == "env":
         limit = blas_limit()
-    if limit is None or getattr(_local, "depth", 0) > 0:
-        _local.depth = getattr(_local, "depth", 0) + 1
+    if _depth() > 0:
+        _local.depth += 1
         try:
+            _cover_new_libraries()
             yield
         finally:
             _local.depth -= 1
         return
-    ctl = _blas_controller()
-    _local.depth = 1
+    _local.depth, _local.limit, _local.limiters = 1, limit, []
     try:
-        with ctl.limit(limits=int(limit), user_api="blas"):
-            yield
+        if limit is not None:
+            _local.modules = len(sys.modules)
+            _local.limiters.append(_blas_controller().limit(limits=int(limit), user_api="blas"))
+        yield
     finally:
-        _local.depth = 0
+        for lim in reversed(_local.limiters):
+            lim.restore_original_limits()
+        _local.depth, _local.limiters = 0, []
 
 
 def single_threaded(func):
