@@ -424,10 +424,8 @@ class _PlateRecorder(DiagramRecorder):
         self.bounded[branch] = notes
         b = self.diag.branches[branch]
         worst = max(range(len(b)), key=lambda i: b.errors[i])
-        # the bounds of the refined branch would be measured on a mesh finer still,
-        # whose rounding grows with it (rounding_level: N**2, or p N on elements)
-        growth = 2.0 * REFINE_L if b.breaks else (REFINE_N * REFINE_L) ** 2
-        if not b.errors[worst] > self.tol or SAFETY * rnd * growth > self.tol or not self.refine_bounds:
+        if not b.errors[worst] > self.tol or self.floor_after_refinement(b, rnd) > self.tol \
+                or not self.refine_bounds:
             return ""
         self.bound_refinements[branch] = self.bound_refinements.get(branch, 0) + 1
         if self.bound_refinements[branch] > MAX_BOUND_REFINEMENTS:
@@ -506,9 +504,9 @@ class _PlateRecorder(DiagramRecorder):
             b.flags[i] = point_flags(b.errors[i], self.tol, pt.note or self.note, pt.stability_note)
         self.estimate_seconds += time.perf_counter() - t0
         out = []
-        # the modelled rounding is a worst case: it explains bounds above tol that a
-        # finer mesh would not bring down, and is not said where every bound is below tol
-        if rnd > self.tol and max(b.errors) > self.tol:
+        # where a bound is above tol and the floor of the bounds on a finer mesh would
+        # be above tol too, no refinement can certify tol: said in one line
+        if max(b.errors) > self.tol and self.floor_after_refinement(b, rnd) > self.tol:
             d = cn.disc
             d2 = refined_discretisation(d.basis.kind, d.N, d.L, self.far, self.tol, d.coords, _breaks(d))
             out.append(f"tol = {self.tol:g} is below what double precision allows here: the collocation's "
@@ -517,6 +515,18 @@ class _PlateRecorder(DiagramRecorder):
                 self.warned = True
                 log.warning("branch %d: %s", branch, out[-1])
         return out, rnd
+
+    @staticmethod
+    def floor_after_refinement(b, rnd):
+        """The least bound a refinement of branch ``b`` could give, from ``rnd``, the
+        rounding level of its bounds' refined mesh: the bounds of the refined branch
+        are measured on a mesh finer still, whose rounding grows with it
+        (:func:`rounding_level`: ``N**2``, or ``p N`` on elements), and their floor
+        is that level over ``ROUND_MODEL_DIV``. (The level itself, times ``SAFETY``,
+        refused the refinement of the phase map's branches at ``N = 82``, ``max|Phi|
+        = 3.1``, whose bounds of up to 1.8e-10 a refinement brings below tol.)"""
+        growth = 2.0 * REFINE_L if b.breaks else (REFINE_N * REFINE_L) ** 2
+        return rnd / ROUND_MODEL_DIV * growth
 
     def estimate(self, b, disc, x):
         return _note_errors(b, disc.basis, x, self.far)

@@ -313,3 +313,29 @@ def test_a_point_next_to_a_fold_is_solved_again_before_it_is_flagged():
     for i in (k - 2, k - 1):
         true = sh.solve_param(b.values[i], 10.0, th, 0.1, b.phi0[i], "T0")[0]
         assert abs(true - b.values[i]) <= b.error_param[i] <= b.tol, (i, true - b.values[i], b.error_param[i])
+
+
+def test_bounds_above_tol_refine_where_the_finer_meshs_floor_allows():
+    """The phase map's member ``H/Hc = 1.2, dtheta = 0`` (r = 250), the bent branch from
+    the straight plate's second branch point, traced to ``theta_e = 3``. Its last points
+    had bounds of 1.0e-10 to 1.8e-10 at ``N = 82`` (``max|Phi| = 3.1``), and the
+    refinement was refused because the worst-case rounding of the mesh after it, times
+    the bounds' safety factor, was above tol: the points stayed flagged, with no note
+    why. A refinement's bounds cannot go below their floor (the modelled rounding over
+    ``ROUND_MODEL_DIV``), and that floor allows tol here: the branch is refined and no
+    point is flagged. The truth is the same branch on ``N = 400, L = 25`` (fixed, the
+    requested values solved there at their parameter; ``N = 300, L = 20`` agrees
+    with it to 4e-13)."""
+    at = (2.9, 2.95, 2.99)
+    plate = eb.Plate.from_ratio(1.2, 250, 0.1, 0.0)
+    d = eb.trace(plate, "theta_e", 3.0, phi0_max=1.45, estimates=True, at=at)
+    ref = eb.trace(plate, "theta_e", 3.0, phi0_max=1.45, at=at, N=400, L=25.0, eigen=False)
+    assert d.problems() == [] and not any(b.flagged for b in d.branches)
+
+    def at_values(diag):
+        return {(round(v, 12), p > 0): (p, b, i) for b in diag.branches for i, (v, p) in
+                enumerate(zip(b.values, b.phi0)) if abs(p) > 0.1 and any(abs(v - a) < 1e-12 for a in at)}
+    got, truth = at_values(d), at_values(ref)
+    assert len(got) == 2 * len(at) and set(got) == set(truth)
+    for k, (p, b, i) in got.items():
+        assert abs(p - truth[k][0]) <= b.error_phi0[i] <= b.tol, (k, p - truth[k][0], b.error_phi0[i])
