@@ -145,7 +145,13 @@ def spectrum(J, mass):
     else:
         # LAPACK's geev directly (eigenvalues only): the scipy wrapper's overhead
         # is a fifth of the cost at N ~ 40
-        wr, wi, _, _, info = lapack.dgeev(schur_operator(J, mass), compute_vl=0, compute_vr=0)
+        A = schur_operator(J, mass)
+        if A.size == 0:
+            # no differential unknown (an onset or fold curve's augmented system): no
+            # count to give. (geev refuses a 0 x 0 matrix, and LAPACK printed
+            # "On entry to DGEEV parameter number 5 had an illegal value" at every step)
+            raise np.linalg.LinAlgError("no differential unknowns: the system has no eigenvalues to count")
+        wr, wi, _, _, info = lapack.dgeev(A, compute_vl=0, compute_vr=0)
         if info != 0:
             raise RuntimeError(f"eigenvalues did not converge (dgeev info {info})")
         lam = wr + 1j * wi
