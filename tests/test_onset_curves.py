@@ -97,3 +97,13 @@ def test_numeric_threshold_curve_on_exact():
     for x, th in zip(curve.values, curve.along_values):
         exact = max(threshold_roots(th, r))
         assert abs(x - exact) < 1e-8
+
+
+def test_an_onset_curve_prints_nothing(capfd):
+    """The curve's augmented system has no differential unknown: nothing to count, and
+    LAPACK is not asked (a 0 x 0 dgeev printed "On entry to DGEEV parameter number 5
+    had an illegal value" 47 times on this curve, to file descriptor 1, past Python's
+    logging and into the command line's output)."""
+    trace_onset(eb.Plate(T0=0.0, S0=10.0, theta_e=math.pi / 4), "T0", "S0", 0.0, search_stop=10.0)
+    out, err = capfd.readouterr()
+    assert (out, err) == ("", "")
