@@ -102,11 +102,13 @@ def build_parser():
                    help="skip the stability computation: no n_unstable on the points; steps are still split "
                         "until no two branch points share one (by the eigenvalues nearest zero, a fraction "
                         "of a full eigenvalue solve on large systems)")
+    t.add_argument("--no-estimates", action="store_true",
+                   help="skip the error bounds: by default, when a branch ends, a sample of its points is "
+                        "solved again on a refined discretisation, every point gets a bound and the branch is "
+                        "refined where one is above tol; without, a point's error is its tail estimate, which "
+                        "can be below the true error (the plate; faster by a fifth on the paper's figures)")
     t.add_argument("--estimates", action="store_true",
-                   help="bound the error of every point: when a branch ends, a sample of its points is solved "
-                        "again on a refined discretisation, and the branch refined where a bound is above tol "
-                        "(the plate; without, a point's error is its tail estimate, which can be below the true "
-                        "error; costs a fifth to a half more on small jobs, up to 12 times on large N)")
+                   help="the error bounds (the default; kept for commands written when they were not)")
     t.add_argument("--from", dest="from_", default=None, metavar="FILE:LABEL", help="restart from a stored point")
     t.add_argument("-o", "--output", default=None,
                    help="archive to write (.h5; required for the plate, optional with --problem)")
@@ -166,8 +168,10 @@ def build_parser():
     w.add_argument("--phi0-max", type=number, default=None, help="largest |Phi(0)| of a branch (default 1.5)")
     w.add_argument("--dphi0-max", type=number, default=None, help="largest change of Phi(0) in one step")
     w.add_argument("--no-eigen", action="store_true", help="skip the stability computation")
+    w.add_argument("--no-estimates", action="store_true",
+                   help="skip the error bounds of the members' points (see trace --no-estimates)")
     w.add_argument("--estimates", action="store_true",
-                   help="bound the error of every member's points (see trace --estimates)")
+                   help="the error bounds (the default; kept for commands written when they were not)")
     w.add_argument("--along", default=None,
                    help="make every member an onset curve: the straight plate's branch point in --param, "
                         "continued along this parameter to --stop (needs --search-stop)")
@@ -288,7 +292,8 @@ def _start_plate(a):
 #: options of ``trace`` that are the plate's (refused with --problem), by argparse dest
 PLATE_ONLY = (("--T0", "T0"), ("--S0", "S0"), ("--theta-e", "theta_e"), ("--dtheta", "dtheta"),
               ("--H-over-Hc", "H_over_Hc"), ("--r", "r"), ("--L", "L"), ("--far", "far"),
-              ("--phi0-max", "phi0_max"), ("--dphi0-max", "dphi0_max"), ("--estimates", "estimates"))
+              ("--phi0-max", "phi0_max"), ("--dphi0-max", "dphi0_max"), ("--estimates", "estimates"),
+              ("--no-estimates", "no_estimates"))
 #: options of ``trace`` that only a user problem takes
 PROBLEM_ONLY = (("--set", "set"), ("--monitor-max", "monitor_max"), ("--bounds", "bounds"))
 
@@ -464,6 +469,8 @@ def cmd_trace(a, argv):
                          "--problem FILE.py:NAME, not of the plate")
     if a.output is None:
         raise UsageError("the following arguments are required: -o/--output")
+    if a.no_estimates and a.estimates:
+        raise UsageError("--estimates and --no-estimates contradict each other")
     stop = param_value(a.stop, a.param, "--stop")
     at = []
     if a.at is not None:
@@ -497,7 +504,7 @@ def cmd_trace(a, argv):
                         basis=a.basis, N=a.N, L=a.L, eigen=not a.no_eigen, ds_max=a.ds_max,
                         max_steps=a.max_steps, phi0_max=1.5 if a.phi0_max is None else a.phi0_max,
                         dphi0_max=0.1 if a.dphi0_max is None else a.dphi0_max,
-                        estimates=a.estimates, archive=a.output, progress=prog,
+                        estimates=not a.no_estimates, archive=a.output, progress=prog,
                         command="elastobif " + " ".join(shlex.quote(v) for v in argv))
     finally:
         prog.done()
@@ -633,8 +640,10 @@ def cmd_sweep(a, argv):
         opts["switch"] = False
     if a.no_eigen:
         opts["eigen"] = False
-    if a.estimates:
-        opts["estimates"] = True
+    if a.no_estimates and a.estimates:
+        raise UsageError("--estimates and --no-estimates contradict each other")
+    if a.no_estimates:
+        opts["estimates"] = False
     if a.workers is not None and a.workers < 1:
         raise UsageError(f"--workers must be at least 1, got {a.workers}")
     if a.workers is not None and a.scheduler:
@@ -646,7 +655,7 @@ def cmd_sweep(a, argv):
         stop = param_value(a.stop, a.along, "--stop")
         bad = [k for k in opts if k not in ("tol", "basis", "N", "L", "ds_max", "max_steps")]
         if bad:
-            flag = {"eigen": "no-eigen", "switch": "no-switch"}.get(bad[0], bad[0])
+            flag = {"eigen": "no-eigen", "estimates": "no-estimates", "switch": "no-switch"}.get(bad[0], bad[0])
             raise UsageError(f"--{flag.replace('_', '-')} is an option of a trace, not of an onset curve")
         onset = {"along": a.along, "search_stop": a.search_stop, **opts}
         opts = {}

@@ -144,7 +144,7 @@ def _transfer_many(kind, N, L, breaks, X, c, disc):
 def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="chebyshev",
           N=None, L=None, far="robin", eigen=True, ds=None, ds_min=1e-9, ds_max=None,
           max_steps=2000, phi0_max=1.5, dphi0_max=0.1, archive=None, progress=None, command="",
-          estimates=False, mirror=True):
+          estimates=True, mirror=True):
     """Trace the branches of the plate through ``param`` from its start value to ``stop``.
 
     Parameters
@@ -183,15 +183,13 @@ def trace(start, param, stop, *, at=(), switch=True, depth=1, tol=1e-10, basis="
         solved again on the bounds' refined discretisation and bounded again, at most
         ``MAX_BOUND_REFINEMENTS`` times (not on a resolution the user fixed); points
         still above ``tol`` are flagged ``unresolved``: a point above ``tol`` is not
-        stored as converged. Off by default (``--estimates`` on the command line):
-        they cost a fifth more on the default diagram and half more on the buckling
-        scene's straight branch, but 12 times more on the phase map's sweep (a branch
-        of one polynomial at ``N = 400`` has its samples solved on ``N' = 750``, dense),
-        and on two paper scenes they flag points where the finer mesh's modelled
-        rounding refuses a refinement (issue 11). Without, a point's error is its tail
+        stored as converged. On by default (``--no-estimates`` on the command line
+        turns them off). Measured on this project's 2-core machine: ``make figures``
+        72 s with them, 60 s without, every scene resolved to tol either way (the
+        phase map's sweep 28 s against 22 s). Without, a point's error is its tail
         estimate, which can be below its true error (a point 2.2e-10 off at ``tol =
         1e-10`` was stored unflagged). The bounds are conservative: at the rounding
-        level they can be tens to hundreds of times the true error.
+        level they can be tens of times the true error.
     mirror : bool
         Where ``dtheta = 0``, the second half of a pitchfork of the straight plate is
         the mirror image ``Phi -> -Phi`` of the first (exact in the model): it is

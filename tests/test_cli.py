@@ -472,12 +472,13 @@ def test_the_package_names_trace_and_sweep_stay_functions_after_their_modules_im
     assert p.stdout.split() == ["True"] * 5
 
 
-def test_estimates_option_bounds_every_point(tmp_path):
-    """``--estimates``: every point of the default scene gets a bound, and on the bent
+def test_estimates_by_default_bound_every_point(tmp_path):
+    """By default every point of the default scene gets a bound, and on the bent
     branches the bound at T0 = 4 is not below the error of Phi(0) against the shooting
-    value 0.3306812420249 (DOP853 at rtol 1e-13, benchmarks/anchor_auto.py). Without the
-    option no bound is computed (NaN)."""
-    p = run_cli(GOOD + ["--estimates", "--quiet", "-o", "est.h5"], tmp_path)
+    value 0.3306812420249 (DOP853 at rtol 1e-13, benchmarks/anchor_auto.py). With
+    ``--no-estimates`` no bound is computed (NaN); ``--estimates`` (the default) is
+    still taken, and both together are refused."""
+    p = run_cli(GOOD + ["--quiet", "-o", "est.h5"], tmp_path)
     assert p.returncode == 0, (p.returncode, p.stdout, p.stderr)
     d = eb.load(tmp_path / "est.h5")
     for b in d.branches:
@@ -487,6 +488,13 @@ def test_estimates_option_bounds_every_point(tmp_path):
     for b in bent:
         i = b.values.index(4.0)
         assert abs(abs(b.phi0[i]) - 0.3306812420249) <= b.error_phi0[i] + 1e-13
-    q = run_cli(GOOD + ["--quiet", "-o", "plain.h5"], tmp_path)
+    q = run_cli(GOOD + ["--no-estimates", "--quiet", "-o", "plain.h5"], tmp_path)
     assert q.returncode == 0
     assert all(np.all(np.isnan(b.error_phi0)) for b in eb.load(tmp_path / "plain.h5").branches)
+    r = run_cli(GOOD + ["--estimates", "--quiet", "-o", "again.h5"], tmp_path)
+    assert r.returncode == 0
+    assert [b.error_phi0 for b in eb.load(tmp_path / "again.h5").branches] == [b.error_phi0 for b in d.branches]
+    z = run_cli(GOOD + ["--estimates", "--no-estimates", "--quiet", "-o", "both.h5"], tmp_path)
+    assert z.returncode == 2 and z.stderr.strip().splitlines() == [
+        "elastobif: error: --estimates and --no-estimates contradict each other"], z.stderr
+    assert not (tmp_path / "both.h5").exists()
