@@ -208,6 +208,15 @@ def test_sparse_eigenvalues_count(q0):
     a1, _, b1, _ = airy(lam - q0 + L)
     f = a0 * b1 - a1 * b0
     assert nu_s == int(np.count_nonzero(np.sign(f[1:]) != np.sign(f[:-1])))
+    # the first request is only a guess (a continuation passes its last count): too
+    # small, about right, or beyond k_max, the same certified count
+    for k0 in (4, nu_d + 3, 2 * nu_d + 8, 1000):
+        assert sparse_eigenvalues(J, mass, bound=q0, bound_im=0.0, n_keep=4, k0=k0)[0] == nu_d
+    # and a count that needs more than k_max eigenvalues is refused, whatever the guess
+    if nu_d > 2:
+        for k0 in (1, nu_d - 1, 1000):
+            with pytest.raises(RuntimeError, match="eigenvalues lie within the bound"):
+                sparse_eigenvalues(J, mass, bound=q0, bound_im=0.0, n_keep=1, k0=k0, k_max=nu_d - 1)
 
 
 # -- the plate on elements ----------------------------------------------------

@@ -268,6 +268,11 @@ class ContinuationOptions:
 #: solve up to this many unknowns (~3 s at 3000, one thread); above, its point's
 #: stability is left undecided (``n_unstable = -1``, with a note)
 DENSE_FALLBACK_N = 3000
+#: a full count on the sparse path first asks ARPACK for ``COUNT_HINT_GROWTH`` times
+#: the continuation's last count, plus 8, eigenvalues (then doubles, as from 8, until
+#: the farthest lies beyond the disk of the unstable ones: the count's certainty does
+#: not depend on the first request, only its cost)
+COUNT_HINT_GROWTH = 1.25
 
 
 @dataclass
@@ -602,9 +607,15 @@ class Continuation:
             # (see core.stability.sparse_eigenvalues)
             b, bi = bound(pt.y[:-1], p)
             if ref is None or not self._carry(pt, ref, Jx, b, bi):
+                # the first request sized by the last count: on a long buckled plate
+                # with 146 unstable eigenvalues, asking for 8, 16, ..., 256 took 3.9 s a
+                # count (random set 6, N = 6672), of which the last request 2.9 s
+                hint = getattr(self, "_count_hint", -1)
+                k0 = max(8, int(COUNT_HINT_GROWTH * hint) + 8) if hint > 0 else 8
                 try:
                     pt.n_unstable, pt.eigs = sparse_eigenvalues(Jx, self.system.mass, b, bi, self.opts.n_eigs,
-                                                                dense_max=DENSE_FALLBACK_N)
+                                                                k0=k0, dense_max=DENSE_FALLBACK_N)
+                    self._count_hint = pt.n_unstable
                 except (ArpackNoConvergence, RuntimeError, ValueError) as exc:
                     if self.n > DENSE_FALLBACK_N:
                         pt.n_unstable, pt.eigs = -1, None

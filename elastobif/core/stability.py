@@ -698,7 +698,8 @@ def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8
         (for a real spectrum the disk searched is then just ``[0, bound]``, and the
         dense cluster of a long domain's eigenvalues near zero is not asked for).
     k0 : int
-        Eigenvalues asked for first.
+        Eigenvalues asked for first (a guess: the count does not depend on it; a
+        continuation passes its last count, see :meth:`Continuation.add_eigen`).
     k_max, dense_max : int
         Give up (``RuntimeError``) when the disk holds more than ``k_max`` eigenvalues,
         and when the dense solve it would come to has more than ``dense_max`` unknowns
@@ -744,19 +745,19 @@ def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8
     lu = spla.splu((J - sigma * M).tocsc())
     op = spla.LinearOperator((n, n), matvec=lambda v: lu.solve(mass * v), dtype=float)
     v0 = np.random.default_rng(seed).standard_normal(n) * (mass != 0)
-    k = max(int(k0), n_keep)
+    k = min(max(int(k0), n_keep), k_max)
     while True:
         if k >= n_fin - 2:
             if n > dense_max:
                 raise RuntimeError(f"the count needs every eigenvalue of n = {n} unknowns (dense above {dense_max})")
             return eigenvalues(J.toarray(), mass, n_keep)
-        if k > k_max:
-            raise RuntimeError(f"more than {k_max} eigenvalues lie within the bound {bound:.3g} of the spectrum")
         nu = spla.eigs(op, k=k, which="LM", v0=v0, return_eigenvectors=False, maxiter=ARPACK_MAXITER)
         lam = sigma + 1.0 / nu
         if np.abs(lam - sigma).max() > R:
             break
-        k *= 2
+        if k >= k_max:
+            raise RuntimeError(f"more than {k_max} eigenvalues lie within the bound {bound:.3g} of the spectrum")
+        k = min(2 * k, k_max)
     return leading(lam[np.argsort(-lam.real)], n_keep)
 
 
