@@ -523,6 +523,7 @@ class _PlateRecorder(DiagramRecorder):
         is that level over ``ROUND_MODEL_DIV``. (The level itself, times ``SAFETY``,
         refused the refinement of the phase map's branches at ``N = 82``, ``max|Phi|
         = 3.1``, whose bounds of up to 1.8e-10 a refinement brings below tol.)"""
+        # (ROUND_OWN, per degree, is below this wherever it is near tol)
         growth = 2.0 * REFINE_L if b.breaks else (REFINE_N * REFINE_L) ** 2
         return rnd / ROUND_MODEL_DIV * growth
 
@@ -798,6 +799,16 @@ ROUNDING = 1.0
 #: noise is not used: at 1e-16 it differs between processes, whose BLAS rounds alike
 #: only to the last bits, and the stored values must not)
 ROUND_ULPS, ROUND_MODEL_DIV = 64, 8.0
+#: ROUND_OWN: on one polynomial the floor is also at least ``ROUND_ULPS`` ulps of
+#: ``max|Phi|`` per degree of the stored mesh, ``64 N eps max|Phi|``. At small ``N``
+#: the stored points' rounding is close to the worst case ``eps N**2 max|Phi|`` and
+#: the two meshes' difference does not show it: on random sets 19 and 36 (``N`` = 42
+#: and 36) 10 points were 1.1 to 2.0 times their bound of the refined model over 8
+#: (errors 2.2e-14 to 5.4e-14, 32 to 36 ulps per degree). At large ``N`` the rounding
+#: measured is far below ``eps N**2`` (the buckling scene's branch from BP2, ``N =
+#: 294``: errors of at most 2e-12, 22 ulps per degree), and a floor of the stored
+#: mesh's ``eps N**2`` would flag ``h3``'s branches at ``N = 458``. An empirical
+#: floor, from these measurements: on elements no bound at the floor was below its error
 #: the estimate is ``SAFETY`` times the difference of the two solutions: the refined
 #: solution's own error (spectrally smaller, but not zero) and the rounding of both
 SAFETY = 2.0
@@ -981,6 +992,9 @@ def refined_errors(cn, pt, kind, far, tol, cache):
     if res is None:
         return math.inf, math.inf, rnd
     floor = max(rnd / ROUND_MODEL_DIV, ROUND_ULPS * _EPS * max(float(np.abs(x).max()), 1e-300))
+    if not len(_breaks(cn.disc)):
+        # one polynomial: at least ROUND_ULPS ulps per degree of the stored mesh (ROUND_OWN)
+        floor = max(floor, ROUND_ULPS * cn.disc.N * _EPS * max(float(np.abs(x).max()), 1e-300))
     dy = res.y - y2
     tp, tl = float(t2[0]), float(t2[-1])
     dp, dl = float(dy[0]), float(dy[-1])

@@ -339,3 +339,25 @@ def test_bounds_above_tol_refine_where_the_finer_meshs_floor_allows():
     assert len(got) == 2 * len(at) and set(got) == set(truth)
     for k, (p, b, i) in got.items():
         assert abs(p - truth[k][0]) <= b.error_phi0[i] <= b.tol, (k, p - truth[k][0], b.error_phi0[i])
+
+
+def test_bounds_at_the_rounding_floor_of_a_small_mesh_are_not_below_the_truth():
+    """Random set 19 (``N = 42``): the errors of its points are the rounding's (a few
+    1e-14) and both meshes' difference does not show them, so the bound is its floor.
+    The refined mesh's model over 8 alone was 2.8e-14 for an error of 5.4e-14 in
+    ``Phi(0)`` and 3.4e-13 for 6.3e-13 in ``T0`` (the shooting of
+    benchmarks/_shooting.py); the floor on one polynomial is now also 64 ulps per
+    degree of the stored mesh (ROUND_OWN)."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import _shooting as sh
+    q = dict(S0=1.8374904771888745, theta_e=0.4707098373301575, dtheta=-0.13591803337384983)
+    d = eb.trace(eb.Plate(T0=6.108479360852808, **q), "T0", 7.33017523302337, switch=False)
+    b = d.branches[0]
+    assert b.N == 42 and b.basis == "chebyshev" and not b.breaks
+    for i in (0, 2, 4):
+        true_phi0 = sh.solve_phi0(b.values[i], q["S0"], q["theta_e"], q["dtheta"], b.phi0[i], "T0")[0]
+        true_T0 = sh.solve_param(b.values[i], q["S0"], q["theta_e"], q["dtheta"], b.phi0[i], "T0")[0]
+        assert abs(true_phi0 - b.phi0[i]) <= b.error_phi0[i], (i, true_phi0 - b.phi0[i], b.error_phi0[i])
+        assert abs(true_T0 - b.values[i]) <= b.error_param[i], (i, true_T0 - b.values[i], b.error_param[i])
