@@ -704,6 +704,8 @@ if __name__ == "__main__":
     if phase in ("trace", "all"):
         phase_trace(n, el)
     if phase in ("compare", "all"):
-        phase_compare(el)
+        # "compare" resumes an interrupted compare; "all" compares its new traces (a
+        # resumed compare would keep the old traces' points)
+        phase_compare(el, resume=phase == "compare")
     if phase == "report":
         phase_report(el)
