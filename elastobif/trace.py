@@ -799,8 +799,8 @@ ROUNDING = 1.0
 #: noise is not used: at 1e-16 it differs between processes, whose BLAS rounds alike
 #: only to the last bits, and the stored values must not)
 ROUND_ULPS, ROUND_MODEL_DIV = 64, 8.0
-#: ROUND_OWN: on one polynomial the floor is also at least ``ROUND_ULPS`` ulps of
-#: ``max|Phi|`` per degree of the stored mesh, ``64 N eps max|Phi|``. At small ``N``
+#: on one polynomial the floor is also at least ``ROUND_OWN`` ulps of ``max|Phi|``
+#: per degree of the stored mesh, ``64 N eps max|Phi|``. At small ``N``
 #: the stored points' rounding is close to the worst case ``eps N**2 max|Phi|`` and
 #: the two meshes' difference does not show it: on random sets 19 and 36 (``N`` = 42
 #: and 36) 10 points were 1.1 to 2.0 times their bound of the refined model over 8
@@ -809,6 +809,7 @@ ROUND_ULPS, ROUND_MODEL_DIV = 64, 8.0
 #: 294``: errors of at most 2e-12, 22 ulps per degree), and a floor of the stored
 #: mesh's ``eps N**2`` would flag ``h3``'s branches at ``N = 458``. An empirical
 #: floor, from these measurements: on elements no bound at the floor was below its error
+ROUND_OWN = 64
 #: the estimate is ``SAFETY`` times the difference of the two solutions: the refined
 #: solution's own error (spectrally smaller, but not zero) and the rounding of both
 SAFETY = 2.0
@@ -991,10 +992,10 @@ def refined_errors(cn, pt, kind, far, tol, cache):
     cn2, res, y2, t2, rnd = _refined(cn, pt.y, pt.t, kind, far, tol, cache)
     if res is None:
         return math.inf, math.inf, rnd
-    floor = max(rnd / ROUND_MODEL_DIV, ROUND_ULPS * _EPS * max(float(np.abs(x).max()), 1e-300))
-    if not len(_breaks(cn.disc)):
-        # one polynomial: at least ROUND_ULPS ulps per degree of the stored mesh (ROUND_OWN)
-        floor = max(floor, ROUND_ULPS * cn.disc.N * _EPS * max(float(np.abs(x).max()), 1e-300))
+    ulp = _EPS * max(float(np.abs(x).max()), 1e-300)
+    # on one polynomial, also ROUND_OWN ulps per degree of the stored mesh
+    own = 0.0 if len(_breaks(cn.disc)) else ROUND_OWN * cn.disc.N * ulp
+    floor = max(rnd / ROUND_MODEL_DIV, ROUND_ULPS * ulp, own)
     dy = res.y - y2
     tp, tl = float(t2[0]), float(t2[-1])
     dp, dl = float(dy[0]), float(dy[-1])

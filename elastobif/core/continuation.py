@@ -371,6 +371,8 @@ class Continuation:
         self.monitor_bounds = None
         self.monitor_reason = "phi0_max"
         self._warned = False
+        #: the last full count on the sparse path (the next one's first ARPACK request)
+        self._count_hint = -1
         #: what the current run() must report on its result (see _note)
         self.notes = []
         self._e_lam = np.zeros(self.n + 1)
@@ -610,7 +612,7 @@ class Continuation:
                 # the first request sized by the last count: on a long buckled plate
                 # with 146 unstable eigenvalues, asking for 8, 16, ..., 256 took 3.9 s a
                 # count (random set 6, N = 6672), of which the last request 2.9 s
-                hint = getattr(self, "_count_hint", -1)
+                hint = self._count_hint
                 k0 = max(8, int(COUNT_HINT_GROWTH * hint) + 8) if hint > 0 else 8
                 try:
                     pt.n_unstable, pt.eigs = sparse_eigenvalues(Jx, self.system.mass, b, bi, self.opts.n_eigs,
