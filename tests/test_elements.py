@@ -246,6 +246,18 @@ def test_plate_elements_jacobian_exact():
     np.testing.assert_array_equal(F[:n], r)
 
 
+def test_a_sparse_problem_holds_no_dense_square_array():
+    # a sparse problem's n can be tens of thousands (random set 6's refined mesh for its
+    # bounds: n = 77217, whose dense n x n buffer, never used, was 44 GiB: MemoryError)
+    from elastobif.core.continuation import Continuation, ContinuationOptions
+    pe = _plate_elements()
+    n = pe.N + 1
+    cn = Continuation(pe.system, np.array([0.25, 4.0, 2 * np.pi / 3, 0.1]), 1, ContinuationOptions(tol=1e-10))
+    for obj in (pe.compiled, cn):
+        big = [k for k, v in vars(obj).items() if isinstance(v, np.ndarray) and v.size >= n * n]
+        assert not big, f"{type(obj).__name__} holds dense n x n arrays: {big}"
+
+
 def test_plate_elements_buckling_thresholds():
     # the straight plate's branch points in S0 on elements against the exact Airy onset roots
     from elastobif.core.continuation import Continuation, ContinuationOptions

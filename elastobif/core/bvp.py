@@ -101,8 +101,10 @@ class CompiledBVP:
         self._g = np.zeros(ng)
         self._nz = np.zeros(rows.size)
         self._r = np.zeros(n)
-        self._Jx = np.zeros((n, n), order="F")
-        self._Jx_flat = self._Jx.reshape(-1, order="F")   # a view: CasADi's layout
+        # the dense Jacobian's buffer: not for a sparse problem, whose n may be tens of
+        # thousands (random set 6's refined mesh: n = 77217, 44 GiB)
+        self._Jx = None if self.sparse else np.zeros((n, n), order="F")
+        self._Jx_flat = None if self.sparse else self._Jx.reshape(-1, order="F")   # a view: CasADi's layout
         self._Jp = np.zeros((n, m), order="F")
         # dg/dp: the residual's own when there is no left factor
         self._Jpg = self._Jp if left is None else np.zeros((ng, m), order="F")
