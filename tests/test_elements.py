@@ -219,6 +219,29 @@ def test_sparse_eigenvalues_count(q0):
                 sparse_eigenvalues(J, mass, bound=q0, bound_im=0.0, n_keep=1, k0=k0, k_max=nu_d - 1)
 
 
+def test_sparse_eigenvalues_count_of_hundreds():
+    # a long buckled plate has hundreds of unstable eigenvalues (random set 39: 273);
+    # the same model as above with q0 = 900 on [0, 30] has 284, against the exact Airy
+    # count. A first request of 200 (a continuation's guess) doubles once; the old cap
+    # of 256 refuses it
+    from elastobif.core.stability import sparse_eigenvalues
+    q0, L = 900.0, 30.0
+    eb = ElementBasis.for_coefficient("chebyshev", 16, L, lambda s: q0 - s, ratio=3.0)
+    n = eb.N + 1
+    J = eb.operator(_unit(n, 0), _unit(n, n - 1)) + sp.diags(eb.interior * (q0 - eb.S))
+    mass = eb.interior.astype(float)
+    lam = np.linspace(1e-9, q0, 200001)
+    a0, _, b0, _ = airy(lam - q0)
+    a1, _, b1, _ = airy(lam - q0 + L)
+    f = a0 * b1 - a1 * b0
+    exact = int(np.count_nonzero(np.sign(f[1:]) != np.sign(f[:-1])))
+    assert exact > 256
+    nu, lead = sparse_eigenvalues(J, mass, bound=q0, bound_im=0.0, n_keep=4, k0=200)
+    assert nu == exact
+    with pytest.raises(RuntimeError, match="more than 256 eigenvalues lie within the bound"):
+        sparse_eigenvalues(J, mass, bound=q0, bound_im=0.0, n_keep=4, k0=200, k_max=256)
+
+
 # -- the plate on elements ----------------------------------------------------
 
 def _plate_elements(c_min=-8.0, L=20.0, tol=1e-10):

@@ -672,9 +672,15 @@ def tracked_eigenvalues(G, idx):
 #: ``10 n``, let a cluster of hundreds of eigenvalues around the shift (a straight plate
 #: at ``c = -200``, 10 512 unknowns) run for many minutes at one point
 ARPACK_MAXITER = 300
+#: the most eigenvalues a sparse count asks ARPACK for (:func:`sparse_eigenvalues`):
+#: a long buckled plate has hundreds of unstable ones (random set 39: 273, at
+#: ``N = 4864``; with 256 as the cap every one of its 28 points was left undecided, and
+#: the trace took 50 s instead of 12), and the Arnoldi basis of ``2 k + 1`` vectors of
+#: ``n`` is kept within ``ARNOLDI_BYTES``
+K_MAX, ARNOLDI_BYTES = 1024, 2 << 30
 
 
-def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8, seed=0, k_max=256,
+def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8, seed=0, k_max=K_MAX,
                        dense_max=3000):
     """The unstable eigenvalues of ``J v = lambda M v`` without a dense solve: shift-invert Arnoldi.
 
@@ -701,9 +707,11 @@ def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8
         Eigenvalues asked for first (a guess: the count does not depend on it; a
         continuation passes its last count, see :meth:`Continuation.add_eigen`).
     k_max, dense_max : int
-        Give up (``RuntimeError``) when the disk holds more than ``k_max`` eigenvalues,
-        and when the dense solve it would come to has more than ``dense_max`` unknowns
-        (its memory grows as ``n**2``): a count that is not affordable is not made.
+        Give up (``RuntimeError``) when the disk holds more than ``k_max`` eigenvalues
+        (fewer where ``2 k_max + 1`` Arnoldi vectors of ``n`` would exceed
+        ``ARNOLDI_BYTES``), and when the dense solve it would come to has more than
+        ``dense_max`` unknowns (its memory grows as ``n**2``): a count that is not
+        affordable is not made.
 
     Returns
     -------
@@ -745,6 +753,7 @@ def sparse_eigenvalues(J, mass, bound, bound_im=None, n_keep=6, sigma=None, k0=8
     lu = spla.splu((J - sigma * M).tocsc())
     op = spla.LinearOperator((n, n), matvec=lambda v: lu.solve(mass * v), dtype=float)
     v0 = np.random.default_rng(seed).standard_normal(n) * (mass != 0)
+    k_max = max(1, min(int(k_max), (ARNOLDI_BYTES // (8 * n) - 1) // 2))
     k = min(max(int(k0), n_keep), k_max)
     while True:
         if k >= n_fin - 2:
