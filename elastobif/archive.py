@@ -63,6 +63,7 @@ import time
 
 import h5py
 import numpy as np
+from h5py import h5a, h5d, h5p, h5s, h5t
 
 from .diagram import Branch, Diagram, SpecialPoint
 from .plate.model import COORDS
@@ -87,11 +88,11 @@ def _write(diag, f):
     dig = _Digest()
 
     def attr(h, where, key, val):
-        h.attrs[key] = val
+        _new_attr(h, key, val)
         dig.add(where, key, val)
 
     def data(h, where, key, arr):
-        h.create_dataset(key, data=arr)
+        _new_dataset(h, key, arr)
         dig.add(where, key, arr)
 
     attr(f, "", "format", FORMAT)
@@ -152,6 +153,60 @@ def _write(diag, f):
         # only then: an archive without Hopf points is byte for byte what it was
         data(s, "special", "omega", np.array([p.omega for p in sp], dtype=float))
     return dig.hexdigest()
+
+
+def _h5_value(val):
+    """``val`` as the array h5py stores for it (a ``str`` as variable-length UTF-8), or
+    None for what :func:`_new_attr` leaves to h5py."""
+    if isinstance(val, str):
+        return np.array(val, dtype=_STR)
+    a = np.asarray(val)
+    if a.dtype.kind in "biufc" or (a.dtype.kind == "O" and h5py.check_string_dtype(a.dtype) is not None) \
+            or a.dtype.kind == "S":
+        return a
+    return None
+
+
+def _new_attr(h, key, val):
+    """``h.attrs[key] = val`` on a new object, through h5py's low-level calls.
+
+    The same HDF5 types, values and dataspace as h5py's ``attrs.create`` (logical
+    type in the file, bit-for-bit type in memory), without its per-call checks,
+    which cost about two thirds of writing a member's archive image (a 64-member
+    sweep writes one per member: 14 ms of a 112 ms member). Anything unusual goes
+    through h5py itself."""
+    a = _h5_value(val)
+    name = key.encode()
+    if a is None or a.dtype.subdtype is not None or h5a.exists(h.id, name):
+        h.attrs[key] = val
+        return
+    at = h5a.create(h.id, name, h5t.py_create(a.dtype, logical=True), h5s.create_simple(a.shape))
+    try:
+        at.write(a, mtype=h5t.py_create(a.dtype))
+    finally:
+        at.close()
+
+
+def _new_dataset(h, key, arr):
+    """``h.create_dataset(key, data=arr)`` through h5py's low-level calls (see
+    :func:`_new_attr`): contiguous layout, no filters, no times, as h5py's defaults."""
+    a = _h5_value(arr)
+    if a is None or a.dtype.subdtype is not None:
+        h.create_dataset(key, data=arr)
+        return
+    a = np.ascontiguousarray(a)
+    dcpl = h5p.create(h5p.DATASET_CREATE)
+    dcpl.set_obj_track_times(False)
+    ds = h5d.create(h.id, key.encode(), h5t.py_create(a.dtype, logical=True), h5s.create_simple(a.shape),
+                    dcpl=dcpl)
+    try:
+        if a.size:
+            ds.write(h5s.ALL, h5s.ALL, a)
+    finally:
+        ds.close()
+
+
+_STR = h5py.string_dtype()
 
 
 def _write_problem(b, h, where, attr):

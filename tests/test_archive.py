@@ -336,3 +336,45 @@ def test_archive_without_content_checksum(tmp_path):
     back = eb.load(path, verify=False)
     assert back.meta["checksum"] == "unverified"
     assert_same_diagram(d, back)
+
+
+def _write_image(diag):
+    import io
+
+    import h5py
+
+    from elastobif.archive import _write
+    b = io.BytesIO()
+    with h5py.File(b, "w") as f:
+        digest = _write(diag, f)
+    return b.getvalue(), digest
+
+
+def test_the_writers_low_level_calls_write_what_h5py_would(monkeypatch):
+    # archive._write creates its attributes and datasets with h5py's low-level calls
+    # (h5py's own per-call checks were two thirds of a sweep member's archive image);
+    # the file must be byte for byte what h5py's attrs[...] = and create_dataset write:
+    # a plate with hysteresis (flags, notes, bounds), a user problem (string-array
+    # attributes, a Hopf point's omega) and an onset curve
+    import pathlib
+    import sys
+
+    from elastobif import archive
+    from elastobif.diagram import Diagram
+    from elastobif.onset import trace_onset
+    sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent.parent / "examples"))
+    from brusselator import brusselator
+
+    plate = eb.trace(eb.Plate(S0=10.0, theta_e=0.6, dtheta=0.1), "T0", 6.0)
+    user = eb.continuation(brusselator(), "B", stop=2.5, switch=False)
+    assert any(s.kind == "HB" for s in user.special)
+    curve = Diagram(curves=[trace_onset(eb.Plate(S0=10.0, theta_e=np.pi / 4), "T0", "S0", 8.0, search_stop=6.0)])
+    for d in (plate, user, curve):
+        d.meta["created"] = "2026-12-21T00:00:00+00:00"
+    fast = [_write_image(d) for d in (plate, user, curve)]
+    monkeypatch.setattr(archive, "_new_attr", lambda h, key, val: h.attrs.__setitem__(key, val))
+    monkeypatch.setattr(archive, "_new_dataset", lambda h, key, arr: h.create_dataset(key, data=arr))
+    slow = [_write_image(d) for d in (plate, user, curve)]
+    for (a, da), (b, db) in zip(fast, slow):
+        assert da == db
+        assert a == b
