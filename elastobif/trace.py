@@ -698,8 +698,8 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
             cn.rejected = None
             return cn, points, ""
         return None, None, f"no finer discretisation found ({why})"
-    log.info("re-discretising at %s = %.6g: N %d -> %d, L %g -> %g%s", param, last.lam, d.N, disc.N, d.L, disc.L,
-             f" ({len(_breaks(disc)) - 1} elements)" if _breaks(disc) else "")
+    log.info("re-discretising at %s = %.6g: N %d -> %d, L %g -> %g%s (%s)", param, last.lam, d.N, disc.N, d.L,
+             disc.L, f" ({len(_breaks(disc)) - 1} elements)" if _breaks(disc) else "", why)
     def solve_all(disc):
         cn2 = Continuation(disc.system, cn.p, cn.k, cn.opts)
         cn2.disc, cn2.refine = disc, cn.refine
