@@ -171,10 +171,10 @@ def _new_attr(h, key, val):
     """``h.attrs[key] = val`` on a new object, through h5py's low-level calls.
 
     The same HDF5 types, values and dataspace as h5py's ``attrs.create`` (logical
-    type in the file, bit-for-bit type in memory), without its per-call checks,
-    which cost about two thirds of writing a member's archive image (a 64-member
-    sweep writes one per member: 14 ms of a 112 ms member). Anything unusual goes
-    through h5py itself."""
+    type in the file, bit-for-bit type in memory), and the same bytes in the file
+    (tests/test_archive.py), without its per-call checks: a sweep writes one image per
+    member, and a three-branch member's took 16.0 ms that way against 9.7 ms this way.
+    Anything unusual goes through h5py itself."""
     a = _h5_value(val)
     name = key.encode()
     if a is None or a.dtype.subdtype is not None or h5a.exists(h.id, name):
