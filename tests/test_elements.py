@@ -398,6 +398,16 @@ def test_sparse_newton_stalled_at_rounding_is_said(kind="chebyshev"):
     assert np.abs(res.y - ue).max() < 1e-8
     quiet = newton(noisy(1e-16), np.zeros(n), 1e-10, max_iter=20, sparse=True)
     assert quiet.success and quiet.status == "converged"
+    # a continuation's corrector must contract: a step that grows within FLOOR * tol is
+    # that rounding too, not the corrector wandering off (random set 6's branch ended at
+    # ds_min on "Newton step grew from 1.39e-10 to 2.51e-10"); above it, it still fails
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        res = newton(noisy(1e-10), np.zeros(n), 1e-10, max_iter=20, sparse=True, contract=True)
+        assert res.success and res.status == "rounding", (seed, res.message)
+        assert np.abs(res.y - ue).max() < 1e-8
+        loud = newton(noisy(1e-6), np.zeros(n), 1e-10, max_iter=20, sparse=True, contract=True)
+        assert not loud.success and loud.status == "no contraction", (seed, loud.message)
 
 
 def test_nested_elements_are_recognised():

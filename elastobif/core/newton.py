@@ -322,6 +322,14 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, 
 FLOOR = 10.0
 
 
+def _rounding(y, step, tol, pivots, k, res, lu):
+    """The sparse Newton's result where its steps stall within ``FLOOR * tol`` (a success
+    that the caller flags, with the level reached)."""
+    return NewtonResult(y, True, "rounding",
+                        f"Newton steps stall at {step:.2g}, above tol = {tol:g}: the rounding "
+                        f"of the linear solve at n = {len(y)} (pivot ratio {pivots:.1e})", k, res, lu)
+
+
 def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord=False, early=True):
     """:func:`newton` with a sparse Jacobian: the same criteria, step by step."""
     y = np.array(y0, dtype=float)
@@ -352,6 +360,12 @@ def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord=False,
         if not math.isfinite(step_norm):
             return NewtonResult(y, False, "non-finite values", "non-finite Newton step", k, res)
         if contract and step_norm > last_step and step_norm > tol:
+            if not chord and k >= 2 and step_norm <= FLOOR * tol:
+                # a step that grows within FLOOR * tol after one that was there too is
+                # the rounding of the solve, not a corrector wandering off to another
+                # solution: the iterate before it (random set 6's branch ended at
+                # ds_min on "Newton step grew from 1.39e-10 to 2.51e-10" at n = 15345)
+                return _rounding(y, last_step, tol, dmin / dmax, k, res, lu)
             return NewtonResult(y, False, "no contraction",
                                 f"Newton step grew from {last_step:.3g} to {step_norm:.3g}", k, res)
         # within FLOOR * tol and not shrinking (by half), or there three times
@@ -367,9 +381,7 @@ def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord=False,
             # the steps no longer shrink, within FLOOR * tol: they are the rounding of
             # the solve (tens of thousands of unknowns, or a Jacobian near singular:
             # the pivot ratio says which), not convergence still to come
-            return NewtonResult(y - dy, True, "rounding",
-                                f"Newton steps stall at {step_norm:.2g}, above tol = {tol:g}: the rounding "
-                                f"of the linear solve at n = {len(y)} (pivot ratio {dmin / dmax:.1e})", k, res, lu)
+            return _rounding(y - dy, step_norm, tol, dmin / dmax, k, res, lu)
         if k == max_iter:
             break
         y = _next_iterate(fun, y, dy, res, tol, check, damped)
