@@ -155,6 +155,10 @@ def _write(diag, f):
     return dig.hexdigest()
 
 
+#: h5py's variable-length UTF-8 string type, as it stores a ``str``
+_STR = h5py.string_dtype()
+
+
 def _h5_value(val):
     """``val`` as the array h5py stores for it (a ``str`` as variable-length UTF-8), or
     None for what :func:`_new_attr` leaves to h5py."""
@@ -204,9 +208,6 @@ def _new_dataset(h, key, arr):
             ds.write(h5s.ALL, h5s.ALL, a)
     finally:
         ds.close()
-
-
-_STR = h5py.string_dtype()
 
 
 def _write_problem(b, h, where, attr):
