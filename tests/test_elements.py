@@ -578,3 +578,48 @@ def test_branch_re_discretised_at_its_branch_point_still_leaves_it():
     for b in bent:
         assert len(b) > 5 and len(b.breaks) > 2, (len(b), b.end_reason)
         assert not b.end_reason.startswith("ds_min") and abs(b.phi0[1]) > 0
+
+
+def _airy_newton(eb, c, exact):
+    """``Phi'' = (S + c) Phi``, Dirichlet data from ``Ai``, as the plate is solved: a
+    :class:`CompiledBVP` with the element operator as its sparse linear part (in extended
+    precision where ``exact``), by the sparse Newton; max error relative to ``max|Ai|``."""
+    import casadi as ca
+    from elastobif.core.basis import LD
+    from elastobif.core.bvp import CompiledBVP
+    n = eb.N + 1
+    dt = LD if exact else float
+    e0, eN = np.zeros(n, dtype=dt), np.zeros(n, dtype=dt)
+    e0[0] = eN[-1] = 1
+    A = eb.operator(e0, eN, exact=exact)
+    x, p = ca.SX.sym("x", n), ca.SX.sym("p", 1)
+    idx = [int(i) for i in np.flatnonzero(eb.interior)]
+    g = ca.SX.zeros(n)
+    g[idx] = -ca.DM(eb.S[idx] + c) * x[idx]
+    g[0], g[n - 1] = -airy(c)[0] * (1 + 0 * p), -airy(eb.L + c)[0]
+    bvp = CompiledBVP(x, p, g, linear=A)
+
+    def fun(y):
+        r, J, _ = bvp.eval(y, [0.0])
+        return r, J
+    res = newton(fun, np.zeros(n), 1e-15, max_iter=8, sparse=True)
+    ex = airy(eb.S + c)[0]
+    return float(np.abs(res.y - ex).max() / np.abs(ex).max())
+
+
+def test_a_long_mesh_solves_to_the_extended_precisions_floor():
+    # 6097 unknowns on elements of 0.1 to 0.4 (the plate's long buckled sets have such
+    # meshes): in double the second-derivative rows (entries ~ p**4 / h**2 = 6e6) leave
+    # the solution a rounding error of 1e-11 that no Newton step removes; with the
+    # operator and the residual in extended precision (the Jacobian still in double)
+    # it is the extended precision's, below the accuracy of Ai itself here
+    c, L = -50.0, 65.0
+    eb = ElementBasis("chebyshev", 16, tuple(wavelength_breaks(L, lambda s: s + c, 16, ratio=0.75)))
+    assert eb.N + 1 > 6000
+    err_exact, err_double = _airy_newton(eb, c, True), _airy_newton(eb, c, False)
+    assert err_exact < 3e-13
+    assert err_exact < err_double / 10
+    # the double operator is the extended one rounded, and both assemble the same rows
+    n = eb.N + 1
+    assert abs(eb.operator(eb.D_first_exact, eb.D_last_exact, exact=True).astype(float)
+               - eb.operator(eb.D_first, eb.D_last)).max() == 0

@@ -37,13 +37,84 @@ def _legendre_lobatto(N):
 
 
 def _barycentric_D(x, lam):
-    """Differentiation matrix from barycentric weights ``lam`` (negative-sum trick)."""
+    """Differentiation matrix from barycentric weights ``lam`` (negative-sum trick), in the
+    precision of ``x``."""
     dx = x[:, None] - x[None, :]
     np.fill_diagonal(dx, 1.0)
     D = (lam[None, :] / lam[:, None]) / dx
     np.fill_diagonal(D, 0.0)
     np.fill_diagonal(D, -D.sum(axis=1))
     return D
+
+
+def _second_D(x, D):
+    """The second-derivative matrix ``D @ D`` from ``D`` in O(N**2) (the recursion of
+    Welfert 1997: ``D2_ij = 2 D_ij (D_ii - 1 / (x_i - x_j))`` off the diagonal, and the
+    negative sum on it), in the precision of ``x``; a product in long double would cost a
+    second at N = 400."""
+    dx = x[:, None] - x[None, :]
+    np.fill_diagonal(dx, 1.0)
+    D2 = 2.0 * D * (D.diagonal()[:, None] - 1.0 / dx)
+    np.fill_diagonal(D2, 0.0)
+    np.fill_diagonal(D2, -D2.sum(axis=1))
+    return D2
+
+
+#: the extended precision of the reference matrices (80-bit x87 on x86-64 Linux: 11
+#: more bits than double; where ``longdouble`` is double, as on some platforms, the
+#: construction is simply done in double)
+LD = np.longdouble
+
+
+def _legendre_ld(N, x):
+    """``P_N`` and its first two derivatives at ``x`` (interior points), in ``x``'s precision."""
+    p0, p1 = np.ones_like(x), x.copy()
+    for k in range(1, N):
+        p0, p1 = p1, ((2 * k + 1) * x * p1 - k * p0) / (k + 1)
+    d1 = N * (p0 - x * p1) / (1 - x * x)
+    d2 = (2 * x * d1 - N * (N + 1) * p1) / (1 - x * x)
+    return p1, d1, d2
+
+
+def _reference_ld(kind, N, x0=None):
+    """Lobatto nodes on ``[-1, 1]``, barycentric weights and ``D``, ``D2`` there, in
+    extended precision (:data:`LD`).
+
+    Rounded to double, the matrices are correct to about an ulp of each entry; ``D @ D``
+    formed in double is off by up to 180 ulps at degree 16, and on a long element mesh
+    those errors, not the solve, set the solution's rounding floor (measured on the Airy
+    problem: 3.4e-10 against 7.9e-12 with correctly rounded entries, ``c = -150``, 27 313
+    unknowns). ``x0``: the Legendre nodes in double, where already at hand."""
+    j = np.arange(N + 1)
+    if kind == "chebyshev":
+        pi = np.arccos(LD(-1))
+        x = -np.cos(pi * j.astype(LD) / N)
+        lam = np.where(j % 2 == 0, LD(1), LD(-1))
+        lam[0] /= 2
+        lam[-1] /= 2
+    else:
+        x = (_legendre_lobatto(N)[0] if x0 is None else x0).astype(LD)
+        inner = x[1:-1]
+        for _ in range(3):      # Newton on P_N' from the double roots
+            _, d1, d2 = _legendre_ld(N, inner)
+            inner = inner - d1 / d2
+        x[1:-1] = inner
+        # barycentric weights of Lobatto points: 1 / P_N(x_j) (P_N(-1) = (-1)**N, P_N(1) = 1)
+        PN = np.concatenate(([LD((-1) ** N)], _legendre_ld(N, inner)[0], [LD(1)]))
+        lam = 1 / PN
+    x = (x - x[::-1]) / 2           # exact symmetry of the nodes
+    D = _barycentric_D(x, lam)
+    return x, lam, D, _second_D(x, D)
+
+
+@lru_cache(maxsize=16)
+def reference_ld(kind, N):
+    """``D`` and ``D2`` of degree ``N`` on ``[0, 2]`` in extended precision (read only):
+    the reference element of :class:`~elastobif.core.elements.ElementBasis`, whose
+    residual is evaluated in that precision."""
+    _, _, D, D2 = _reference_ld(kind, int(N))
+    D.flags.writeable = D2.flags.writeable = False
+    return D, D2
 
 
 @dataclass(frozen=True)
@@ -88,27 +159,20 @@ class Basis:
             raise ValueError(f"L must be a positive finite number, got {self.L!r}")
         N = int(self.N)
         if self.kind == "chebyshev":
-            j = np.arange(N + 1)
-            x = -np.cos(np.pi * j / N)
-            # exact symmetry of the nodes
-            x = 0.5 * (x - x[::-1])
-            lam = (-1.0) ** j
-            lam[0] *= 0.5
-            lam[-1] *= 0.5
-            w = _clenshaw_curtis(N)
+            x0, w = None, _clenshaw_curtis(N)
         else:
-            x, w, PN = _legendre_lobatto(N)
-            lam = 1.0 / PN  # barycentric weights of Lobatto points are ~ 1/P_N(x_j)
-            # sign/scale do not matter for D: D_ij = lam_j/lam_i /(x_i-x_j)
-        D = _barycentric_D(x, lam)
-        scale = 2.0 / self.L
+            x0, w, _ = _legendre_lobatto(N)
+        # nodes and matrices in extended precision, then rounded once (see _reference_ld)
+        x_ld, lam_ld, D_ld, D2_ld = _reference_ld(self.kind, N, x0)
+        scale = LD(2) / LD(self.L)
+        x, lam = x_ld.astype(float), lam_ld.astype(float)
         set_ = object.__setattr__
         set_(self, "_x", x)
         set_(self, "_lam", lam)
         set_(self, "S", 0.5 * self.L * (x + 1.0))
         set_(self, "w", 0.5 * self.L * w)
-        set_(self, "D", scale * D)
-        set_(self, "D2", (scale * D) @ (scale * D))
+        set_(self, "D", (scale * D_ld).astype(float))
+        set_(self, "D2", (scale * scale * D2_ld).astype(float))
         V = (npcheb.chebvander if self.kind == "chebyshev" else npleg.legvander)(x, N)
         set_(self, "_to_coef", np.linalg.inv(V))
 

@@ -43,7 +43,9 @@ class CompiledBVP:
         A ``scipy.sparse`` ``linear`` (spectral elements) makes the problem sparse
         (:attr:`sparse`): :meth:`eval` then returns ``Jx`` as a CSC matrix, and
         :meth:`bordered_sparse` replaces :meth:`eval_bordered` (``left`` is not
-        supported with it).
+        supported with it). A sparse ``linear`` of dtype ``numpy.longdouble`` is used in
+        that precision for the residual, and rounded to double for the Jacobian
+        (see :meth:`_sparse_residual`).
 
     Notes
     -----
@@ -54,9 +56,13 @@ class CompiledBVP:
     def __init__(self, x, p, r, name="bvp", linear=None, left=None):
         n, m = x.numel(), p.numel()
         self.sparse = linear is not None and sps.issparse(linear)
+        self._exact = None
         if self.sparse:
             if left is not None:
                 raise ValueError("a sparse linear part does not go with left")
+            if linear.dtype == np.longdouble and np.longdouble != np.float64:
+                # the residual's linear part in extended precision; the Jacobian its rounding
+                self._exact = sps.csr_matrix(linear)
             sparse_linear, linear = sps.csc_matrix(linear, dtype=float), None
             if sparse_linear.shape != (n, n):
                 raise ValueError(f"linear part has shape {sparse_linear.shape}, expected ({n}, {n})")
@@ -160,6 +166,16 @@ class CompiledBVP:
         self._b_indices, self._b_indptr = b_ind, b_indptr
         self._b_data = np.zeros(b_indptr[-1])
 
+    def _sparse_residual(self, x, g, out):
+        """``out = A @ x + g``; with an extended-precision ``A`` evaluated in that precision
+        and rounded once (so that Newton, which factorises the rounding of ``A``, converges
+        to the solution of the exact ``A`` within the extended precision's rounding: an
+        iterative refinement with a residual of higher precision, as Wilkinson's)."""
+        if self._exact is None:
+            np.add(self._sp_linear @ x, g, out=out)
+        else:
+            out[:] = self._exact @ x.astype(np.longdouble) + g
+
     def _sparse_jx_data(self):
         data = self._sp_base.copy()
         data[self._sp_posG] += self._nz
@@ -176,8 +192,7 @@ class CompiledBVP:
         self._x[:] = x
         self._p[:] = p
         self._trigger()
-        F[:n] = self._sp_linear @ self._x
-        F[:n] += self._g
+        self._sparse_residual(self._x, self._g, F[:n])
         d = self._b_data
         d[self._b_shift] = self._sparse_jx_data()
         d[self._b_last_row] = row[:n]
@@ -240,8 +255,7 @@ class CompiledBVP:
             self._x[:] = x
             self._p[:] = p
             self._trigger()
-            self._r[:] = self._sp_linear @ self._x
-            self._r += self._g
+            self._sparse_residual(self._x, self._g, self._r)
             Jx = sps.csc_matrix((self._sparse_jx_data(), self._sp_indices, self._sp_indptr),
                                shape=(self.n, self.n))
             return self._r, Jx, self._Jp
@@ -275,7 +289,9 @@ class CompiledBVP:
         self._rtrigger()
         g = self._rr if self.left is None else self.left @ self._rr
         if self.sparse:
-            return self._sp_linear @ self._rx + g
+            out = np.empty(self.n)
+            self._sparse_residual(self._rx, g, out)
+            return out
         if self.linear is None:
             return g.copy()
         return self.linear @ self._rx + g

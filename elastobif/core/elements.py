@@ -33,7 +33,7 @@ from functools import lru_cache
 import numpy as np
 import scipy.sparse as sp
 
-from .basis import BASES, Basis, cached_basis
+from .basis import BASES, LD, Basis, cached_basis, reference_ld
 
 
 def wavelength_breaks(L, a, p, ratio=None, h_max=None, slope=1.0, max_elements=None):
@@ -137,6 +137,10 @@ class ElementBasis:
         Nodal first derivative, each element's own inside it and the mean of the
         two one-sided ones at an interface (they agree on a collocated solution,
         whose ``u'`` is continuous there).
+    D2_exact, D_first_exact, D_last_exact
+        :attr:`D2`, :attr:`D_first` and :attr:`D_last` in extended precision
+        (``numpy.longdouble``), of which those are the roundings: for
+        :meth:`operator` with ``exact=True``.
     """
 
     kind: str
@@ -152,6 +156,9 @@ class ElementBasis:
     D_first: np.ndarray = field(init=False, repr=False, compare=False)
     D_last: np.ndarray = field(init=False, repr=False, compare=False)
     D: sp.csr_matrix = field(init=False, repr=False, compare=False)
+    D2_exact: sp.csr_matrix = field(init=False, repr=False, compare=False)
+    D_first_exact: np.ndarray = field(init=False, repr=False, compare=False)
+    D_last_exact: np.ndarray = field(init=False, repr=False, compare=False)
     _ref: Basis = field(init=False, repr=False, compare=False)
     _h: np.ndarray = field(init=False, repr=False, compare=False)
 
@@ -179,21 +186,26 @@ class ElementBasis:
         S[p:n - 1:p] = b[1:-1]      # interfaces exactly at the breaks
         interior = np.ones(n, dtype=bool)
         interior[::p] = False
+        # the collocation rows in extended precision (the residual is evaluated in it, see
+        # operator), from the reference element's matrices in that precision
+        rD, rD2 = reference_ld(self.kind, p)
+        hl = np.diff(b.astype(LD))
         rows, cols, vals = [], [], []
         loc = np.arange(p + 1)
         for e in range(K):
-            scale = 2.0 / h[e]
-            D2e = scale**2 * ref.D2[1:p]       # interior rows of element e
+            scale = 2 / hl[e]
+            D2e = scale * scale * rD2[1:p]       # interior rows of element e
             r = e * p + 1 + np.repeat(np.arange(p - 1), p + 1)
             c = e * p + np.tile(loc, p - 1)
             rows.append(r), cols.append(c), vals.append(D2e.ravel())
             if e > 0:       # interface at node e p: u'(left element) - u'(right element)
                 i = e * p
-                sl = 2.0 / h[e - 1]
+                sl = 2 / hl[e - 1]
                 rows.append(np.full(2 * (p + 1), i))
                 cols.append(np.concatenate(((e - 1) * p + loc, e * p + loc)))
-                vals.append(np.concatenate((sl * ref.D[p], -scale * ref.D[0])))
-        D2 = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+                vals.append(np.concatenate((sl * rD[p], -scale * rD[0])))
+        D2x = sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(n, n))
+        D2 = D2x.astype(float)
         # first derivative: element e's rows 0..p; an interface row gets half of each side
         r1, c1, v1 = [], [], []
         for e in range(K):
@@ -205,10 +217,11 @@ class ElementBasis:
             c1.append(e * p + np.tile(loc, p + 1))
             v1.append((wt[:, None] * De).ravel())
         D1 = sp.csr_matrix((np.concatenate(v1), (np.concatenate(r1), np.concatenate(c1))), shape=(n, n))
-        D_first = np.zeros(n)
-        D_first[:p + 1] = (2.0 / h[0]) * ref.D[0]
-        D_last = np.zeros(n)
-        D_last[n - p - 1:] = (2.0 / h[-1]) * ref.D[p]
+        D_first_x = np.zeros(n, dtype=LD)
+        D_first_x[:p + 1] = (2 / hl[0]) * rD[0]
+        D_last_x = np.zeros(n, dtype=LD)
+        D_last_x[n - p - 1:] = (2 / hl[-1]) * rD[p]
+        D_first, D_last = D_first_x.astype(float), D_last_x.astype(float)
         set_(self, "K", K)
         set_(self, "N", n - 1)
         set_(self, "L", float(b[-1]))
@@ -219,6 +232,9 @@ class ElementBasis:
         set_(self, "D_first", D_first)
         set_(self, "D_last", D_last)
         set_(self, "D", D1)
+        set_(self, "D2_exact", D2x)
+        set_(self, "D_first_exact", D_first_x)
+        set_(self, "D_last_exact", D_last_x)
         set_(self, "_ref", ref)
         set_(self, "_h", h)
 
@@ -227,7 +243,7 @@ class ElementBasis:
         """Elements sized by :func:`wavelength_breaks` for ``u'' = a(S) u``."""
         return cls(kind, p, tuple(wavelength_breaks(L, a, p, ratio, h_max, slope)))
 
-    def operator(self, first, last):
+    def operator(self, first, last, exact=False):
         """The square collocation matrix with ``first`` as row 0 and ``last`` as row ``N``.
 
         Parameters
@@ -235,19 +251,29 @@ class ElementBasis:
         first, last : ndarray, shape (N+1,)
             Boundary rows (for example :attr:`D_first`, or a unit vector for a
             Dirichlet condition).
+        exact : bool
+            In extended precision (``numpy.longdouble``, from :attr:`D2_exact`; give
+            ``first`` and ``last`` in it too, such as :attr:`D_first_exact`). A
+            :class:`~elastobif.core.bvp.CompiledBVP` given such a matrix evaluates its
+            residual in that precision and factorises its rounding: the rounding
+            floor of a long mesh is then that of the extended precision, not of
+            double (measured on the Airy problem ``u'' = (S + c) u``, ``c = -150``,
+            27 313 unknowns: 3.4e-10 in double, 8e-14 so; the double Jacobian only
+            makes Newton converge linearly at a rate of its rounding).
 
         Returns
         -------
         scipy.sparse.csc_matrix, shape (N+1, N+1)
         """
         n = self.N + 1
-        first, last = np.asarray(first, dtype=float), np.asarray(last, dtype=float)
+        dtype = LD if exact else float
+        first, last = np.asarray(first, dtype=dtype), np.asarray(last, dtype=dtype)
         if first.shape != (n,) or last.shape != (n,):
             raise ValueError(f"boundary rows must have shape ({n},)")
         B = sp.csr_matrix(np.vstack((first, last)))
         ends = sp.csr_matrix((B.data, B.indices, B.indptr), shape=(2, n))
-        pick = sp.csr_matrix((np.ones(2), ([0, n - 1], [0, 1])), shape=(n, 2))
-        return (self.D2 + pick @ ends).tocsc()
+        pick = sp.csr_matrix((np.ones(2, dtype=dtype), ([0, n - 1], [0, 1])), shape=(n, 2))
+        return ((self.D2_exact if exact else self.D2) + pick @ ends).tocsc()
 
     def element_of(self, S_new):
         """Index of the element holding each point (an interface counts to the left)."""

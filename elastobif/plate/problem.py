@@ -147,7 +147,7 @@ def plate_residual_elements(eb, far="robin", coords="plate"):
 
     Row 0 is ``Phi'(0) - T0 G``, row ``N`` the far-end condition, an interior node
     of an element ``Phi'' - (S + c) sin Phi``, and an interface node the jump of
-    ``Phi'`` (no pointwise term). ``A`` is sparse (CSC).
+    ``Phi'`` (no pointwise term). ``A`` is sparse (CSC), in extended precision.
     """
     n = eb.N + 1
     x = ca.SX.sym("phi", n)
@@ -161,15 +161,17 @@ def plate_residual_elements(eb, far="robin", coords="plate"):
     g = ca.SX.zeros(n)
     g[0] = -T0 * torque_G(phi0, thL, thR)
     g[[int(i) for i in idx]] = -(S + c) * ca.sin(x[[int(i) for i in idx]])
-    last = np.zeros(n)
+    last = np.zeros(n, dtype=np.longdouble)
     if far == "robin":
         g[n - 1] = -airy_ratio_large(eb.L + c) * x[n - 1]
-        last = eb.D_last
+        last = eb.D_last_exact
     elif far == "dirichlet":
         g[n - 1] = x[n - 1]
     else:
         raise ValueError(f"far must be 'robin' or 'dirichlet', got {far!r}")
-    return x, p, g, eb.operator(eb.D_first, last)
+    # in extended precision: the residual's rounding floor on thousands of unknowns
+    # (see ElementBasis.operator)
+    return x, p, g, eb.operator(eb.D_first_exact, last, exact=True)
 
 
 def _stability_bound(eb, coords):
