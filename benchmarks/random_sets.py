@@ -47,7 +47,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from _machine import machine_info, results_dir  # noqa: E402
 
 TOL = 1e-10
-LIMIT = 60            # seconds per set (trace)
+#: seconds per set (trace); 60 until 2026-12-21, when the element residual in extended
+#: precision brought the long buckled sets (32, 38) from 210 to 290 s to 75 to 80 s
+LIMIT = int(__import__("os").environ.get("RANDOM_SETS_LIMIT", 300))
 LIMIT_ELEMENTS = 150  # the same for the elements prototype (no stability there)
 #: seconds for one point's truth (compare): the shooting from the Airy tail can take
 #: minutes on strongly bent states (set 0's branch to |Phi(0)| = 1.26 at S0 ~ 30)
