@@ -620,6 +620,5 @@ def test_a_long_mesh_solves_to_the_extended_precisions_floor():
     assert err_exact < 3e-13
     assert err_exact < err_double / 10
     # the double operator is the extended one rounded, and both assemble the same rows
-    n = eb.N + 1
     assert abs(eb.operator(eb.D_first_exact, eb.D_last_exact, exact=True).astype(float)
                - eb.operator(eb.D_first, eb.D_last)).max() == 0
