@@ -849,7 +849,13 @@ def refined_discretisation(basis, N, L, far, tol, coords="plate", breaks=()):
 def rounding_level(N, x, p=None):
     """``eps * N**2 * max|Phi|`` (one polynomial of degree ``N``) or ``eps * p * N *
     max|Phi|`` (``N / p`` elements of degree ``p``: the rounding of each element's
-    ``p**2``, accumulated over the elements): below this no collocation resolves ``x``."""
+    ``p**2``, accumulated over the elements): below this no collocation resolves ``x``.
+
+    On elements this models a residual in double; since 2026-12-21 the element residual is
+    evaluated in extended precision (see ``ElementBasis.operator``), and its rounding is far
+    below the model (the Airy problem on 27 313 unknowns: 8e-14 against 3.4e-10 in double).
+    The model is kept as it was: as the bounds' floor it is conservative, never below the
+    errors measured, and a lower floor would need its own measurements."""
     scale = N**2 if p is None else p * N
     return ROUNDING * _EPS * scale * max(float(np.abs(x).max()), 1e-300)
 
