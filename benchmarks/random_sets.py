@@ -467,7 +467,12 @@ def ratios(r):
         if f"err_{k}" in r and _measurable(r[f"err_{k}"], r[f"unc_{k}"]) and math.isfinite(b):
             out[k] = b / r[f"err_{k}"]
     e, u = point_error(r)
-    if "bound_point" in r and _measurable(e, u) and math.isfinite(r["bound_point"]):
+    # only where both truths are usable: with one of them uncertain the smaller error
+    # is not known, and the one left is an upper estimate of the point's error (set 20,
+    # 2026-12-21: a Phi(0) truth uncertain to 1.2e-9 left the parameter's 5.1e-11 against
+    # a point bound of 8.8e-12, the Phi(0) bound, while that Phi(0) was 2.8e-12 off)
+    usable = all(r[f"unc_{k}"] <= U_MAX for k in ("phi0", "param") if f"err_{k}" in r)
+    if "bound_point" in r and usable and _measurable(e, u) and math.isfinite(r["bound_point"]):
         out["point"] = r["bound_point"] / e
     return out
 
