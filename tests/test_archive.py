@@ -352,7 +352,7 @@ def _write_image(diag):
 
 def test_the_writers_low_level_calls_write_what_h5py_would(monkeypatch):
     # archive._write creates its attributes and datasets with h5py's low-level calls
-    # (h5py's own per-call checks were two thirds of a sweep member's archive image);
+    # (without h5py's per-call checks a three-branch member's image took 9.7 ms, not 16.0);
     # the file must be byte for byte what h5py's attrs[...] = and create_dataset write:
     # a plate with hysteresis (flags, notes, bounds), a user problem (string-array
     # attributes, a Hopf point's omega) and an onset curve

@@ -596,7 +596,7 @@ def _airy_newton(eb, c, exact):
     idx = [int(i) for i in np.flatnonzero(eb.interior)]
     g = ca.SX.zeros(n)
     g[idx] = -ca.DM(eb.S[idx] + c) * x[idx]
-    g[0], g[n - 1] = -airy(c)[0] * (1 + 0 * p), -airy(eb.L + c)[0]
+    g[0], g[n - 1] = -airy(c)[0], -airy(eb.L + c)[0]
     bvp = CompiledBVP(x, p, g, linear=A)
 
     def fun(y):

@@ -60,8 +60,9 @@ class CompiledBVP:
         if self.sparse:
             if left is not None:
                 raise ValueError("a sparse linear part does not go with left")
-            if linear.dtype == np.longdouble and np.longdouble != np.float64:
+            if linear.dtype == np.longdouble and np.finfo(np.longdouble).eps < np.finfo(float).eps:
                 # the residual's linear part in extended precision; the Jacobian its rounding
+                # (where longdouble is double, as on Windows, it is a double matrix like any)
                 self._exact = sps.csr_matrix(linear)
             sparse_linear, linear = sps.csc_matrix(linear, dtype=float), None
             if sparse_linear.shape != (n, n):
