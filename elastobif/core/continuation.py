@@ -764,10 +764,13 @@ class Continuation:
         k = self.opts.n_eigs
         pt.n_unstable = n_unstable
         idx = np.argsort(-G.diagonal().real, kind="stable")[:k]
-        pt.eigs = np.full(k, np.nan + 0j)
         lead = tracked_eigenvalues(G, idx)
         lead = lead[np.argsort(-lead.real, kind="stable")]
-        pt.eigs[:lead.size] = lead
+        if lead.size == k:
+            pt.eigs = lead.astype(complex)
+        else:
+            pt.eigs = np.full(k, np.nan + 0j)
+            pt.eigs[:lead.size] = lead
         pt.track = [self._tracker.epoch, A, G, margin, g]
 
     def _retrack(self, pt):

@@ -12,6 +12,7 @@ sign) without factorising again.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any, Optional
@@ -78,6 +79,14 @@ def lu_solve(lu, b):
     return x
 
 
+@functools.lru_cache(maxsize=16)
+def _arange(n):
+    """``0, ..., n - 1`` (read-only, cached: the identity permutation of a pivot vector)."""
+    a = np.arange(n, dtype=np.int32)
+    a.flags.writeable = False
+    return a
+
+
 def lu_logdet(lu):
     """Sign and log|det| of a matrix from its ``lu_factor`` output."""
     LU, piv = lu
@@ -85,7 +94,7 @@ def lu_logdet(lu):
     if not d.all():
         return 0.0, -math.inf
     # scipy's piv is 0-based: row i was swapped with row piv[i] (not swapped: piv[i] == i)
-    odd = (np.count_nonzero(d < 0) + np.count_nonzero(piv != np.arange(piv.size))) % 2
+    odd = (np.count_nonzero(d < 0) + np.count_nonzero(piv != _arange(piv.size))) % 2
     return (-1.0 if odd else 1.0), float(np.log(np.abs(d)).sum())
 
 

@@ -25,6 +25,7 @@ threshold on ``|beta|``.
 
 from __future__ import annotations
 
+import cmath
 import math
 
 import numpy as np
@@ -33,6 +34,8 @@ from scipy.linalg import lapack
 
 
 _SPLITS = {}
+#: the rounding of a product's entry per unit of its order (``SpectrumTracker.discs``)
+_EPS16 = 16.0 * float(np.finfo(float).eps)
 
 
 def _split(mass):
@@ -444,10 +447,9 @@ class SpectrumTracker:
         G = self.Xi @ (A @ self.X)
         # one non-finite entry makes the sum non-finite (an overflowing sum of
         # finite entries only costs a full solve)
-        if not np.isfinite(G.sum()):
+        if not cmath.isfinite(G.sum()):
             return None
-        margin = (16.0 * A.shape[0] * np.finfo(float).eps + self.inv_err) * self.kappa \
-            * float(np.abs(A).sum(axis=1).max())
+        margin = (A.shape[0] * _EPS16 + self.inv_err) * self.kappa * float(np.abs(A).sum(axis=1).max())
         return G, margin
 
 
@@ -456,12 +458,14 @@ class Discs:
     ``r`` for the scaling ``d`` (``None``: none) of the rows (``cols`` False) or of the
     columns (the discs of ``G^T``, which has the same eigenvalues)."""
 
-    __slots__ = ("c", "r", "d", "cols", "F")
+    __slots__ = ("c", "r", "d", "cols", "F", "spread")
 
-    def __init__(self, c, r, d, cols, F=None):
+    def __init__(self, c, r, d, cols, F=None, spread=None):
         self.c, self.r, self.d, self.cols = c, r, d, cols
         #: the off-diagonal moduli of ``G`` (kept for another scaling of the same discs)
         self.F = F
+        #: ``max(d) / min(d)`` (1 unscaled), which widens the rounding margin
+        self.spread = (1.0 if d is None else float(d.max() / d.min())) if spread is None else spread
 
     @property
     def key(self):
@@ -500,13 +504,14 @@ def perron_scaling(F, dist):
     return None
 
 
-def _off_axis(c, r, d, margin):
+def _off_axis(c, r, d, margin, spread=None):
     """Do the discs (centres ``c``, radii ``r`` in the scaling ``d``) avoid the axis
     once widened by the rounding margin? The margin bounds the row (and column) sums
     of the error of ``G``; in the scaling ``D`` that error is ``D^-1 dG D``, whose row
-    sums are at most ``max(d) / min(d)`` times as large."""
-    m = margin if d is None else margin * float(d.max() / d.min())
-    return bool((r < np.abs(c.real) - m).all())
+    sums are at most ``spread = max(d) / min(d)`` times as large."""
+    if spread is None:
+        spread = 1.0 if d is None else float(d.max() / d.min())
+    return bool((r + margin * spread < np.abs(c.real)).all())
 
 
 def gershgorin(G, margin, like=None, F=None):
@@ -523,7 +528,9 @@ def gershgorin(G, margin, like=None, F=None):
             r = F.sum(axis=0 if like.cols else 1)
         else:
             r = ((like.d @ F) if like.cols else (F @ like.d)) / like.d
-        return Discs(c, r, like.d, like.cols, F) if _off_axis(c, r, like.d, margin) else None
+        if not _off_axis(c, r, like.d, margin, like.spread):
+            return None
+        return Discs(c, r, like.d, like.cols, F, like.spread)
     dist = np.abs(c.real)
     dist -= margin
     r = F.sum(axis=1)
@@ -660,7 +667,7 @@ def tracked_eigenvalues(G, idx):
     ci = c[idx]
     den = ci[:, None] - c
     # the term j = i left out: its (finite) numerator over an infinite denominator
-    den[np.arange(idx.size), idx] = np.inf
+    den.flat[idx + c.size * np.arange(idx.size)] = np.inf
     num = G[idx] * G[:, idx].T
     num /= den
     return ci + num.sum(axis=1)
