@@ -700,17 +700,21 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
         return None, None, f"no finer discretisation found ({why})"
     log.info("re-discretising at %s = %.6g: N %d -> %d, L %g -> %g%s (%s)", param, last.lam, d.N, disc.N, d.L,
              disc.L, f" ({len(_breaks(disc)) - 1} elements)" if _breaks(disc) else "", why)
-    def solve_all(disc):
+    # every point's profile and tangent in one interpolation (the tail beyond the old L,
+    # if the domain grew, from each point's own c)
+    c_all = np.array([c_coefficient(*(float(v) for v in to_plate(cn._params(pt.lam), coords)[1:]),
+                                    float(pt.y[0])) for pt in points])
+    cols = np.column_stack([pt.y[:-1] for pt in points] + [pt.t[:-1] for pt in points])
+
+    def transfer_all(disc):
+        return _transfer_many(basis, d.N, d.L, _breaks(d), cols, np.concatenate([c_all, c_all]), disc)
+
+    def solve_all(disc, both=None):
         cn2 = Continuation(disc.system, cn.p, cn.k, cn.opts)
         cn2.disc, cn2.refine = disc, cn.refine
         moved = []
-        # every point's profile and tangent in one interpolation (the tail beyond the
-        # old L, if the domain grew, from each point's own c)
-        c = np.array([c_coefficient(*(float(v) for v in to_plate(cn._params(pt.lam), coords)[1:]),
-                                    float(pt.y[0])) for pt in points])
-        both = _transfer_many(basis, d.N, d.L, _breaks(d),
-                              np.column_stack([pt.y[:-1] for pt in points] + [pt.t[:-1] for pt in points]),
-                              np.concatenate([c, c]), disc)
+        if both is None:
+            both = transfer_all(disc)
         nested = _nested(d, disc)
         for j, pt in enumerate(points):
             x, tx = both[:, j], both[:, len(points) + j]
@@ -750,9 +754,26 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
             moved.append(new)
         return cn2, moved
 
-    out = solve_all(disc)
+    both = transfer_all(disc)
     # every point of the branch, not only the last, must be resolved on the new
-    # elements: halve those on which one of them has a tail near tol, and solve again
+    # elements: halve those on which one of them has a tail near tol. First on the
+    # profiles moved onto the new mesh (resolved on the old one, they are within its
+    # error of their solutions here): each round costs an interpolation, where a round
+    # of solves cost a minute on random set 42 (557 points, 12 000 unknowns, three
+    # rounds); then on the solutions, and solve again
+    for _ in range(4):
+        if not _breaks(disc):
+            break
+        breaks = split_breaks(disc.basis, both[:, :len(points)], SETTLE * tol)
+        if len(breaks) == len(disc.basis.breaks):
+            break
+        try:
+            disc = _make_disc(("elements", breaks, disc.L), basis, far, tol, coords)
+        except ValueError as exc:
+            return None, None, str(exc)
+        log.info("re-discretising: %d elements, for every point of the branch (moved profiles)", disc.basis.K)
+        both = transfer_all(disc)
+    out = solve_all(disc, both)
     for _ in range(3):
         if out[0] is None or not _breaks(disc):
             break
@@ -939,6 +960,11 @@ def _trivial_bp_shift(cn2, lam0):
     return lam - lam0 if lam is not None else float("nan")
 
 
+#: the key in a bounds' cache of the last sparse factorisation on a refined mesh:
+#: ``(refined mesh's key, SuperLU)``, reused by the next point's chord method
+_LU_KEY = "_chord_lu"
+
+
 def _refined(cn, y, t, kind, far, tol, cache):
     """The point ``(y, t)`` of continuation ``cn`` solved again on
     :func:`refined_discretisation`, on its own Keller hyperplane (regular at folds):
@@ -970,7 +996,24 @@ def _refined(cn, y, t, kind, far, tol, cache):
     # stalls); on elements by a chord method: the moved point is within the coarse
     # mesh's error of the refined solution, and each step costs a solve, not an LU
     tol2 = max(cn2.opts.tol, rnd)
-    res = cn2.correct(y2, row, row @ y2, chord=cn2.sparse, tol=tol2)
+    res = None
+    reuse = cn2.sparse and kind not in ("BP", "LP")
+    if reuse and cache.get(_LU_KEY, (None,))[0] == key:
+        # the chord method on the factorisation of the branch's last refined point (a
+        # step away: it contracts, more slowly than its own LU, at the cost of a solve
+        # a step; an LU of 30 000 unknowns costs tens of them). A branch point's or a
+        # fold's tangent and determinant come from res.lu: their own. To a hundredth
+        # of tol2: the last step of a chord contracting by q leaves q times itself (its
+        # own LU's q is second order, near zero). At a tenth, bounds on random set 10
+        # were up to 8 times those from the point's own LU; at a hundredth and at a
+        # thousandth alike up to 2.2 times, never below: the refined solve's rounding
+        res = cn2.correct(y2, row, row @ y2, chord=True, tol=0.01 * tol2, lu0=cache[_LU_KEY][1], contract=True)
+        if not res.success:
+            res = None
+    if res is None:
+        res = cn2.correct(y2, row, row @ y2, chord=cn2.sparse, tol=tol2)
+        if reuse and res.success:
+            cache[_LU_KEY] = (key, res.lu)
     if not res.success and cn2.sparse:
         res = cn2.correct(y2, row, row @ y2, tol=tol2)
     if not res.success and kind == "BP":

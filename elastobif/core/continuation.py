@@ -447,12 +447,12 @@ class Continuation:
         chk = self.system.check
         return chk(y[:-1]) if chk is not None else None
 
-    def correct(self, y_guess, row, target, max_iter=None, contract=False, chord=False, tol=None):
-        """Newton on ``r = 0, row . y = target`` (``chord``: see :func:`newton`; ``tol``:
-        instead of the options')."""
+    def correct(self, y_guess, row, target, max_iter=None, contract=False, chord=False, tol=None, lu0=None):
+        """Newton on ``r = 0, row . y = target`` (``chord``, ``lu0``: see :func:`newton`;
+        ``tol``: instead of the options')."""
         return newton(self._bordered(row, target), y_guess, tol or self.opts.tol,
                       max_iter or self.opts.max_newton, check=self._check, contract=contract,
-                      sparse=self.sparse, chord=chord, early=not self._locating)
+                      sparse=self.sparse, chord=chord, early=not self._locating, lu0=lu0)
 
     def _logdet_jx(self, Jx):
         """Sign and log|det| of ``Jx`` (dense LAPACK LU, or SuperLU for a sparse system)."""

@@ -294,12 +294,24 @@ class ElementBasis:
         S_new = np.atleast_1d(np.asarray(S_new, dtype=float))
         values = np.asarray(values)
         el = self.element_of(S_new)
-        out = np.empty(S_new.shape + values.shape[1:])
-        b = self.breaks
-        for e in np.unique(el):
-            m = el == e
-            x = np.clip(2.0 * (S_new[m] - b[e]) / self._h[e], 0.0, 2.0)
-            out[m] = self._ref.interpolate(self.element_values(values, e), x)
+        # every point at once, each from its element's p + 1 values: the reference
+        # element's barycentric formula (as Basis.interpolate) on a gathered block
+        # (a loop over the elements cost O(K) passes over the points: 100 s of random
+        # set 42's 770 s, with 774 elements and 31 000 points a transfer)
+        ref, p = self._ref, self.p
+        x = np.clip(2.0 * (S_new - np.asarray(self.breaks)[el]) / self._h[el], 0.0, 2.0) - 1.0
+        diff = x[:, None] - ref._x[None, :]
+        exact = np.abs(diff) <= 1e-15
+        diff[exact] = 1.0
+        k = ref._lam[None, :] / diff
+        V = values[(el * p)[:, None] + np.arange(p + 1)[None, :]]
+        den = k.sum(axis=1)
+        if values.ndim == 1:
+            out = np.einsum("ij,ij->i", k, V) / den
+        else:
+            out = np.einsum("ij,ij...->i...", k, V) / den.reshape((-1,) + (1,) * (values.ndim - 1))
+        rows, cols = np.nonzero(exact)
+        out[rows] = V[rows, cols]
         return out
 
     def last_coefficients(self, values, k=3):

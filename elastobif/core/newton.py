@@ -242,7 +242,7 @@ def _no_convergence(y, max_iter, res, step_norm):
 
 
 def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, sparse=False, chord=False,
-           early=True):
+           early=True, lu0=None):
     """Solve ``F(y) = 0`` by Newton's method.
 
     Parameters
@@ -267,6 +267,10 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, 
         :func:`splu_factor`, and the result's ``lu`` is the ``SuperLU`` object
         (use :func:`splu_solve` and :func:`splu_logdet` on it). The dense path
         is unchanged.
+    lu0 : SuperLU, optional
+        Sparse chord method only: this factorisation (of a nearby point's Jacobian)
+        instead of one at ``y0``. The iterate it converges to solves ``F = 0`` all the
+        same; only the rate depends on how near. Pass ``contract=True`` with it.
     chord : bool
         Sparse path: factorise the Jacobian at ``y0`` only and reuse it (a chord
         method, linear convergence): for a start within rounding of the solution
@@ -279,7 +283,9 @@ def newton(fun, y0, tol, max_iter=12, check=None, damped=False, contract=False, 
         where a test function is read from the factorisation to locate a point.
     """
     if sparse:
-        return _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord, early)
+        return _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord, early, lu0)
+    if lu0 is not None:
+        raise ValueError("lu0 is for the sparse chord method")
     y = np.array(y0, dtype=float)
     if not math.isfinite(y.sum()):
         return NewtonResult(y, False, "non-finite values", "non-finite iterate", 0, math.nan)
@@ -339,13 +345,16 @@ def _rounding(y, step, tol, pivots, k, res, lu):
                         f"of the linear solve at n = {len(y)} (pivot ratio {pivots:.1e})", k, res, lu)
 
 
-def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord=False, early=True):
+def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord=False, early=True, lu0=None):
     """:func:`newton` with a sparse Jacobian: the same criteria, step by step."""
     y = np.array(y0, dtype=float)
     if not math.isfinite(y.sum()):
         return NewtonResult(y, False, "non-finite values", "non-finite iterate", 0, math.nan)
+    if lu0 is not None and not chord:
+        raise ValueError("lu0 is for the chord method")
     step_norm = last_step = last_res = math.inf
     band = 0
+    lu, dmin, dmax = lu0, 1.0, 1.0
     for k in range(max_iter + 1):
         if check is not None:
             msg = check(y)
@@ -356,7 +365,7 @@ def _newton_sparse(fun, y0, tol, max_iter, check, damped, contract, chord=False,
         res = float(np.abs(F).max())
         if not (math.isfinite(res) and np.all(np.isfinite(J.data))):
             return NewtonResult(y, False, "non-finite values", "non-finite residual or Jacobian", k, math.nan)
-        if not (chord and k > 0):
+        if not (chord and (k > 0 or lu0 is not None)):
             lu = splu_factor(J)
             if lu is None:
                 return NewtonResult(y, False, "singular Jacobian", "singular Jacobian", k, res)
