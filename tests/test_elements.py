@@ -65,6 +65,14 @@ def test_interpolation_and_tails():
     Snew = np.linspace(0.0, 4.0, 57)
     np.testing.assert_allclose(eb.interpolate(f, Snew), np.sin(2 * Snew), atol=1e-10)
     np.testing.assert_allclose(eb.interpolate(f, eb.S), f, atol=0)
+    # several profiles at once, at the interfaces and the ends too: each column as alone
+    F = np.column_stack([f, np.cos(eb.S), eb.S**3])
+    at = np.concatenate([Snew, [0.0, 1.0, 2.5, 4.0]])
+    got = eb.interpolate(F, at)
+    assert got.shape == (at.size, 3)
+    for j in range(3):
+        np.testing.assert_allclose(got[:, j], eb.interpolate(F[:, j], at), rtol=1e-15, atol=1e-15)
+    np.testing.assert_allclose(got[:, 2], at**3, rtol=1e-13, atol=1e-13)
     # a piecewise polynomial of degree 5: every tail coefficient (degrees 10..12) is zero
     assert eb.tail(eb.S**5 - eb.S, k=3) < 1e-13
     t = eb.tails(np.sin(8 * eb.S))

@@ -162,3 +162,31 @@ def test_newton_does_not_stop_early_where_convergence_is_linear():
     r2 = newton(f2, np.array([1.0]), 1e-10, max_iter=60, early=False)
     assert r1.success and r2.success and early == late
     assert abs(r1.y[0]) <= 1e-10
+
+
+def test_sparse_chord_on_a_nearby_factorisation_converges_to_the_solution():
+    # u'' = exp(u) - 1 + a on a grid (a sparse, nonlinear system): the chord method on
+    # the LU of the solution at a = 0.10 solves the system at a = 0.11 to the solution
+    # full Newton finds, with no LU of its own; one far off (a = 3) does not contract
+    # and says so instead of returning another point
+    import scipy.sparse as sps
+    from elastobif.core.newton import splu_factor
+    n = 200
+    h = 1.0 / (n + 1)
+    D2 = sps.diags([np.ones(n - 1), -2 * np.ones(n), np.ones(n - 1)], [-1, 0, 1]) / h**2
+
+    def fun_at(a):
+        return lambda y: (D2 @ y - np.exp(y) + 1.0 - a, sps.csc_matrix(D2 - sps.diags(np.exp(y))))
+    y0 = newton(fun_at(0.10), np.zeros(n), 1e-13, sparse=True).y
+    lu0 = splu_factor(fun_at(0.10)(y0)[1])
+    exact = newton(fun_at(0.11), y0, 1e-14, sparse=True, early=False)
+    assert exact.success
+    r = newton(fun_at(0.11), y0, 1e-13, sparse=True, chord=True, lu0=lu0, contract=True)
+    assert r.success and r.lu is lu0
+    assert np.abs(r.y - exact.y).max() <= 1e-13
+    # a factorisation of another system altogether: the steps grow, the chord stops
+    far = splu_factor(sps.csc_matrix(D2 + 5e5 * sps.eye(n)))
+    bad = newton(fun_at(0.11), y0, 1e-13, sparse=True, chord=True, lu0=far, contract=True, max_iter=50)
+    assert not bad.success
+    with pytest.raises(ValueError, match="chord"):
+        newton(fun_at(0.11), y0, 1e-13, sparse=True, lu0=lu0)
