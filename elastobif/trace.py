@@ -835,6 +835,8 @@ ROUND_OWN = 64
 #: solution's own error (spectrally smaller, but not zero) and the rounding of both
 SAFETY = 2.0
 _EPS = float(np.finfo(float).eps)
+#: the element residual is evaluated in a precision beyond double (see rounding_level)
+_EXTENDED = bool(np.finfo(np.longdouble).eps < np.finfo(float).eps)
 #: the least bound on a located branch point, in ulps of its value (the bordered
 #: determinant's root is found to a few ulps; measured: 12 ulps off the exact Airy
 #: onset on elements at S0 = 70.7, where both meshes agree to the last bit)
@@ -868,16 +870,23 @@ def refined_discretisation(basis, N, L, far, tol, coords="plate", breaks=()):
 
 
 def rounding_level(N, x, p=None):
-    """``eps * N**2 * max|Phi|`` (one polynomial of degree ``N``) or ``eps * p * N *
-    max|Phi|`` (``N / p`` elements of degree ``p``: the rounding of each element's
-    ``p**2``, accumulated over the elements): below this no collocation resolves ``x``.
+    """``eps * N**2 * max|Phi|`` (one polynomial of degree ``N``) or, on ``N / p``
+    elements of degree ``p``, ``eps * N * max|Phi|``: below this no collocation
+    resolves ``x``.
 
-    On elements this models a residual in double; since 2026-12-21 the element residual is
-    evaluated in extended precision (see ``ElementBasis.operator``), and its rounding is far
-    below the model (the Airy problem on 27 313 unknowns: 8e-14 against 3.4e-10 in double).
-    The model is kept as it was: as the bounds' floor it is conservative, never below the
-    errors measured, and a lower floor would need its own measurements."""
-    scale = N**2 if p is None else p * N
+    On elements the residual is evaluated in extended precision (``ElementBasis.operator``
+    and ``CompiledBVP``), and Newton is an iterative refinement whose floor is the LU's
+    rounding of each correction: ``eps * N`` is a worst case of that (the Airy problem on
+    27 313 unknowns: 8e-14, the model 6e-12). Where ``longdouble`` is double (as on
+    Windows) the residual is in double and the level ``eps * p * N * max|Phi|`` (each
+    element's ``p**2`` accumulated over the elements: 3.4e-10 measured on that Airy
+    problem), as it was everywhere until 2026-12-21. With that level the refined solves
+    of the bounds stopped at it (their Newton tolerance), and the bounds on elements were
+    up to 84 times the true error on the random benchmark (set 10: 8 to 84)."""
+    if p is None:
+        scale = N**2
+    else:
+        scale = N if _EXTENDED else p * N
     return ROUNDING * _EPS * scale * max(float(np.abs(x).max()), 1e-300)
 
 
