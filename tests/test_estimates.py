@@ -361,3 +361,35 @@ def test_bounds_at_the_rounding_floor_of_a_small_mesh_are_not_below_the_truth():
         true_T0 = sh.solve_param(b.values[i], q["S0"], q["theta_e"], q["dtheta"], b.phi0[i], "T0")[0]
         assert abs(true_phi0 - b.phi0[i]) <= b.error_phi0[i], (i, true_phi0 - b.phi0[i], b.error_phi0[i])
         assert abs(true_T0 - b.values[i]) <= b.error_param[i], (i, true_T0 - b.values[i], b.error_param[i])
+
+
+def test_bounds_on_spectral_elements_against_the_shooting():
+    """Random set 12 of benchmarks/random_sets.py (``S0`` from 22.12 to 26.55, spectral
+    elements, ``N = 1472``): at the last points, where the true errors are 1e-13 to 2e-11
+    (the benchmark's truth: the shooting of benchmarks/_shooting.py from the linear tail,
+    no collocation, with its uncertainty), every bound is at least the error and, where
+    the error is well above the truth's uncertainty, at most 10 times it. With the
+    element residual's rounding level taken as that of a residual in double (``eps p N'
+    max|Phi|``) the refined solves stopped at it and the bounds were 15 to 31 times these
+    errors."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import random_sets as R
+    q = dict(T0=6.366073941572907, theta_e=1.9306162490573329, dtheta=-0.19952994582405614)
+    mid = 0.5 * (17.696851449959205 + 26.54527717493881)
+    d = eb.trace(eb.Plate(S0=mid, **q), "S0", 26.54527717493881, switch=False, eigen=False)
+    b = d.branches[0]
+    assert b.breaks and not b.flagged
+    checked = 0
+    for i in (len(b) - 1, len(b) - 6, len(b) - 11):
+        if b.kinds[i]:
+            continue
+        r = R.compare_point(b, i)
+        for e, u, bound in ((r["err_phi0"], r["unc_phi0"], b.error_phi0[i]),
+                            (r["err_param"], r["unc_param"], b.error_param[i])):
+            assert e - u <= bound, (i, e, u, bound)
+            if e > 10 * u and e > 1e-13:
+                assert bound <= 10 * e, (i, e, bound)
+                checked += 1
+    assert checked >= 3
