@@ -882,7 +882,7 @@ def rounding_level(N, x, p=None):
     element's ``p**2`` accumulated over the elements: 3.4e-10 measured on that Airy
     problem), as it was everywhere until 2026-12-21. With that level the refined solves
     of the bounds stopped at it (their Newton tolerance), and the bounds on elements were
-    up to 84 times the true error on the random benchmark (set 10: 8 to 84)."""
+    up to 84 times the true error on the random benchmark (set 10: 8.3 to 84)."""
     if p is None:
         scale = N**2
     else:
