@@ -754,36 +754,40 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
             moved.append(new)
         return cn2, moved
 
-    both = transfer_all(disc)
+    def halved(disc, X):
+        """``disc`` with every element halved on which a column of ``X`` has a tail near
+        ``tol``; ``None`` where there is none (``ValueError``: no such mesh)."""
+        breaks = split_breaks(disc.basis, X, SETTLE * tol)
+        if len(breaks) == len(disc.basis.breaks):
+            return None
+        return _make_disc(("elements", breaks, disc.L), basis, far, tol, coords)
+
     # every point of the branch, not only the last, must be resolved on the new
     # elements: halve those on which one of them has a tail near tol. First on the
     # profiles moved onto the new mesh (resolved on the old one, they are within its
     # error of their solutions here): each round costs an interpolation, where a round
     # of solves cost a minute on random set 42 (557 points, 12 000 unknowns, three
     # rounds); then on the solutions, and solve again
+    both = transfer_all(disc)
     for _ in range(4):
-        if not _breaks(disc):
-            break
-        breaks = split_breaks(disc.basis, both[:, :len(points)], SETTLE * tol)
-        if len(breaks) == len(disc.basis.breaks):
-            break
         try:
-            disc = _make_disc(("elements", breaks, disc.L), basis, far, tol, coords)
+            new = halved(disc, both[:, :len(points)]) if _breaks(disc) else None
         except ValueError as exc:
             return None, None, str(exc)
+        if new is None:
+            break
+        disc = new
         log.info("re-discretising: %d elements, for every point of the branch (moved profiles)", disc.basis.K)
         both = transfer_all(disc)
     out = solve_all(disc, both)
     for _ in range(3):
-        if out[0] is None or not _breaks(disc):
-            break
-        breaks = split_breaks(disc.basis, np.column_stack([q.y[:-1] for q in out[1]]), SETTLE * tol)
-        if len(breaks) == len(disc.basis.breaks):
-            break
         try:
-            disc = _make_disc(("elements", breaks, disc.L), basis, far, tol, coords)
+            new = halved(disc, np.column_stack([q.y[:-1] for q in out[1]])) if out[0] is not None and _breaks(disc) else None
         except ValueError as exc:
             return None, None, str(exc)
+        if new is None:
+            break
+        disc = new
         log.info("re-discretising: %d elements, for every point of the branch", disc.basis.K)
         out = solve_all(disc)
     if out[0] is None:
