@@ -16,6 +16,7 @@ import numpy as np
 from scipy import optimize, special
 
 from .archive import LiveArchive
+from .core.basis import EXTENDED
 from .core.continuation import ContPoint, ContinuationOptions, Continuation
 from .core.driver import start_points, trace_diagram
 from .core.threads import single_threaded
@@ -839,8 +840,6 @@ ROUND_OWN = 64
 #: solution's own error (spectrally smaller, but not zero) and the rounding of both
 SAFETY = 2.0
 _EPS = float(np.finfo(float).eps)
-#: the element residual is evaluated in a precision beyond double (see rounding_level)
-_EXTENDED = bool(np.finfo(np.longdouble).eps < np.finfo(float).eps)
 #: the least bound on a located branch point, in ulps of its value (the bordered
 #: determinant's root is found to a few ulps; measured: 12 ulps off the exact Airy
 #: onset on elements at S0 = 70.7, where both meshes agree to the last bit)
@@ -890,7 +889,7 @@ def rounding_level(N, x, p=None):
     if p is None:
         scale = N**2
     else:
-        scale = N if _EXTENDED else p * N
+        scale = N if EXTENDED else p * N
     return ROUNDING * _EPS * scale * max(float(np.abs(x).max()), 1e-300)
 
 

@@ -64,6 +64,9 @@ def _second_D(x, D):
 #: more bits than double; where ``longdouble`` is double, as on some platforms, the
 #: construction is simply done in double)
 LD = np.longdouble
+#: ``LD`` is finer than double (not so where it is double): what a residual evaluated
+#: in it gains (``bvp.CompiledBVP``) and the rounding model of the bounds assumes
+EXTENDED = bool(np.finfo(LD).eps < np.finfo(float).eps)
 
 
 def _legendre_ld(N, x):

@@ -20,6 +20,8 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sps
 
+from .basis import EXTENDED
+
 
 class CompiledBVP:
     """Residual ``r(x, p)``, ``dr/dx`` and ``dr/dp`` of a discretised BVP.
@@ -60,7 +62,7 @@ class CompiledBVP:
         if self.sparse:
             if left is not None:
                 raise ValueError("a sparse linear part does not go with left")
-            if linear.dtype == np.longdouble and np.finfo(np.longdouble).eps < np.finfo(float).eps:
+            if linear.dtype == np.longdouble and EXTENDED:
                 # the residual's linear part in extended precision; the Jacobian its rounding
                 # (where longdouble is double, as on Windows, it is a double matrix like any)
                 self._exact = sps.csr_matrix(linear)

@@ -465,7 +465,7 @@ class Discs:
         #: the off-diagonal moduli of ``G`` (kept for another scaling of the same discs)
         self.F = F
         #: ``max(d) / min(d)`` (1 unscaled), which widens the rounding margin
-        self.spread = (1.0 if d is None else float(d.max() / d.min())) if spread is None else spread
+        self.spread = _spread(d) if spread is None else spread
 
     @property
     def key(self):
@@ -504,13 +504,18 @@ def perron_scaling(F, dist):
     return None
 
 
+def _spread(d):
+    """``max(d) / min(d)`` of a scaling (1 unscaled)."""
+    return 1.0 if d is None else float(d.max() / d.min())
+
+
 def _off_axis(c, r, d, margin, spread=None):
     """Do the discs (centres ``c``, radii ``r`` in the scaling ``d``) avoid the axis
     once widened by the rounding margin? The margin bounds the row (and column) sums
     of the error of ``G``; in the scaling ``D`` that error is ``D^-1 dG D``, whose row
     sums are at most ``spread = max(d) / min(d)`` times as large."""
     if spread is None:
-        spread = 1.0 if d is None else float(d.max() / d.min())
+        spread = _spread(d)
     return bool((r + margin * spread < np.abs(c.real)).all())
 
 
@@ -543,9 +548,9 @@ def gershgorin(G, margin, like=None, F=None):
         return Discs(c, rc, None, True, F)
     d = perron_scaling(F, dist)
     if d is not None:
-        r = (F @ d) / d
-        if _off_axis(c, r, d, margin):
-            return Discs(c, r, d, False, F)
+        r, s = (F @ d) / d, _spread(d)
+        if _off_axis(c, r, d, margin, s):
+            return Discs(c, r, d, False, F, s)
     tries = [(int(np.count_nonzero(~ok)), False, F, r), (int(np.count_nonzero(~okc)), True, F.T, rc)]
     nbad, cols, M, r = min(tries, key=lambda t: t[0])
     if nbad > 8:
@@ -571,8 +576,8 @@ def gershgorin(G, margin, like=None, F=None):
         r[i] = r[i] / k
         d[i] *= k
     # the radii from the final scaling, computed afresh (not accumulated)
-    r = ((d @ F) if cols else (F @ d)) / d
-    return Discs(c, r, d, cols, F) if _off_axis(c, r, d, margin) else None
+    r, s = ((d @ F) if cols else (F @ d)) / d, _spread(d)
+    return Discs(c, r, d, cols, F, s) if _off_axis(c, r, d, margin, s) else None
 
 
 def joint_gershgorin(Ga, ma, Gb, mb, Fa=None, Fb=None):
@@ -590,10 +595,10 @@ def joint_gershgorin(Ga, ma, Gb, mb, Fa=None, Fb=None):
     d = perron_scaling(np.maximum(Fa / da[:, None], Fb / db[:, None]), np.ones(ca.size))
     if d is None:
         return None
-    ra, rb = (Fa @ d) / d, (Fb @ d) / d
-    if not (_off_axis(ca, ra, d, ma) and _off_axis(cb, rb, d, mb)):
+    ra, rb, s = (Fa @ d) / d, (Fb @ d) / d, _spread(d)
+    if not (_off_axis(ca, ra, d, ma, s) and _off_axis(cb, rb, d, mb, s)):
         return None
-    return Discs(ca.copy(), ra, d, False, Fa), Discs(cb.copy(), rb, d, False, Fb)
+    return Discs(ca.copy(), ra, d, False, Fa, s), Discs(cb.copy(), rb, d, False, Fb, s)
 
 
 def axis_disc(G, margin, F=None):
