@@ -15,7 +15,7 @@ import pytest
 import elastobif as eb
 from elastobif.core import continuation as C
 from elastobif.core.stability import (SpectrumTracker, axis_disc, det_sign_count, gershgorin, joint_gershgorin,
-                                      perron_scaling, reduced_operator)
+                                      perron_scaling, reduced_operator, stale_column)
 
 from _scenes import BUCKLING_PLATE, DEFAULT_PLATE
 
@@ -243,6 +243,56 @@ def test_det_sign_count_against_a_closed_form():
         assert det_sign_count(A(mu), ax[1].c, i) == 1 + (mu > 0), mu
         checked += 1
     assert checked >= 4, checked
+
+
+def test_axis_disc_in_the_last_scaling_settles_what_the_unscaled_discs_cannot():
+    """``G(mu)`` = a strong lower and a weak upper triangle on the diagonal ``(mu, -4,
+    -6, -8, -10, 3)``: unscaled, every row and column disc but the first two meets the
+    axis; the Perron scaling of ``G(1)`` (the last point's) takes them off it. For
+    ``|mu| <= 1e-3`` no scaling takes disc 0 off the axis, and only in that scaling is
+    it the one disc on the axis, isolated: the count from ``sign det`` is then the
+    exact one (LAPACK's eigenvalues of ``G(mu)``)."""
+    def G(mu):
+        n = 6
+        M = np.tril(np.full((n, n), 1.5), -1) + np.triu(np.full((n, n), 0.002), 1)
+        return M + np.diag([mu, -4.0, -6.0, -8.0, -10.0, 3.0])
+    hint = gershgorin(G(1.0), 0.0)
+    assert hint is not None and hint.d is not None
+    for mu in (1e-3, -1e-3, 1e-4, -1e-4):
+        g = G(mu)
+        exact = int(np.count_nonzero(np.linalg.eigvals(g).real > 0))
+        assert gershgorin(g, 0.0) is None and axis_disc(g, 0.0) is None, mu
+        ax = axis_disc(g, 0.0, like=hint)
+        assert ax is not None and ax[0] == 0, mu
+        assert det_sign_count(g, ax[1].c, ax[0]) == exact, mu
+
+
+@pytest.mark.parametrize("new, e, a", [(0.5, 0.05, 1.0), (0.5, 0.1, 1.0), (-0.5, 0.1, 0.5)])
+def test_stale_column_is_the_eigenvector_that_moved(new, e, a):
+    """The spectrum ``(2, -1, -3, ...)`` in an orthogonal basis ``Q``; then every
+    eigenvector moves by ``e`` and the one of ``-1`` by ``a`` more, and ``-1`` goes to
+    ``new``. In the old basis the discs do not certify; :func:`stale_column` names the
+    column of ``-1`` (the second: the basis is sorted by real part), and once that
+    column alone is renewed the discs certify the exact count."""
+    rng = np.random.default_rng(5)
+    n = 8
+    Q, _ = np.linalg.qr(rng.standard_normal((n, n)))
+    E = rng.standard_normal((n, n))
+    lam0 = [-1.0, -3.0, -4.0, -5.0, -6.5, -8.0, 2.0, -12.0]
+    X1 = Q + e * E
+    X1[:, 0] = Q[:, 0] + a * (Q[:, 1] + Q[:, 6] + Q[:, 3])
+    A1 = _matrix([new] + lam0[1:], X1)
+    tr = SpectrumTracker()
+    tr.reset(_matrix(lam0, Q))
+    G, margin = tr.discs(A1)
+    assert gershgorin(G, margin) is None
+    cols = stale_column(G, margin)
+    assert list(cols) == [1]
+    assert tr.refresh(A1, cols)
+    G, margin = tr.discs(A1)
+    g = gershgorin(G, margin)
+    assert g is not None
+    assert int(np.count_nonzero(g.c.real > 0)) == int(np.count_nonzero(np.linalg.eigvals(A1).real > 0))
 
 
 @pytest.mark.parametrize("case", ["close crossings", "near equal", "pair from two real"])

@@ -137,9 +137,9 @@ from scipy.sparse.linalg import ArpackNoConvergence
 
 from .newton import newton, lu_factor, lu_logdet, lu_solve, splu_factor, splu_logdet
 from .stability import (SpectrumTracker, axis_disc, det_sign_count, eigenvalues, gershgorin, joint_gershgorin,
-                        leading, nearest_eigenvalues, reduced_operator, refine_eigenvalue, sparse_eigenvalues,
-                        spectrum, top_eigenvalues,
-                        touching, tracked_eigenvalues)
+                        leading, nearest_eigenvalues, offdiag_abs, reduced_operator, refine_eigenvalue,
+                        sparse_eigenvalues, spectrum, stale_column, top_eigenvalues, touching,
+                        tracked_eigenvalues)
 
 log = logging.getLogger(__name__)
 
@@ -712,39 +712,42 @@ class Continuation:
         """The count and leading eigenvalues of the reduced operator ``A`` of ``pt``:
         Gershgorin discs in the tracker's basis, or a full solve that renews it."""
         tr, k = self._tracker, self.opts.n_eigs
-        got = tr.discs(A)
-        if got is not None:
+        for attempt in range(3):
+            if attempt:
+                # eigenvectors that moved: renew those columns only, first the one
+                # whose column disc is widest for its distance from the axis (the
+                # eigenvalue that moved most: on the plate's straight branch, the one
+                # that crosses), then those whose discs still meet the axis
+                cols = stale_column(G, margin, F) if attempt == 1 else touching(G, margin, F, hint)
+                if not (0 < cols.size <= 4 and tr.refresh(A, cols)):
+                    break
+                self.refreshed += 1
+            got = tr.discs(A)
+            if got is None:
+                break
             G, margin = got
+            F = offdiag_abs(G)
             # first the scaling of the last point certified in this basis (usually the
             # step's other end: then both ends share it, see _tracked_crossings)
-            hint = self._hint
-            g = gershgorin(G, margin, hint[1]) if hint is not None and hint[0] == tr.epoch else None
+            hint = self._hint[1] if self._hint is not None and self._hint[0] == tr.epoch else None
+            g = gershgorin(G, margin, hint, F) if hint is not None else None
             if g is None:
-                g = gershgorin(G, margin)
-            if g is None and np.isrealobj(A):
-                # one real eigenvalue near the axis (next to a branch point or a fold,
-                # or on one: a located point), isolated in its disc: its sign from
-                # sign det A (see core.stability.axis_disc), no new basis
-                ax = axis_disc(G, margin)
-                n_u = det_sign_count(A, ax[1].c, ax[0]) if ax is not None else None
-                if n_u is not None:
-                    self._tracked_point(pt, A, G, margin, False, n_u)
-                    self.det_certified += 1
-                    return
-            if g is None:
-                # a few eigenvectors that moved: renew those columns only
-                bad = touching(G, margin)
-                if 0 < bad.size <= 4 and tr.refresh(A, bad):
-                    got = tr.discs(A)
-                    if got is not None:
-                        G, margin = got
-                        g = gershgorin(G, margin)
-                        self.refreshed += 1
+                g = gershgorin(G, margin, F=F)
             if g is not None:
                 self._tracked_point(pt, A, G, margin, g, int(np.count_nonzero(g.c.real > 0)))
                 self._hint = (tr.epoch, g)
                 self.tracked += 1
                 return
+            if np.isrealobj(A):
+                # one real eigenvalue near the axis (next to a branch point or a fold,
+                # or on one: a located point), isolated in its disc: its sign from
+                # sign det A (see core.stability.axis_disc), no new basis
+                ax = axis_disc(G, margin, F, hint)
+                n_u = det_sign_count(A, ax[1].c, ax[0]) if ax is not None else None
+                if n_u is not None:
+                    self._tracked_point(pt, A, G, margin, False, n_u)
+                    self.det_certified += 1
+                    return
         self.full_solves += 1
         if not self._renew:
             pt.spectrum = spectrum(A, np.ones(A.shape[0]))

@@ -298,11 +298,15 @@ class SpectrumTracker:
     eigenvalue alone is near the axis (its disc the only one on it, and isolated),
     its sign is that of ``det A`` times the parity of the other left centres
     (:func:`axis_disc`). Where none of that certifies, the point gets a full solve,
-    which becomes the new basis. Rounding: ``X^-1`` is computed (and updated column by
-    column), so ``G`` is similar to ``A'`` only up to ``E = X^-1 X - I``, measured
-    after every change of the basis; every disc is widened by ``margin``,
-    ``(16 n eps + ||E||_F) ||X||_F ||X^-1||_F ||A'||_inf`` (a basis with ``||E||_F``
-    above ``1e-8`` is dropped), times ``max(d) / min(d)`` in a scaling ``d``.
+    which becomes the new basis; before that, a few columns are renewed by inverse
+    iteration (:meth:`refresh`): first the one furthest from an eigenvector
+    (:func:`stale_column`), then those whose discs meet the axis (:func:`touching`).
+    Rounding: ``X^-1`` is computed (and updated column by column), so ``G`` is
+    similar to ``A'`` only up to ``E = X^-1 X - I``, measured after every change of
+    the basis; every disc is widened by ``margin``,
+    ``(16 n eps + ||E||_F) ||X||_F ||X^-1||_F sqrt(n) ||A'||_F`` (the last factor
+    bounds the row and column sums of ``A'``; a basis with ``||E||_F`` above ``1e-8``
+    is dropped), times ``max(d) / min(d)`` in a scaling ``d``.
 
     Along a step (two points in one basis) the discs of the chord
     ``(1 - t) A_a + t A_b`` have centres on the segment between the ends' centres and
@@ -449,7 +453,10 @@ class SpectrumTracker:
         # finite entries only costs a full solve)
         if not cmath.isfinite(G.sum()):
             return None
-        margin = (A.shape[0] * _EPS16 + self.inv_err) * self.kappa * float(np.abs(A).sum(axis=1).max())
+        # ||A||_inf <= sqrt(n) ||A||_F: one dot product (a third of the row sums' cost)
+        n = A.shape[0]
+        norm = math.sqrt(n * abs(complex(np.vdot(A, A))))
+        margin = (n * _EPS16 + self.inv_err) * self.kappa * norm
         return G, margin
 
 
@@ -472,7 +479,7 @@ class Discs:
         return (self.cols, None if self.d is None else self.d.tobytes())
 
 
-def _offdiag_abs(G):
+def offdiag_abs(G):
     F = np.abs(G)
     F.flat[::G.shape[0] + 1] = 0.0
     return F
@@ -498,7 +505,8 @@ def perron_scaling(F, dist):
     for theta in (0.5, 1.0):
         M = F / (-theta * dist[:, None])
         M.flat[::M.shape[0] + 1] += 1.0
-        _, _, d, info = lapack.dgesv(M, np.ones(dist.size), overwrite_a=1)
+        # (not overwrite_a: on a C-ordered M that costs a transposed copy, 1.8 times the solve)
+        _, _, d, info = lapack.dgesv(M, np.ones(dist.size))
         if info == 0 and np.isfinite(d).all() and (d > 0).all():
             return d
     return None
@@ -527,12 +535,9 @@ def gershgorin(G, margin, like=None, F=None):
     the factor that takes it off the axis while keeping every other disc off it."""
     c = G.diagonal().copy()
     if F is None:
-        F = _offdiag_abs(G)
+        F = offdiag_abs(G)
     if like is not None:
-        if like.d is None:
-            r = F.sum(axis=0 if like.cols else 1)
-        else:
-            r = ((like.d @ F) if like.cols else (F @ like.d)) / like.d
+        r = _scaled_radii(F, like)
         if not _off_axis(c, r, like.d, margin, like.spread):
             return None
         return Discs(c, r, like.d, like.cols, F, like.spread)
@@ -590,8 +595,8 @@ def joint_gershgorin(Ga, ma, Gb, mb, Fa=None, Fb=None):
     da, db = np.abs(ca.real) - ma, np.abs(cb.real) - mb
     if not ((da > 0).all() and (db > 0).all()):
         return None
-    Fa = _offdiag_abs(Ga) if Fa is None else Fa
-    Fb = _offdiag_abs(Gb) if Fb is None else Fb
+    Fa = offdiag_abs(Ga) if Fa is None else Fa
+    Fb = offdiag_abs(Gb) if Fb is None else Fb
     d = perron_scaling(np.maximum(Fa / da[:, None], Fb / db[:, None]), np.ones(ca.size))
     if d is None:
         return None
@@ -601,37 +606,50 @@ def joint_gershgorin(Ga, ma, Gb, mb, Fa=None, Fb=None):
     return Discs(ca.copy(), ra, d, False, Fa, s), Discs(cb.copy(), rb, d, False, Fb, s)
 
 
-def axis_disc(G, margin, F=None):
+def _scaled_radii(F, like):
+    """The radii of the discs with the scaling and orientation of the :class:`Discs` ``like``."""
+    if like.d is None:
+        return F.sum(axis=0 if like.cols else 1)
+    return ((like.d @ F) if like.cols else (F @ like.d)) / like.d
+
+
+def axis_disc(G, margin, F=None, like=None):
     """The one Gershgorin disc of ``G`` that meets the imaginary axis, where every
     other disc avoids it and it is isolated from them: ``(i, Discs)`` with ``i`` its
-    index (rows, else columns, unscaled), or ``None``.
+    index, or ``None``. Tried in the scaling and orientation of ``like`` first (a
+    :class:`Discs`, usually the last point's: its scaling kept the other discs off the
+    axis there), then unscaled, rows and columns.
 
     Why that settles the count with ``sign det``: disc ``i``, widened to be symmetric
     about the real axis (centre ``Re G_ii``, radius ``r_i + |Im G_ii|``) and isolated,
     is a connected component of the union of the discs, so it holds exactly one
-    eigenvalue ``mu`` (see :class:`SpectrumTracker`); the operator is real, so
-    ``conj(mu)`` is an eigenvalue too, in the reflected disc, which is the same disc:
-    ``mu`` is real. Every other component lies in one half plane and holds as many
-    eigenvalues as discs, and a complex pair there has both members on one side; so
-    ``det A = mu prod(others)`` has the sign of ``mu`` times ``(-1)**m`` with ``m``
-    the number of the other centres in the left half plane (the complex pairs among
-    them contribute ``|.|**2 > 0`` and an even number to ``m``). See
-    :func:`det_sign_count`."""
+    eigenvalue ``mu`` (see :class:`SpectrumTracker`; any positive diagonal scaling
+    gives discs that hold the spectrum, and the counting argument holds for each);
+    the operator is real, so ``conj(mu)`` is an eigenvalue too, in the reflected
+    disc, which is the same disc: ``mu`` is real. Every other component lies in one
+    half plane and holds as many eigenvalues as discs, and a complex pair there has
+    both members on one side; so ``det A = mu prod(others)`` has the sign of ``mu``
+    times ``(-1)**m`` with ``m`` the number of the other centres in the left half
+    plane (the complex pairs among them contribute ``|.|**2 > 0`` and an even number
+    to ``m``). See :func:`det_sign_count`."""
     c = G.diagonal()
-    dist = np.abs(c.real) - margin
     if F is None:
-        F = _offdiag_abs(G)
-    for cols in (False, True):
-        r = F.sum(axis=0 if cols else 1)
+        F = offdiag_abs(G)
+    tries = [(like, _scaled_radii(F, like))] if like is not None and like.d is not None else []
+    tries += [(None, F.sum(axis=1)), (True, F.sum(axis=0))]
+    for how, r in tries:
+        d, cols, s = (how.d, how.cols, how.spread) if isinstance(how, Discs) else (None, how is True, 1.0)
+        m = margin * s
+        dist = np.abs(c.real) - m
         bad = np.flatnonzero(r >= dist)
         if bad.size != 1:
             continue
         i = int(bad[0])
-        ri = r[i] + abs(c[i].imag) + margin
-        sep = np.abs(c - c[i].real) - r - margin - ri
+        ri = r[i] + abs(c[i].imag) + m
+        sep = np.abs(c - c[i].real) - r - m - ri
         sep[i] = math.inf
         if sep.min() > 0:
-            return i, Discs(c.copy(), r, None, cols)
+            return i, Discs(c.copy(), r, d, cols, F, s)
     return None
 
 
@@ -657,11 +675,35 @@ def det_sign_count(A, c, i):
     return int(np.count_nonzero(right)) + int(mu_pos)
 
 
-def touching(G, margin):
-    """Indices of the discs of ``G`` (rows and columns alike) that meet the axis."""
-    c = np.abs(np.diag(G).real) - margin
-    F = _offdiag_abs(G)
-    return np.flatnonzero((F.sum(axis=1) >= c) & (F.sum(axis=0) >= c))
+def touching(G, margin, F=None, like=None):
+    """Indices of the discs of ``G`` that meet the axis: those that meet it unscaled
+    in rows and in columns alike, or those that meet it in the scaling of the
+    :class:`Discs` ``like``, whichever are fewer (and not none)."""
+    a = np.abs(G.diagonal().real)
+    if F is None:
+        F = offdiag_abs(G)
+    c = a - margin
+    sets = [np.flatnonzero((F.sum(axis=1) >= c) & (F.sum(axis=0) >= c))]
+    if like is not None and like.d is not None:
+        sets.append(np.flatnonzero(_scaled_radii(F, like) + margin * like.spread >= a))
+    sets = [b for b in sets if b.size] or sets[:1]
+    return min(sets, key=lambda b: b.size)
+
+
+def stale_column(G, margin, F=None):
+    """The basis column furthest from an eigenvector of the operator whose discs are
+    ``G``: the largest column radius ``sum_j |G_ji|`` (``A x_i = X G[:, i]``, so that
+    column is zero off the diagonal for an eigenvector) over its centre's distance from
+    the axis, among the discs that meet the axis in columns (none: an empty array)."""
+    if F is None:
+        F = offdiag_abs(G)
+    rc = F.sum(axis=0)
+    dist = np.abs(G.diagonal().real)
+    on = rc >= dist - margin
+    if not on.any():
+        return np.zeros(0, dtype=int)
+    score = np.where(on, rc / np.maximum(dist, np.finfo(float).tiny), -1.0)
+    return np.array([int(np.argmax(score))])
 
 
 def tracked_eigenvalues(G, idx):
