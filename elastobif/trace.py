@@ -22,7 +22,7 @@ from .core.driver import start_points, trace_diagram
 from .core.threads import single_threaded
 from .diagram import Branch, Diagram, DiagramRecorder, StartPoint, point_flags
 from .plate.model import (ALL_PARAMS, COORDS, Plate, c_coefficient, c_range, choose_resolution, coords_of,
-                          X_TAIL_MIN, domain_length, kappa_range, minimal_N, to_plate, torque_slope)
+                          X_TAIL_MIN, domain_length, minimal_N, to_plate, torque_slope, window_ranges)
 from .plate.problem import (ELEMENT_P, ELEMENTS_ABOVE, ELEMENTS_N_MAX, choose_discretisation, discretisation,
                             element_breaks, element_discretisation, split_breaks, split_unresolved)
 
@@ -37,10 +37,8 @@ def _real(name, v):
 
 def _window_scales(plate, param, lo, hi, phi0):
     """``(c_min, c_max, kappa)`` over the window at ``Phi(0) = 0`` and at ``phi0``."""
-    c1 = c_range(plate, param, lo, hi, 0.0)
-    c2 = c_range(plate, param, lo, hi, phi0)
-    kappa = max(kappa_range(plate, param, lo, hi, 0.0), kappa_range(plate, param, lo, hi, phi0))
-    return min(c1[0], c2[0]), max(c1[1], c2[1]), _round_kappa(kappa)
+    c_min, c_max, kappa = window_ranges(plate, param, lo, hi, (0.0, phi0))
+    return c_min, c_max, _round_kappa(kappa)
 
 
 def resolution(plate, param, lo, hi, tol, basis="chebyshev", phi0=0.0, L=None):

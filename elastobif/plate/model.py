@@ -282,10 +282,18 @@ def _window(plate, param, lo, hi, n=41):
 
 def c_range(plate, param, lo, hi, phi0=0.0):
     """Smallest and largest ``c`` over the parameter window at ``Phi(0) = phi0``."""
+    return window_ranges(plate, param, lo, hi, (phi0,))[:2]
+
+
+def window_ranges(plate, param, lo, hi, phis=(0.0,)):
+    """``(c_min, c_max, kappa)`` over the parameter window and the ``Phi(0)`` values
+    ``phis``: :func:`c_range` and :func:`kappa_range` from one sampling of the window."""
     P, coords = _window(plate, param, lo, hi)
-    _, S0, th, dth = to_plate(P, coords)
-    c = c_coefficient(S0, th, dth, phi0)
-    return float(c.min()), float(c.max())
+    T0, S0, th, dth = to_plate(P, coords)
+    ph = np.array(sorted({float(v) for v in phis}))[:, None]
+    c = c_coefficient(S0, th, dth, ph)
+    kappa = float(max(0.0, np.max(-torque_slope(T0, th, dth, ph))))
+    return float(c.min()), float(c.max()), kappa
 
 
 def torque_slope(T0, theta_e, dtheta, phi0):
@@ -307,9 +315,7 @@ def kappa_range(plate, param, lo, hi, phi0=0.0):
     boundary layer of width ``1/kappa`` at ``S = 0`` that the basis must resolve,
     or the discrete spectrum loses that eigenvalue and calls the plate stable.
     """
-    P, coords = _window(plate, param, lo, hi)
-    T0, _, th, dth = to_plate(P, coords)
-    return float(max(0.0, np.max(-torque_slope(T0, th, dth, phi0))))
+    return window_ranges(plate, param, lo, hi, (phi0,))[2]
 
 
 #: largest coefficient tail, relative, of the boundary-layer mode ``exp(-kappa S)``
