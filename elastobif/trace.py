@@ -18,6 +18,7 @@ from scipy import optimize, special
 from .archive import LiveArchive
 from .core.basis import EXTENDED
 from .core.continuation import ContPoint, ContinuationOptions, Continuation
+from .core.newton import lu_factor, lu_solve
 from .core.driver import start_points, trace_diagram
 from .core.threads import single_threaded
 from .diagram import Branch, Diagram, DiagramRecorder, StartPoint, point_flags
@@ -823,7 +824,9 @@ ROUNDING = 1.0
 #: noise is not used: at 1e-16 it differs between processes, whose BLAS rounds alike
 #: only to the last bits, and the stored values must not)
 ROUND_ULPS, ROUND_MODEL_DIV = 64, 8.0
-#: on one polynomial the floor is also at least ``ROUND_OWN`` ulps of ``max|Phi|``
+#: (on one polynomial both floors are measured instead, where ``longdouble`` is finer
+#: than double: :func:`_rounding_shifts`; the model and ``ROUND_OWN`` remain where it is
+#: not.) On one polynomial the modelled floor is also at least ``ROUND_OWN`` ulps of ``max|Phi|``
 #: per degree of the stored mesh, ``64 N eps max|Phi|``. At small ``N``
 #: the stored points' rounding is close to the worst case ``eps N**2 max|Phi|`` and
 #: the two meshes' difference does not show it: on random sets 19 and 36 (``N`` = 42
@@ -832,7 +835,11 @@ ROUND_ULPS, ROUND_MODEL_DIV = 64, 8.0
 #: measured is far below ``eps N**2`` (the buckling scene's branch from BP2, ``N =
 #: 294``: errors of at most 2e-12, 22 ulps per degree), and a floor of the stored
 #: mesh's ``eps N**2`` would flag ``h3``'s branches at ``N = 458``. An empirical
-#: floor, from these measurements: on elements no bound at the floor was below its error
+#: floor, from these measurements: on elements no bound at the floor was below its error.
+#: (Measured again on 2026-12-21: set 36's errors, 3e-15 to 4e-14, are ``N = 36``'s
+#: truncation, not rounding: ``N = 72`` on the same domain agrees with the truth to
+#: 1e-14, and the extended residual moves the points by 2e-15 at most; the refined
+#: difference now bounds them, 2.3 to 5.9 times, with neither floor.)
 ROUND_OWN = 64
 #: the estimate is ``SAFETY`` times the difference of the two solutions: the refined
 #: solution's own error (spectrally smaller, but not zero) and the rounding of both
@@ -1037,6 +1044,48 @@ def _refined(cn, y, t, kind, far, tol, cache):
     return cn2, res, y2, t2, rnd
 
 
+def _rounding_shifts(cn, y, t, lu=None):
+    """``(in Phi(0), in the parameter)``: how far the point ``y`` (tangent ``t``) of a
+    continuation on one polynomial lies from the solution of its own discretisation, the
+    residual's linear part evaluated in extended precision
+    (``PlateDiscretisation.residual_exact``): one Newton correction on the Keller
+    hyperplane, read at the point's parameter and at its ``Phi(0)`` as the bounds read
+    the refined solve's. That is the point's rounding error (and any Newton error left),
+    measured. ``lu``: the bordered matrix's factorisation at ``y``, where at hand.
+    ``None`` on elements (their residual is in extended precision: the model holds) and
+    where ``longdouble`` is double.
+
+    Why measured: the modelled level ``eps N'**2 max|Phi|`` over 8, and 64 ulps per
+    degree of the stored mesh (``ROUND_OWN``), are worst cases; on random set 58
+    (``N = 216``) they were up to 26 times errors of 2e-13 that are the discretisation's,
+    while the rounding measured this way is 1e-15 to 1e-14 there. On random set 19
+    (``N = 42``), where the errors are the rounding's (5e-15 and 7.5e-15), this
+    correction is 4e-15 and 7e-15."""
+    disc = getattr(cn, "disc", None)
+    if disc is None or len(_breaks(disc)) or not hasattr(disc, "residual_exact") or cn.sparse:
+        return None
+    n, k = cn.n, cn.k
+    p = cn._params(float(y[-1]))
+    r = disc.residual_exact(y[:-1], p)
+    if r is None:
+        return None
+    if lu is None:
+        _, Jx, Jp = disc.compiled.eval(y[:-1], p)
+        B = np.empty((n + 1, n + 1), order="F")
+        B[:n, :n] = Jx
+        B[:n, n] = Jp[:, k]
+        B[n] = cn.row(t)
+        lu = lu_factor(B)
+    d = lu_solve(lu, np.append(r, 0.0))
+    if not np.all(np.isfinite(d)):
+        return math.inf, math.inf
+    tp, tl = float(t[0]), float(t[-1])
+    dp, dl = float(d[0]), float(d[-1])
+    s_phi = abs(dp - tp / tl * dl) if tl != 0 else math.inf
+    s_lam = abs(dl - tl / tp * dp) if tp != 0 else math.inf
+    return s_phi, s_lam
+
+
 def refined_errors(cn, pt, kind, far, tol, cache):
     """``(e_phi0, e_param, rounding)``: bounds on the error of the stored point ``pt`` of
     continuation ``cn`` in ``Phi(0)`` (at its parameter value) and in the parameter
@@ -1052,11 +1101,20 @@ def refined_errors(cn, pt, kind, far, tol, cache):
     if res is None:
         return math.inf, math.inf, rnd
     ulp = _EPS * max(float(np.abs(x).max()), 1e-300)
-    # on one polynomial, also ROUND_OWN ulps per degree of the stored mesh
-    own = 0.0 if len(_breaks(cn.disc)) else ROUND_OWN * cn.disc.N * ulp
-    floor = max(rnd / ROUND_MODEL_DIV, ROUND_ULPS * ulp, own)
-    dy = res.y - y2
     tp, tl = float(t2[0]), float(t2[-1])
+    slope = abs(tl / tp) if tp != 0 else math.inf
+    # the floors in Phi(0) and in the parameter: on one polynomial the rounding of both
+    # solutions measured (_rounding_shifts), on elements modelled (their residual is in
+    # extended precision already, and the model over ROUND_MODEL_DIV is near the errors)
+    own, fine = _rounding_shifts(cn, pt.y, pt.t), _rounding_shifts(cn2, res.y, t2, res.lu)
+    if own is None or fine is None:
+        floor_phi = max(rnd / ROUND_MODEL_DIV, ROUND_ULPS * ulp,
+                        0.0 if len(_breaks(cn.disc)) else ROUND_OWN * cn.disc.N * ulp)
+        floor_lam = floor_phi * slope if tp != 0 else math.inf
+    else:
+        floor_phi = max(ROUND_ULPS * ulp, SAFETY * (own[0] + fine[0]))
+        floor_lam = max(ROUND_ULPS * ulp * slope, SAFETY * (own[1] + fine[1])) if tp != 0 else math.inf
+    dy = res.y - y2
     dp, dl = float(dy[0]), float(dy[-1])
     # the refined branch through res.y runs along t2: at the stored lam its Phi(0)
     # is dp - (tp/tl) dl off; at the stored Phi(0) its lam is dl - (tl/tp) dp off
@@ -1073,8 +1131,8 @@ def refined_errors(cn, pt, kind, far, tol, cache):
         tol2 = max(cn2.opts.tol, rnd)
         e_phi = min(e_phi, _refined_shift(cn2, y2, -1, 0, tol2))
         e_lam = min(e_lam, _refined_shift(cn2, y2, 0, -1, tol2))
-    e_phi = max(SAFETY * e_phi, floor) + tail
-    e_lam = (max(SAFETY * e_lam, floor * abs(tl / tp)) + tail * abs(tl / tp)) if tp != 0 else math.inf
+    e_phi = max(SAFETY * e_phi, floor_phi) + tail
+    e_lam = (max(SAFETY * e_lam, floor_lam) + tail * slope) if tp != 0 else math.inf
     if kind == "BP":
         q = cn2.finish(res, t2, eigen=False)
         # where both meshes locate it alike (the straight plate's, whose modes both

@@ -133,9 +133,15 @@ def test_unresolved_flag_follows_the_bound(issue_branch):
 
 
 def test_tol_below_double_precision_says_so(caplog):
-    """tol = 1e-13: one line on the branch, one warning, not a pretence."""
+    """tol = 1e-14 on the bent plate from ``T0 = 6`` to 9: its bounds stay above it (up
+    to 1.3e-14 at ``N = 240``), and no finer mesh can bring them below: one line on the
+    branch, one warning, not a pretence. (This was the branch from ``T0 = 0`` to 2 at
+    1e-13 until the bounds on one polynomial measured their rounding instead of
+    modelling it: it now refines to ``N = 96`` and meets 1e-13, and to ``N = 144`` and
+    meets 1e-14, bounds 1e-16 to 2e-14 against true errors of 5e-18 to 3e-15 by the
+    benchmark's shooting.)"""
     with caplog.at_level(logging.WARNING, logger="elastobif.trace"):
-        d = eb.trace(eb.Plate(T0=0.0, **ISSUE), "T0", 2.0, tol=1e-13, estimates=True, switch=False, eigen=False)
+        d = eb.trace(eb.Plate(T0=6.0, **ISSUE), "T0", 9.0, tol=1e-14, estimates=True, switch=False, eigen=False)
     b = d.branches[0]
     lines = [n for n in b.notes if "below what double precision allows" in n]
     assert len(lines) == 1
@@ -361,6 +367,39 @@ def test_bounds_at_the_rounding_floor_of_a_small_mesh_are_not_below_the_truth():
         true_T0 = sh.solve_param(b.values[i], q["S0"], q["theta_e"], q["dtheta"], b.phi0[i], "T0")[0]
         assert abs(true_phi0 - b.phi0[i]) <= b.error_phi0[i], (i, true_phi0 - b.phi0[i], b.error_phi0[i])
         assert abs(true_T0 - b.values[i]) <= b.error_param[i], (i, true_T0 - b.values[i], b.error_param[i])
+
+
+def test_bounds_on_one_polynomial_measure_the_rounding_instead_of_modelling_it():
+    """Random set 58 of benchmarks/random_sets.py (``S0`` from 12.74 to 19.11, one
+    polynomial, ``N = 216``, traced as the benchmark does): along its long buckled
+    branches the true errors grow from 1e-14 to 4e-12 (the discretisation's: the
+    extended-precision residual moves these points by 1e-15 at most). Every bound is at
+    least the error and, where the error is well above the truth's uncertainty and
+    1e-13, at most 10 times it. With the modelled rounding floor (``eps N'**2 max|Phi|``
+    over 8, and 64 ulps per degree) the bounds were 4.9e-12 for an error of 1.9e-13, 26
+    times (the benchmark's truth: the shooting of benchmarks/_shooting.py)."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import random_sets as R
+    q = dict(T0=0.013661897028064418, theta_e=1.8742495225430646, dtheta=0.0)
+    lo, hi = 12.739218915658387, 19.10882837348758
+    d = eb.trace(eb.Plate(S0=0.5 * (lo + hi), **q), "S0", hi, switch=True, depth=1, eigen=False)
+    long_ = [b for b in d.branches if b.N == 216 and len(b) >= 50 and not b.breaks]
+    assert len(long_) >= 2 and not any(b.flagged for b in d.branches)
+    checked = 0
+    for b in long_[:2]:
+        for i in (len(b) - 4, len(b) - 11, len(b) - 18):
+            if b.kinds[i]:
+                continue
+            r = R.compare_point(b, i)
+            for e, u, bound in ((r["err_phi0"], r["unc_phi0"], b.error_phi0[i]),
+                                (r["err_param"], r["unc_param"], b.error_param[i])):
+                assert e - u <= bound, (i, e, u, bound)
+                if e > 10 * u and e > 1e-13:
+                    assert bound <= 10 * e, (i, e, bound)
+                    checked += 1
+    assert checked >= 6, checked
 
 
 def test_bounds_on_spectral_elements_against_the_shooting():

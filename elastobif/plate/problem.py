@@ -15,7 +15,7 @@ import casadi as ca
 import numpy as np
 import scipy.sparse as sp
 
-from ..core.basis import Basis
+from ..core.basis import EXTENDED, LD, Basis, reference_ld
 from ..core.bvp import BVPSystem, CompiledBVP
 from ..core.elements import ElementBasis, wavelength_breaks
 from .model import (COORDS, KAPPA_TAIL, X_TAIL_MIN, airy_ratio_large, c_coefficient, plate_residual, to_plate,
@@ -126,6 +126,27 @@ class PlateDiscretisation(_PlateMesh):
         mass[[0, N]] = 0.0
         self._build(*plate_residual(self.basis, far, coords), f"plate_{basis}_{N}", mass, far, coords,
                     resolved=_resolved(self.basis, tol, coords), certify=_certify(self.basis, coords))
+        self._linear_ld = None
+
+    def residual_exact(self, x, p):
+        """The residual at ``(x, p)`` with its linear part (the collocated derivatives,
+        whose rounding in double is what the solution's rounding comes from on one
+        polynomial) evaluated in extended precision, from the matrices built in it
+        (:func:`elastobif.core.basis.reference_ld`), and rounded once. Newton's
+        correction from it, ``J^-1 r``, is the solution's rounding error (the solve
+        adds only its own relative rounding to that correction): the bounds measure
+        with it what they otherwise model (``trace.refined_errors``). ``None`` where
+        ``longdouble`` is double."""
+        if not EXTENDED:
+            return None
+        if self._linear_ld is None:
+            N, L = self.basis.N, self.basis.L
+            D, D2 = reference_ld(self.basis.kind, N)
+            sc = LD(2) / LD(L)
+            last = sc * D[N] if self.far == "robin" else np.zeros(N + 1, dtype=LD)
+            self._linear_ld = np.vstack((sc * D[0], sc * sc * D2[1:N], last))
+        g = np.asarray(self.compiled.residual_function(x, p), dtype=float).ravel()
+        return (self._linear_ld @ np.asarray(x, dtype=float).astype(LD) + g.astype(LD)).astype(float)
 
 
 @lru_cache(maxsize=32)
