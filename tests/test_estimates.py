@@ -137,9 +137,9 @@ def test_tol_below_double_precision_says_so(caplog):
     to 1.3e-14 at ``N = 240``), and no finer mesh can bring them below: one line on the
     branch, one warning, not a pretence. (This was the branch from ``T0 = 0`` to 2 at
     1e-13 until the bounds on one polynomial measured their rounding instead of
-    modelling it: it now refines to ``N = 96`` and meets 1e-13, and to ``N = 144`` and
-    meets 1e-14, bounds 1e-16 to 2e-14 against true errors of 5e-18 to 3e-15 by the
-    benchmark's shooting.)"""
+    modelling it: it now refines to ``N = 96`` and meets 1e-13, bounds in ``Phi(0)`` of
+    1e-15 to 8e-14 against true errors of 1e-16 to 8e-15 by the benchmark's shooting,
+    and to ``N = 144`` at 1e-14, 1e-16 to 2e-15 against 5e-18 to 2e-16.)"""
     with caplog.at_level(logging.WARNING, logger="elastobif.trace"):
         d = eb.trace(eb.Plate(T0=6.0, **ISSUE), "T0", 9.0, tol=1e-14, estimates=True, switch=False, eigen=False)
     b = d.branches[0]
@@ -378,28 +378,36 @@ def test_bounds_on_one_polynomial_measure_the_rounding_instead_of_modelling_it()
     1e-13, at most 10 times it. With the modelled rounding floor (``eps N'**2 max|Phi|``
     over 8, and 64 ulps per degree) the bounds were 4.9e-12 for an error of 1.9e-13, 26
     times (the benchmark's truth: the shooting of benchmarks/_shooting.py)."""
-    import sys
-    from pathlib import Path
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    import random_sets as R
     q = dict(T0=0.013661897028064418, theta_e=1.8742495225430646, dtheta=0.0)
     lo, hi = 12.739218915658387, 19.10882837348758
     d = eb.trace(eb.Plate(S0=0.5 * (lo + hi), **q), "S0", hi, switch=True, depth=1, eigen=False)
     long_ = [b for b in d.branches if b.N == 216 and len(b) >= 50 and not b.breaks]
     assert len(long_) >= 2 and not any(b.flagged for b in d.branches)
-    checked = 0
-    for b in long_[:2]:
-        for i in (len(b) - 4, len(b) - 11, len(b) - 18):
-            if b.kinds[i]:
-                continue
-            r = R.compare_point(b, i)
-            for e, u, bound in ((r["err_phi0"], r["unc_phi0"], b.error_phi0[i]),
-                                (r["err_param"], r["unc_param"], b.error_param[i])):
-                assert e - u <= bound, (i, e, u, bound)
-                if e > 10 * u and e > 1e-13:
-                    assert bound <= 10 * e, (i, e, bound)
-                    checked += 1
+    checked = sum(_within_ten_of_the_shooting(b, (len(b) - 4, len(b) - 11, len(b) - 18)) for b in long_[:2])
     assert checked >= 6, checked
+
+
+def _within_ten_of_the_shooting(b, indices):
+    """Assert that the bounds of points ``indices`` of ``b`` are at least their true
+    errors (the random benchmark's shooting truth, less its uncertainty) and, where the
+    error is well above that uncertainty and 1e-13, at most 10 times it; the number of
+    such measurable errors."""
+    import sys
+    from pathlib import Path
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    import random_sets as R
+    checked = 0
+    for i in indices:
+        if b.kinds[i]:
+            continue
+        r = R.compare_point(b, i)
+        for e, u, bound in ((r["err_phi0"], r["unc_phi0"], b.error_phi0[i]),
+                            (r["err_param"], r["unc_param"], b.error_param[i])):
+            assert e - u <= bound, (i, e, u, bound)
+            if e > 10 * u and e > 1e-13:
+                assert bound <= 10 * e, (i, e, bound)
+                checked += 1
+    return checked
 
 
 def test_bounds_on_spectral_elements_against_the_shooting():
@@ -411,24 +419,9 @@ def test_bounds_on_spectral_elements_against_the_shooting():
     element residual's rounding level taken as that of a residual in double (``eps p N'
     max|Phi|``) the refined solves stopped at it and the bounds were 15 to 31 times these
     errors."""
-    import sys
-    from pathlib import Path
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    import random_sets as R
     q = dict(T0=6.366073941572907, theta_e=1.9306162490573329, dtheta=-0.19952994582405614)
     mid = 0.5 * (17.696851449959205 + 26.54527717493881)
     d = eb.trace(eb.Plate(S0=mid, **q), "S0", 26.54527717493881, switch=False, eigen=False)
     b = d.branches[0]
     assert b.breaks and not b.flagged
-    checked = 0
-    for i in (len(b) - 1, len(b) - 6, len(b) - 11):
-        if b.kinds[i]:
-            continue
-        r = R.compare_point(b, i)
-        for e, u, bound in ((r["err_phi0"], r["unc_phi0"], b.error_phi0[i]),
-                            (r["err_param"], r["unc_param"], b.error_param[i])):
-            assert e - u <= bound, (i, e, u, bound)
-            if e > 10 * u and e > 1e-13:
-                assert bound <= 10 * e, (i, e, bound)
-                checked += 1
-    assert checked >= 3
+    assert _within_ten_of_the_shooting(b, (len(b) - 1, len(b) - 6, len(b) - 11)) >= 3
