@@ -22,7 +22,7 @@ from .core.newton import lu_factor, lu_solve
 from .core.driver import start_points, trace_diagram
 from .core.threads import single_threaded
 from .diagram import Branch, Diagram, DiagramRecorder, StartPoint, point_flags
-from .plate.model import (ALL_PARAMS, COORDS, Plate, c_coefficient, c_range, choose_resolution, coords_of,
+from .plate.model import (ALL_PARAMS, COORDS, Plate, c_coefficient, choose_resolution, coords_of,
                           X_TAIL_MIN, domain_length, minimal_N, to_plate, torque_slope, window_ranges)
 from .plate.problem import (ELEMENT_P, ELEMENTS_ABOVE, ELEMENTS_N_MAX, choose_discretisation, discretisation,
                             element_breaks, element_discretisation, split_breaks, split_unresolved)

@@ -712,6 +712,7 @@ class Continuation:
         """The count and leading eigenvalues of the reduced operator ``A`` of ``pt``:
         Gershgorin discs in the tracker's basis, or a full solve that renews it."""
         tr, k = self._tracker, self.opts.n_eigs
+        G = margin = F = hint = None
         for attempt in range(3):
             if attempt:
                 # eigenvectors that moved: renew those columns only, first the one

@@ -635,10 +635,12 @@ def axis_disc(G, margin, F=None, like=None):
     c = G.diagonal()
     if F is None:
         F = offdiag_abs(G)
-    tries = [(like, _scaled_radii(F, like))] if like is not None and like.d is not None else []
-    tries += [(None, F.sum(axis=1)), (True, F.sum(axis=0))]
-    for how, r in tries:
-        d, cols, s = (how.d, how.cols, how.spread) if isinstance(how, Discs) else (None, how is True, 1.0)
+    # (scaling, columns, its spread, radii)
+    tries = []
+    if like is not None and like.d is not None:
+        tries.append((like.d, like.cols, like.spread, _scaled_radii(F, like)))
+    tries += [(None, False, 1.0, F.sum(axis=1)), (None, True, 1.0, F.sum(axis=0))]
+    for d, cols, s, r in tries:
         m = margin * s
         dist = np.abs(c.real) - m
         bad = np.flatnonzero(r >= dist)
