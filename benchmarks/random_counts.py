@@ -20,15 +20,13 @@ import sys
 import time
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import random_sets as R                                  # noqa: E402
 from _machine import machine_info, results_dir           # noqa: E402
 
 import elastobif as eb                                   # noqa: E402
 from elastobif.core import continuation as C             # noqa: E402
-from elastobif.core.stability import reduced_operator    # noqa: E402
+from elastobif.core.stability import full_count          # noqa: E402
 
 SLOW = {6, 42, 56}
 LIMIT = 120
@@ -40,16 +38,10 @@ def main():
 
     def add_eigen(self, pt, Jx=None, ref=None):
         orig(self, pt, Jx, ref)
-        if self.sparse or pt.n_unstable < 0:
-            return
-        _, J, _ = self.system.compiled.eval(pt.y[:-1], self._params(pt.lam))
-        A = reduced_operator(np.asarray(J), self.system.mass)
-        if A is None:
-            return
-        lam = np.linalg.eigvals(A)
-        if np.min(np.abs(lam.real)) <= 1e-9 * max(1.0, float(np.abs(lam).max())):
-            return
-        seen.append((float(pt.lam), pt.n_unstable, int(np.count_nonzero(lam.real > 0))))
+        if not self.sparse and pt.n_unstable >= 0:
+            m = full_count(self.system.compiled.eval(pt.y[:-1], self._params(pt.lam))[1], self.system.mass)
+            if m is not None:
+                seen.append((float(pt.lam), pt.n_unstable, m))
     C.Continuation.add_eigen = add_eigen
 
     def alarm(*_):

@@ -14,8 +14,8 @@ import pytest
 
 import elastobif as eb
 from elastobif.core import continuation as C
-from elastobif.core.stability import (SpectrumTracker, axis_disc, det_sign_count, gershgorin, joint_gershgorin,
-                                      perron_scaling, reduced_operator, stale_column)
+from elastobif.core.stability import (SpectrumTracker, axis_disc, det_sign_count, full_count, gershgorin,
+                                      joint_gershgorin, perron_scaling, stale_column)
 
 from _scenes import BUCKLING_PLATE, DEFAULT_PLATE
 
@@ -33,16 +33,10 @@ def checked(monkeypatch):
         if self.sparse or pt.n_unstable < 0:
             return
         _, J, _ = self.system.compiled.eval(pt.y[:-1], self._params(pt.lam))
-        A = reduced_operator(np.asarray(J), self.system.mass)
-        if A is None:
-            return
-        lam = np.linalg.eigvals(A)
-        # a point on a crossing (a located special point) has an eigenvalue on the
-        # axis: either count is right there
-        scale = max(1.0, float(np.abs(lam).max()))
-        if np.min(np.abs(lam.real)) <= 1e-9 * scale:
-            return
-        seen.append((pt.lam, pt.n_unstable, int(np.count_nonzero(lam.real > 0)), self.tracked))
+        # (None on a crossing, a located special point: either count is right there)
+        m = full_count(J, self.system.mass)
+        if m is not None:
+            seen.append((pt.lam, pt.n_unstable, m, self.tracked))
     monkeypatch.setattr(C.Continuation, "add_eigen", add_eigen)
     return seen
 

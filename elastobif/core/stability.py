@@ -272,6 +272,22 @@ def reduced_operator(J, mass):
     return A if info == 0 else None
 
 
+def full_count(J, mass, rel=1e-9):
+    """``n_unstable`` of ``J v = lambda M v`` from every eigenvalue of its reduced
+    operator (:func:`reduced_operator`, LAPACK's ``geev``), or ``None`` where there is
+    none (a hidden constraint) or an eigenvalue lies within ``rel`` of the imaginary
+    axis, relative to the largest modulus (at least 1): on a crossing either count is
+    right. The oracle of the checks of the tracked counts (the tests, and
+    ``benchmarks/random_counts.py``)."""
+    A = reduced_operator(np.asarray(J), mass)
+    if A is None:
+        return None
+    lam = np.linalg.eigvals(A)
+    if np.min(np.abs(lam.real)) <= rel * max(1.0, float(np.abs(lam).max())):
+        return None
+    return int(np.count_nonzero(lam.real > 0))
+
+
 class SpectrumTracker:
     """Certified counts of unstable eigenvalues from Gershgorin discs in an old eigenbasis.
 
