@@ -756,7 +756,10 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
 
     def halved(disc, X):
         """``disc`` with every element halved on which a column of ``X`` has a tail near
-        ``tol``; ``None`` where there is none (``ValueError``: no such mesh)."""
+        ``tol``; ``None`` where there is none, or on one polynomial (``ValueError``: no
+        such mesh)."""
+        if not _breaks(disc):
+            return None
         breaks = split_breaks(disc.basis, X, SETTLE * tol)
         if len(breaks) == len(disc.basis.breaks):
             return None
@@ -771,7 +774,7 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
     both = transfer_all(disc)
     for _ in range(4):
         try:
-            new = halved(disc, both[:, :len(points)]) if _breaks(disc) else None
+            new = halved(disc, both[:, :len(points)])
         except ValueError as exc:
             return None, None, str(exc)
         if new is None:
@@ -782,7 +785,7 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
     out = solve_all(disc, both)
     for _ in range(3):
         try:
-            new = halved(disc, np.column_stack([q.y[:-1] for q in out[1]])) if out[0] is not None and _breaks(disc) else None
+            new = halved(disc, np.column_stack([q.y[:-1] for q in out[1]])) if out[0] is not None else None
         except ValueError as exc:
             return None, None, str(exc)
         if new is None:
@@ -1061,29 +1064,29 @@ def _rounding_shifts(cn, y, t, lu=None):
     while the rounding measured this way is 1e-15 to 1e-14 there. On random set 19
     (``N = 42``), where the errors are the rounding's (5e-15 and 7.5e-15), this
     correction is 4e-15 and 7e-15."""
-    disc = getattr(cn, "disc", None)
-    if disc is None or len(_breaks(disc)) or not hasattr(disc, "residual_exact") or cn.sparse:
+    exact = getattr(cn.disc, "residual_exact", None)     # one polynomial only
+    if exact is None:
         return None
-    n, k = cn.n, cn.k
-    p = cn._params(float(y[-1]))
-    r = disc.residual_exact(y[:-1], p)
+    r = exact(y[:-1], cn._params(float(y[-1])))
     if r is None:
         return None
     if lu is None:
-        _, Jx, Jp = disc.compiled.eval(y[:-1], p)
-        B = np.empty((n + 1, n + 1), order="F")
-        B[:n, :n] = Jx
-        B[:n, n] = Jp[:, k]
-        B[n] = cn.row(t)
+        _, B = cn._bordered(cn.row(t), 0.0)(y)
         lu = lu_factor(B)
     d = lu_solve(lu, np.append(r, 0.0))
     if not np.all(np.isfinite(d)):
         return math.inf, math.inf
+    return _on_hyperplane(d, t)
+
+
+def _on_hyperplane(d, t):
+    """A shift ``d`` of a point along its Keller hyperplane (tangent ``t``) read as the
+    branch's: ``(in Phi(0) at the point's parameter, in the parameter at its Phi(0))``
+    (``inf`` where the tangent has no component to read it with, at a fold)."""
     tp, tl = float(t[0]), float(t[-1])
     dp, dl = float(d[0]), float(d[-1])
-    s_phi = abs(dp - tp / tl * dl) if tl != 0 else math.inf
-    s_lam = abs(dl - tl / tp * dp) if tp != 0 else math.inf
-    return s_phi, s_lam
+    return (abs(dp - tp / tl * dl) if tl != 0 else math.inf,
+            abs(dl - tl / tp * dp) if tp != 0 else math.inf)
 
 
 def refined_errors(cn, pt, kind, far, tol, cache):
@@ -1106,22 +1109,21 @@ def refined_errors(cn, pt, kind, far, tol, cache):
     # the floors in Phi(0) and in the parameter: on one polynomial the rounding of both
     # solutions measured (_rounding_shifts), on elements modelled (their residual is in
     # extended precision already, and the model over ROUND_MODEL_DIV is near the errors)
-    own, fine = _rounding_shifts(cn, pt.y, pt.t), _rounding_shifts(cn2, res.y, t2, res.lu)
+    # (the straight plate is exact on any mesh: no rounding to measure)
+    own, fine = ((0.0, 0.0),) * 2 if not np.any(x) else (
+        _rounding_shifts(cn, pt.y, pt.t), _rounding_shifts(cn2, res.y, t2, res.lu))
     if own is None or fine is None:
         floor_phi = max(rnd / ROUND_MODEL_DIV, ROUND_ULPS * ulp,
                         0.0 if len(_breaks(cn.disc)) else ROUND_OWN * cn.disc.N * ulp)
-        floor_lam = floor_phi * slope if tp != 0 else math.inf
+        floor_lam = floor_phi * slope
     else:
         floor_phi = max(ROUND_ULPS * ulp, SAFETY * (own[0] + fine[0]))
-        floor_lam = max(ROUND_ULPS * ulp * slope, SAFETY * (own[1] + fine[1])) if tp != 0 else math.inf
-    dy = res.y - y2
-    dp, dl = float(dy[0]), float(dy[-1])
-    # the refined branch through res.y runs along t2: at the stored lam its Phi(0)
-    # is dp - (tp/tl) dl off; at the stored Phi(0) its lam is dl - (tl/tp) dp off
-    e_phi = abs(dp - tp / tl * dl) if tl != 0 else math.inf
+        floor_lam = max(ROUND_ULPS * ulp * slope, SAFETY * (own[1] + fine[1]))
+    # the refined branch through res.y runs along t2: read at the stored lam and at
+    # the stored Phi(0)
+    e_phi, e_lam = _on_hyperplane(res.y - y2, t2)
     if not np.any(x):
         e_phi = 0.0     # the straight plate is exact on any mesh
-    e_lam = abs(dl - tl / tp * dp) if tp != 0 else math.inf
     tail = _cheap(cn2.disc.basis, res.y[:-1], far)
     if kind not in ("BP", "LP") and min(SAFETY * e_phi, SAFETY * e_lam) + tail > tol:
         # above tol by the tangent's correction, which is linear: next to a fold the

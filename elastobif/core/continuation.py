@@ -719,7 +719,7 @@ class Continuation:
                 # whose column disc is widest for its distance from the axis (the
                 # eigenvalue that moved most: on the plate's straight branch, the one
                 # that crosses), then those whose discs still meet the axis
-                cols = stale_column(G, margin, F) if attempt == 1 else touching(G, margin, F, hint)
+                cols = stale_column(G, margin, F) if attempt == 1 else touching(G, margin, F)
                 if not (0 < cols.size <= 4 and tr.refresh(A, cols)):
                     break
                 self.refreshed += 1

@@ -693,19 +693,12 @@ def det_sign_count(A, c, i):
     return int(np.count_nonzero(right)) + int(mu_pos)
 
 
-def touching(G, margin, F=None, like=None):
-    """Indices of the discs of ``G`` that meet the axis: those that meet it unscaled
-    in rows and in columns alike, or those that meet it in the scaling of the
-    :class:`Discs` ``like``, whichever are fewer (and not none)."""
-    a = np.abs(G.diagonal().real)
+def touching(G, margin, F=None):
+    """Indices of the discs of ``G`` (rows and columns alike) that meet the axis."""
+    c = np.abs(G.diagonal().real) - margin
     if F is None:
         F = offdiag_abs(G)
-    c = a - margin
-    sets = [np.flatnonzero((F.sum(axis=1) >= c) & (F.sum(axis=0) >= c))]
-    if like is not None and like.d is not None:
-        sets.append(np.flatnonzero(_scaled_radii(F, like) + margin * like.spread >= a))
-    sets = [b for b in sets if b.size] or sets[:1]
-    return min(sets, key=lambda b: b.size)
+    return np.flatnonzero((F.sum(axis=1) >= c) & (F.sum(axis=0) >= c))
 
 
 def stale_column(G, margin, F=None):
