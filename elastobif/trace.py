@@ -712,6 +712,10 @@ def _refine(cn, points, plate, param, tol, basis, far, opts, why, coords="plate"
     def solve_all(disc, both=None):
         cn2 = Continuation(disc.system, cn.p, cn.k, cn.opts)
         cn2.disc, cn2.refine = disc, cn.refine
+        # the branch's last count sizes the first ARPACK request on the new mesh (from
+        # 8, doubling to 256, a count took 31 s instead of ~10 at n = 12 881: random set 6),
+        # and its near-zero spectra keep their width
+        cn2._count_hint, cn2.near_m = cn._count_hint, cn.near_m
         moved = []
         if both is None:
             both = transfer_all(disc)

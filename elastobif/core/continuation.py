@@ -408,6 +408,8 @@ class Continuation:
         #: ``(epoch, Discs)`` of the last point certified by the discs
         self._hint = None
         self._renew = True
+        #: the point a located special point's count is carried from (sparse path)
+        self._carry_from = None
         #: inside :meth:`_locate`: the corrector runs to its confirming iteration
         self._locating = False
 
@@ -602,6 +604,8 @@ class Continuation:
         p = self._params(pt.lam)
         if Jx is None:
             _, Jx, _ = self.system.compiled.eval(pt.y[:-1], p)
+        if ref is None:
+            ref = self._carry_from
         bound = self.system.stability_bound
         pt.track = None
         if self.sparse and bound is not None:
@@ -673,8 +677,14 @@ class Continuation:
         if pt.near is None:
             self.add_near(pt)
         while True:
-            pairs = _near_pairs(ref, pt) if ref.near is not None and pt.near is not None else None
-            if pairs is None:
+            if ref.near is None or pt.near is None:
+                return False
+            pairs = _near_pairs(ref, pt)
+            # where two eigenvalues meet within the step (a real pair turning complex, far
+            # from the axis: random set 6), no one-to-one pairing exists; the groups that
+            # keep their invariant subspace serve instead
+            groups = _near_groups(ref, pt) if pairs is None else None
+            if pairs is None and groups is None:
                 return False
             r = min(float(np.abs(ref.near).max()), float(np.abs(pt.near).max()))
             if bound_im < 0.5 * r:
@@ -687,14 +697,25 @@ class Continuation:
             self.near_m = max(self.near_m, m)
             self.add_near(ref, m=m)
             self.add_near(pt, m=m)
-        x, y = pairs
-        real = _is_real(x) & _is_real(y)
-        up_all = (x.real < 0) & (y.real > 0)
-        down_all = (x.real > 0) & (y.real < 0)
-        up, down = int(np.count_nonzero(up_all)), int(np.count_nonzero(down_all))
-        n_real = int(np.count_nonzero(real & (up_all | down_all)))
-        if n_real % 2 != (ref.det_sign != pt.det_sign) or (up + down - n_real) % 2 or ref.n_unstable + up - down < 0:
-            return False
+        if pairs is not None:
+            x, y = pairs
+            real = _is_real(x) & _is_real(y)
+            up_all = (x.real < 0) & (y.real > 0)
+            down_all = (x.real > 0) & (y.real < 0)
+            up, down = int(np.count_nonzero(up_all)), int(np.count_nonzero(down_all))
+            n_real = int(np.count_nonzero(real & (up_all | down_all)))
+            if n_real % 2 != (ref.det_sign != pt.det_sign) or (up + down - n_real) % 2 or ref.n_unstable + up - down < 0:
+                return False
+        else:
+            # per group: the unstable members at each end; the parity of its negative
+            # real members follows sign det Jx (a complex pair's product is positive)
+            x = np.concatenate([ref.near[i] for i, _ in groups])
+            y = np.concatenate([pt.near[j] for _, j in groups])
+            up, down = int(np.count_nonzero(y.real > 0)), int(np.count_nonzero(x.real > 0))
+            neg = int(np.count_nonzero(_is_real(x) & (x.real < 0))) + int(np.count_nonzero(_is_real(y) & (y.real < 0)))
+            if (neg % 2 != (ref.det_sign != pt.det_sign) or (up - int(np.count_nonzero(_is_real(y) & (y.real > 0)))) % 2
+                    or (down - int(np.count_nonzero(_is_real(x) & (x.real > 0)))) % 2 or ref.n_unstable + up - down < 0):
+                return False
         # the leading eigenvalues near the last point's (the bound is loose, and
         # Arnoldi converges slowly far from its shift)
         top = ref.eigs[np.isfinite(ref.eigs)]
@@ -964,10 +985,14 @@ class Continuation:
         # no near-zero spectrum on a located point: it never ends a step; nor does it
         # renew the tracker's basis (its crossing eigenvalue is on the axis)
         self._renew = False
+        # on the sparse path its count is carried from the step's start (a full count
+        # costs 7 to 30 s at n = 8 000 to 13 000 with 175 unstable eigenvalues: random set 6)
+        self._carry_from = a
         try:
             pt, res = self.keller(a, s_star, eigen=self.opts.eigen)
         finally:
             self._renew = True
+            self._carry_from = None
         if pt is None:
             self._note(f"could not locate the {kind} between {self.system.param_names[self.k]} = "
                        f"{a.lam:.8g} and {b.lam:.8g}: the point found does not converge ({res.message})")
@@ -1607,6 +1632,66 @@ def _near_pairs(a, b):
     if not (np.all(cos[ii, jj] >= NEAR_COS) and float(np.abs(x - y).max()) < 0.25 * r):
         return None
     return x, y
+
+
+#: least |cos| between two eigenvectors (at either end of a step) that joins them
+#: into one group of :func:`_near_groups`
+GROUP_COS = 0.5
+
+
+def _near_groups(a, b):
+    """The near-zero spectra of ``a`` and ``b`` in groups that keep their invariant
+    subspace across the step, where :func:`_near_pairs` finds no one-to-one pairing
+    (two eigenvalues that meet within the step: their eigenvectors turn, the plane
+    they span does not). A list of index arrays ``(at a, at b)``, or ``None``.
+
+    Eigenvalues are joined (across the step) to their best partner and to every
+    eigenvector with ``|cos| >= GROUP_COS``; each connected group that holds an
+    eigenvalue within ``r / 2`` of zero (or the nearest at ``a``), with ``r`` as in
+    :func:`_near_pairs`, must have as many members at both ends, principal angles
+    between its two subspaces with ``cos >= NEAR_COS``, and no member farther than
+    ``r / 4`` from the other end's members. Then every eigenvalue that can reach the
+    imaginary axis within the step is in a group, and the group's count of unstable
+    members at each end is its share of ``n_unstable`` there.
+    """
+    la, lb, va, vb = a.near, b.near, a.near_vectors, b.near_vectors
+    if la is None or lb is None or va is None or vb is None or va.shape[0] != vb.shape[0]:
+        return None
+    ma, mb = len(la), len(lb)
+    r = min(float(np.abs(la).max()), float(np.abs(lb).max()))
+    cos = np.abs(va.conj().T @ vb)
+    parent = list(range(ma + mb))
+
+    def root(u):
+        while parent[u] != u:
+            parent[u] = parent[parent[u]]
+            u = parent[u]
+        return u
+
+    def join(i, j):
+        parent[root(i)] = root(ma + j)
+    for i in range(ma):
+        join(i, int(np.argmax(cos[i])))
+    for j in range(mb):
+        join(int(np.argmax(cos[:, j])), j)
+    for i, j in zip(*np.nonzero(cos >= GROUP_COS)):
+        join(int(i), int(j))
+    need = {root(int(i)) for i in np.flatnonzero(np.abs(la) < 0.5 * r)} | {root(0)}
+    need |= {root(ma + int(j)) for j in np.flatnonzero(np.abs(lb) < 0.5 * r)}
+    groups = []
+    for g in sorted(need):
+        ii = np.array([i for i in range(ma) if root(i) == g])
+        jj = np.array([j for j in range(mb) if root(ma + j) == g])
+        if ii.size != jj.size or ii.size == 0:
+            return None
+        qa, qb = np.linalg.qr(va[:, ii])[0], np.linalg.qr(vb[:, jj])[0]
+        if float(np.linalg.svd(qa.conj().T @ qb, compute_uv=False).min()) < NEAR_COS:
+            return None
+        d = np.abs(la[ii][:, None] - lb[jj][None, :])
+        if max(float(d.min(axis=1).max()), float(d.min(axis=0).max())) >= 0.25 * r:
+            return None
+        groups.append((ii, jj))
+    return groups
 
 
 def _spectral_crossings(a, b):

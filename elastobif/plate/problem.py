@@ -97,6 +97,10 @@ def _certify(basis, coords, d00=None):
     return certify
 
 
+#: weigh the profile in the arclength by its mean square over the domain
+ARC_RMS = True
+
+
 class _PlateMesh:
     """What the plate's discretisations share: ``basis`` (its ``N``, ``L``), ``compiled``,
     ``system`` (the plate's BVPSystem: its monitor ``Phi(0)``, the straight plate as
@@ -105,7 +109,11 @@ class _PlateMesh:
     def _build(self, x, p, g, A, name, mass, far, coords, **system):
         self.coords, self.far = coords, far
         self.compiled = CompiledBVP(x, p, g, name=name, linear=A)
-        self.system = BVPSystem(self.compiled, self.basis.w, mass, COORDS[coords], check=_domain, monitor=0,
+        # the arclength weighs the profile by its mean square over [0, L] (AUTO-07p's
+        # norm on its unit interval), not its integral: on a long domain the integral
+        # makes the profile's phase drift dominate every step (see ARC_RMS)
+        w = self.basis.w / self.basis.L if ARC_RMS else self.basis.w
+        self.system = BVPSystem(self.compiled, w, mass, COORDS[coords], check=_domain, monitor=0,
                                 trivial=_straight, odd=True, **system)
 
     @property
