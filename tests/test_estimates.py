@@ -383,9 +383,10 @@ def test_bounds_on_one_polynomial_measure_the_rounding_instead_of_modelling_it()
     d = eb.trace(eb.Plate(S0=0.5 * (lo + hi), **q), "S0", hi, switch=True, depth=1, eigen=False)
     long_ = [b for b in d.branches if b.N == 216 and len(b) >= 50 and not b.breaks]
     assert len(long_) >= 2 and not any(b.flagged for b in d.branches)
-    # the last points, where the errors are largest (with the profile weighed by its mean
-    # square in the arclength since 2026-12-25 a branch has 55 points here, not ~110: the
-    # 7th point from its end lies where the 18th did)
+    # the last points, where the errors are largest (since 2026-12-25, with the profile
+    # weighed by its mean square in the arclength, the branches have 55 and 66 points
+    # instead of 56 and 70, and the errors 11 and 18 points from the end are below 1e-13:
+    # too small to hold a bound to)
     checked = sum(_within_ten_of_the_shooting(b, (len(b) - 2, len(b) - 4, len(b) - 7)) for b in long_[:2])
     assert checked >= 6, checked
 
