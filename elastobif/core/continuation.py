@@ -149,8 +149,10 @@ NEAR, NEAR_ITER, NEAR_TOL = 6, 40, 1e-3
 #: the carried count widens its near-zero spectra (doubling ``NEAR``) up to this many
 #: eigenvalues where the ``NEAR`` nearest do not reach twice the problem's bound on
 #: ``|Im mu|`` (a dense spectrum near zero: set 32 of the random benchmark, 45
-#: unstable eigenvalues within a radius of 1 of zero)
-NEAR_WIDE = 24
+#: unstable eigenvalues within a radius of 1 of zero). 24 until 2026-12-25: on random
+#: set 6 at 17 777 unknowns the 24 nearest lie within 0.99 of zero, and every point
+#: paid a full count (31 to 44 s each); with 48 the count is carried again
+NEAR_WIDE = 96
 #: fewest subspace iterations: the random half of the block must grow where an
 #: eigenvalue nearer zero than the warm start's lies
 NEAR_MIN_ITER = 4
