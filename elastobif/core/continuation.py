@@ -73,9 +73,10 @@ chord between two points so far that a disc avoided at both ends is met between.
 On the sparse path (spectral elements) the first point of a run gets a full count
 (shift-invert Arnoldi within the problem's bound, :func:`sparse_eigenvalues`); after
 it, a point's count is carried across its step from the near-zero spectra of its
-ends, paired as below (:meth:`Continuation._carry`), so that its cost is linear in
-``n`` however many eigenvalues are unstable; a full count is made wherever that
-pairing is not trusted.
+ends, paired as below or in groups that keep their invariant subspace
+(:meth:`Continuation._carry`), so that its cost is linear in ``n`` however many
+eigenvalues are unstable; a full count is made wherever neither is trusted. A located
+special point's count is carried from its step's start.
 
 Without eigenvalues (``eigen=False``) the same subdivision runs on a cheaper
 count. Up to ``NEAR_DENSE_N`` unknowns that count is exact: one dense eigenvalue
@@ -662,9 +663,13 @@ class Continuation:
         ``ref``'s plus the pairs that go from ``Re mu < 0`` to ``> 0`` (a real one, or
         each member of a complex pair: a Hopf crossing), minus those that go back,
         provided that the parity agrees with the sign of ``det Jx`` (a real crossing
-        flips it, a complex pair does not). A full count is made where the pairing is
-        not trusted, ``r / 2 <= bound_im``, the parity disagrees, ``ref`` has no
-        certified count, or ``n <= NEAR_DENSE_N``.
+        flips it, a complex pair does not). Where no one-to-one pairing exists (two
+        eigenvalues meeting within the step), groups that keep their invariant subspace
+        (:func:`_near_groups`) carry the count instead: each group's unstable members at
+        ``pt`` replace those at ``ref``, the parity of its negative real members follows
+        ``det Jx``. A full count is made where neither is trusted, ``r / 2 <= bound_im``
+        with ``NEAR_WIDE`` eigenvalues, the parity disagrees, ``ref`` has no certified
+        count, or ``n <= NEAR_DENSE_N``.
         What this adds to the full count's assumptions is what the pairing cannot see
         (the module docstring): an eigenvalue beyond the six nearest zero moving four
         times faster than those inside, a near-defective pair whose eigenvectors stay
