@@ -12,7 +12,7 @@ import types
 
 import numpy as np
 
-from elastobif.core.continuation import _near_groups, _near_pairs
+from elastobif.core.continuation import _count_change, _near_groups, _near_pairs
 
 
 def _dense(a, d, n=40, seed=3):
@@ -31,10 +31,12 @@ def _point(a, d, m=8, seed=3):
     return types.SimpleNamespace(near=lam[o], near_vectors=V[:, o] / np.linalg.norm(V[:, o], axis=0))
 
 
-def _carried(a, b, groups):
-    """The change of the count over the groups (what ``Continuation._carry`` adds)."""
-    return (sum(np.count_nonzero(b.near[j].real > 0) for _, j in groups)
-            - sum(np.count_nonzero(a.near[i].real > 0) for i, _ in groups))
+def _carried(a, b, groups, qa, qb):
+    """The change of the count over the groups, as ``Continuation._carry`` adds it (the
+    sign of ``det A`` at both ends from the dense matrices)."""
+    flips = np.linalg.slogdet(_dense(*qa))[0] != np.linalg.slogdet(_dense(*qb))[0]
+    return _count_change(np.concatenate([a.near[i] for i, _ in groups]),
+                         np.concatenate([b.near[j] for _, j in groups]), flips)
 
 
 def _exact(qa, qb):
@@ -52,7 +54,7 @@ def test_a_real_pair_turning_complex_is_one_group_with_its_count():
     r = min(np.abs(a.near).max(), np.abs(b.near).max())
     inside = set(np.flatnonzero(np.abs(a.near) < 0.5 * r).tolist())
     assert inside <= {int(i) for g in groups for i in g[0]} and all(len(i) == len(j) for i, j in groups)
-    assert _carried(a, b, groups) == _exact(qa, qb) == 0
+    assert _carried(a, b, groups, qa, qb) == _exact(qa, qb) == 0
 
 
 def test_a_pair_that_crosses_the_axis_while_it_meets_is_counted():
@@ -61,7 +63,7 @@ def test_a_pair_that_crosses_the_axis_while_it_meets_is_counted():
     assert _near_pairs(a, b) is None
     groups = _near_groups(a, b)
     assert groups is not None
-    assert _carried(a, b, groups) == _exact(qa, qb) == -1
+    assert _carried(a, b, groups, qa, qb) == _exact(qa, qb) == -1
 
 
 def test_no_groups_where_the_subspace_is_not_kept():
@@ -82,3 +84,11 @@ def test_no_groups_where_the_subspace_is_not_kept():
     assert _near_groups(a, b) is None
     # the same step with the pair's own vectors: carried
     assert _near_groups(a, _point(0.12, 0.0025)) is not None
+
+
+def test_a_count_that_disagrees_with_the_determinant_is_not_carried():
+    # one real eigenvalue crosses zero (the determinant flips): carried with the flip,
+    # refused without it; half a conjugate pair at an end is refused
+    x, y = np.array([-0.1, 0.5]), np.array([0.1, 0.5])
+    assert _count_change(x, y, True) == 1 and _count_change(x, y, False) is None
+    assert _count_change(np.array([0.2 + 0.1j]), np.array([0.2 + 0.1j]), False) is None

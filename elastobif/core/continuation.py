@@ -411,8 +411,6 @@ class Continuation:
         #: ``(epoch, Discs)`` of the last point certified by the discs
         self._hint = None
         self._renew = True
-        #: the point a located special point's count is carried from (sparse path)
-        self._carry_from = None
         #: inside :meth:`_locate`: the corrector runs to its confirming iteration
         self._locating = False
 
@@ -607,8 +605,6 @@ class Continuation:
         p = self._params(pt.lam)
         if Jx is None:
             _, Jx, _ = self.system.compiled.eval(pt.y[:-1], p)
-        if ref is None:
-            ref = self._carry_from
         bound = self.system.stability_bound
         pt.track = None
         if self.sparse and bound is not None:
@@ -706,23 +702,12 @@ class Continuation:
             self.add_near(pt, m=m)
         if pairs is not None:
             x, y = pairs
-            real = _is_real(x) & _is_real(y)
-            up_all = (x.real < 0) & (y.real > 0)
-            down_all = (x.real > 0) & (y.real < 0)
-            up, down = int(np.count_nonzero(up_all)), int(np.count_nonzero(down_all))
-            n_real = int(np.count_nonzero(real & (up_all | down_all)))
-            if n_real % 2 != (ref.det_sign != pt.det_sign) or (up + down - n_real) % 2 or ref.n_unstable + up - down < 0:
-                return False
         else:
-            # per group: the unstable members at each end; the parity of its negative
-            # real members follows sign det Jx (a complex pair's product is positive)
             x = np.concatenate([ref.near[i] for i, _ in groups])
             y = np.concatenate([pt.near[j] for _, j in groups])
-            up, down = int(np.count_nonzero(y.real > 0)), int(np.count_nonzero(x.real > 0))
-            neg = int(np.count_nonzero(_is_real(x) & (x.real < 0))) + int(np.count_nonzero(_is_real(y) & (y.real < 0)))
-            if (neg % 2 != (ref.det_sign != pt.det_sign) or (up - int(np.count_nonzero(_is_real(y) & (y.real > 0)))) % 2
-                    or (down - int(np.count_nonzero(_is_real(x) & (x.real > 0)))) % 2 or ref.n_unstable + up - down < 0):
-                return False
+        change = _count_change(x, y, ref.det_sign != pt.det_sign)
+        if change is None or ref.n_unstable + change < 0:
+            return False
         # the leading eigenvalues near the last point's (the bound is loose, and
         # Arnoldi converges slowly far from its shift)
         top = ref.eigs[np.isfinite(ref.eigs)]
@@ -732,7 +717,7 @@ class Continuation:
             eigs = _leading_near(Jx, self.system.mass, top, bound, self.opts.n_eigs)
         except (ArpackNoConvergence, RuntimeError, ValueError):
             return False
-        pt.n_unstable, pt.eigs = ref.n_unstable + up - down, eigs
+        pt.n_unstable, pt.eigs = ref.n_unstable + change, eigs
         self.carried += 1
         return True
 
@@ -992,14 +977,15 @@ class Continuation:
         # no near-zero spectrum on a located point: it never ends a step; nor does it
         # renew the tracker's basis (its crossing eigenvalue is on the axis)
         self._renew = False
-        # on the sparse path its count is carried from the step's start (a full count
-        # costs 7 to 30 s at n = 8 000 to 13 000 with 175 unstable eigenvalues: random set 6)
-        self._carry_from = a
         try:
-            pt, res = self.keller(a, s_star, eigen=self.opts.eigen)
+            pt, res = self.keller(a, s_star, eigen=False)
+            if pt is not None and self.opts.eigen:
+                # on the sparse path its count is carried from the step's start (a full
+                # count costs 7 to 30 s at n = 8 000 to 13 000 with 175 unstable
+                # eigenvalues: random set 6); the corrector's Jx on the dense one
+                self.add_eigen(pt, None if self.sparse else self._B[:self.n, :self.n], ref=a)
         finally:
             self._renew = True
-            self._carry_from = None
         if pt is None:
             self._note(f"could not locate the {kind} between {self.system.param_names[self.k]} = "
                        f"{a.lam:.8g} and {b.lam:.8g}: the point found does not converge ({res.message})")
@@ -1639,6 +1625,25 @@ def _near_pairs(a, b):
     if not (np.all(cos[ii, jj] >= NEAR_COS) and float(np.abs(x - y).max()) < 0.25 * r):
         return None
     return x, y
+
+
+def _count_change(x, y, det_flips):
+    """The change of ``n_unstable`` across a step from the eigenvalues ``x`` (at its start)
+    and ``y`` (at its end) that hold every one able to cross the imaginary axis in it
+    (pairs of :func:`_near_pairs` or groups of :func:`_near_groups`): the unstable ones
+    at the end minus those at the start; ``None`` where that disagrees with the sign of
+    ``det Jx`` (its flip, ``det_flips``, is the parity of the change in negative real
+    eigenvalues: a complex pair's product is positive) or where an end holds an odd
+    number of unstable complex eigenvalues (half a conjugate pair)."""
+    def counts(z):
+        real = _is_real(z)
+        return (int(np.count_nonzero(z.real > 0)), int(np.count_nonzero(real & (z.real > 0))),
+                int(np.count_nonzero(real & (z.real < 0))))
+    ua, ra, na = counts(x)
+    ub, rb, nb = counts(y)
+    if (nb - na) % 2 != bool(det_flips) or (ua - ra) % 2 or (ub - rb) % 2:
+        return None
+    return ub - ua
 
 
 #: least |cos| between two eigenvectors (at either end of a step) that joins them
